@@ -1,0 +1,23 @@
+"""``rigd`` command line: one module per verb, each with ``main(argv) -> int``."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+from . import run, sim
+
+VERBS: dict[str, Callable[[Sequence[str]], int]] = {"run": run.main, "sim": sim.main}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args and args[0] in VERBS:
+        return VERBS[args[0]](args[1:])
+    if args and args[0] in ("-V", "--version"):
+        from .. import __version__
+
+        print(f"rigd {__version__}")
+        return 0
+    # `rigd --config rig.toml` is `rigd run --config rig.toml`.
+    return run.main(args)

@@ -1,0 +1,136 @@
+"""``rigd run`` (also plain ``rigd``): the daemon."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import structlog
+
+from .. import __version__
+from ..config import SIM_PORT, ConfigError, RigConfig, load, validate
+from ..daemon import serve, wall_and_clock
+from ..errors import LinkError, LogError
+from ..link import check_port
+from ..logsetup import configure
+from ..mcaplog import McapSink, log_path
+from ..runner import EXIT_USAGE, Runner
+from .embedded import EmbeddedSim
+
+log = structlog.get_logger("rigd")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rigd", description="Fly the propeller beam: calibrate, climb, hold, log to MCAP."
+    )
+    p.add_argument("--config", help="rig.toml (default: the built-in simulated rig)")
+    p.add_argument("--port", help="serial port, overrides serial.port ('sim': built-in rig)")
+    p.add_argument("--log-dir", help="overrides log.dir")
+    p.add_argument("--duration", type=float, metavar="SECONDS",
+                   help="bounded run of SECONDS × loop.rate_hz cycles, ending with the landing")
+    p.add_argument("--log-format", choices=("auto", "console", "json"), default="auto")
+    return p
+
+
+def load_config(args: argparse.Namespace) -> RigConfig:
+    overrides: dict[str, dict[str, Any]] = {}
+    if args.port:
+        overrides["serial"] = {"port": args.port}
+    if args.log_dir:
+        overrides["log"] = {"dir": args.log_dir}
+    if args.config:
+        return load(args.config, overrides)
+    overrides.setdefault("serial", {}).setdefault("port", SIM_PORT)
+    return validate(dict(overrides), "<built-in defaults>")
+
+
+def main(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(list(argv))
+    if args.duration is not None and not 0 < args.duration <= 7 * 86400:
+        print("rigd: --duration: must be > 0 and at most a week", file=sys.stderr)
+        return EXIT_USAGE
+    configure(args.log_format)
+    try:
+        cfg = load_config(args)
+    except ConfigError as exc:
+        print(f"rigd: config error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    return asyncio.run(_run(cfg, args))
+
+
+def _metadata(cfg: RigConfig, port: str, wall0_ns: int, duration: float | None) -> dict[str, Any]:
+    return {
+        "rigd": {
+            "version": __version__,
+            "start_wall_ns": str(wall0_ns),
+            "start_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(wall0_ns / 1e9)),
+            "port": port,
+            "frame_type": cfg.serial.frame_type,
+            "rate_hz": str(cfg.loop.rate_hz),
+            "duration_s": "" if duration is None else str(duration),
+        },
+        "config": {"json": cfg.model_dump_json()},
+    }
+
+
+async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
+    where = args.config or "<built-in defaults>"
+    embedded: EmbeddedSim | None = None
+    port = cfg.serial.port
+    try:
+        if port == SIM_PORT:
+            embedded = await EmbeddedSim.start(args.config)
+            port = embedded.path
+        else:
+            check_port(port)
+    except LinkError as exc:
+        print(f"rigd: config error: {where}: serial.port: {port}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    wall0, clock = wall_and_clock()
+    try:
+        sink = McapSink(log_path(cfg.log.dir, wall0 / 1e9), _metadata(cfg, port, wall0,
+                        args.duration), wall0, cfg.log.chunk_kib, cfg.log.flush_s)
+    except LogError as exc:
+        print(f"rigd: config error: {where}: log.dir: {exc}", file=sys.stderr)
+        if embedded:
+            await embedded.stop()
+        return EXIT_USAGE
+    runner: Runner | None = None
+    try:
+        runner = await serve(cfg, port, sink, args.duration, clock)
+    except LinkError as exc:
+        print(f"rigd: config error: {where}: serial.port: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        _finish(sink, runner, clock.now_ns())
+        if embedded:
+            await embedded.stop()
+    log.info("stopped", state=runner.state.value, cycles=runner.cycle.cycles,
+             missed_deadlines=runner.cycle.missed_deadlines, log=str(sink.path),
+             exit_code=runner.exit_code)
+    return runner.exit_code
+
+
+def _finish(sink: McapSink, runner: Runner | None, t_ns: int) -> None:
+    if runner is not None:
+        fault = runner.cycle.fault
+        end: dict[str, Any] = {
+            "t": t_ns / 1e9, "kind": "end", "state": runner.state.value,
+            "exit_code": runner.exit_code, "stop_reason": runner.stop_reason,
+            "cycles": runner.cycle.cycles,
+            "fault": None if fault is None else fault.code.value,
+        }
+        sink.stats(t_ns, runner.counters(t_ns))
+        sink.event(t_ns, end)
+    try:
+        sink.close()
+    except LogError as exc:
+        log.error("log", error=str(exc))
+    if Path(sink.path).exists():
+        log.info("log written", path=str(sink.path))

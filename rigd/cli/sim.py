@@ -1,0 +1,73 @@
+"""``rigd sim``: the simulated rig on a pseudo-terminal; prints ``PORT <path>``."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType as PyFrame
+from typing import Any
+
+from ..config import ConfigError, RigConfig, load
+from ..protocol import FrameType
+from ..runner import EXIT_USAGE
+from ..sim.device import SimDevice
+from ..sim.faults import FaultPlan
+from ..sim.pty import PtyRig
+
+_FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
+    "--tip-at": ("tip_at_s", float, "start tipping the stand over at SECONDS"),
+    "--tip-rate": ("tip_rate_deg_s", float, "tip rate, deg/s (5 = slow lean)"),
+    "--mount-tilt": ("mount_tilt_deg", float, "bearing axis tilted by DEG from the start"),
+    "--freeze-at": ("freeze_at_s", float, "freeze the sensor at SECONDS"),
+    "--stop-at": ("stop_at_s", float, "stop sending orientation frames at SECONDS"),
+    "--close-at": ("close_at_s", float, "unplug the device (close the pty) at SECONDS"),
+    "--invalid-at": ("invalid_at_s", float, "send non-rotation frames from SECONDS"),
+    "--invalid-frames": ("invalid_frames", int, "how many non-rotation frames"),
+    "--corrupt-rate": ("corrupt_rate", float, "probability that a byte is corrupted"),
+    "--drop-rate": ("drop_rate", float, "probability that a frame is dropped"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rigd sim", description=__doc__)
+    p.add_argument("--config", help="rig.toml whose [sim] and serial.frame_type to use")
+    p.add_argument("--frame-type", choices=("orient8", "orient16"))
+    p.add_argument("--lifeline", action="store_true", help="exit when stdin closes")
+    for flag, (_, typ, text) in _FAULT_FLAGS.items():
+        p.add_argument(flag, type=typ, help=text)
+    p.add_argument("--blocked", action="store_true", help="the beam cannot move")
+    return p
+
+
+def main(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(list(argv))
+    try:
+        cfg = load(args.config) if args.config else RigConfig()
+        plan: dict[str, Any] = {"blocked": args.blocked}
+        for flag, (field, _, _) in _FAULT_FLAGS.items():
+            value = getattr(args, flag.lstrip("-").replace("-", "_"))
+            if value is not None:
+                plan[field] = value
+        faults = FaultPlan.model_validate(plan)
+    except ConfigError as exc:
+        print(f"rigd sim: config error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as exc:
+        print(f"rigd sim: bad fault flag: {exc}".splitlines()[0], file=sys.stderr)
+        return EXIT_USAGE
+    name = args.frame_type or cfg.serial.frame_type
+    frame_type = FrameType.ORIENT8 if name == "orient8" else FrameType.ORIENT16
+    rig = PtyRig(SimDevice(cfg.sim, frame_type, faults))
+    stop = False
+
+    def on_signal(signum: int, frame: PyFrame | None) -> None:
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    print(f"PORT {rig.path}", flush=True)
+    rig.serve(lambda: stop, sys.stdin.fileno() if args.lifeline else None)
+    return 0

@@ -1,0 +1,192 @@
+"""``rig.toml``: read with tomllib, validated by pydantic, every number bounded.
+
+Unknown keys are rejected, so a typo is an error rather than a silently ignored
+setting. Units are in the key names (``_deg``, ``_s``, ``_hz``, ``_kg``...).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ConfigError
+
+SIM_PORT = "sim"  # serial.port value that starts the built-in simulated rig on a pty
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SerialConfig(_Section):
+    port: str = Field("/dev/ttyACM0", min_length=1, description="tty path, or 'sim'")
+    baudrate: int = Field(115200, ge=1200, le=12_000_000, description="ignored by USB-CDC")
+    frame_type: Literal["orient8", "orient16"] = "orient8"
+
+
+class LoopConfig(_Section):
+    rate_hz: float = Field(200.0, ge=10.0, le=2000.0)
+
+
+class LogConfig(_Section):
+    dir: str = Field("logs", min_length=1)
+    chunk_kib: int = Field(128, ge=16, le=4096, description="MCAP chunk size")
+    flush_s: float = Field(1.0, gt=0.0, le=10.0, description="bounds the log lost in a crash")
+    raw: bool = Field(True, description="record the raw bytes received and sent")
+
+
+class CalibrationConfig(_Section):
+    mode: Literal["motor", "hand"] = "motor"
+    still_window_s: float = Field(0.5, ge=0.05, le=10.0)
+    still_tol_deg: float = Field(0.8, gt=0.0, le=10.0)
+    still_timeout_s: float = Field(10.0, gt=0.0, le=600.0)
+    min_lift_deg: float = Field(25.0, ge=5.0, le=120.0)
+    lift_frames: int = Field(5, ge=1, le=100, description="frames averaged into M2")
+    lift_ramp_per_s: float = Field(0.15, gt=0.0, le=2.0, description="throttle per second")
+    lift_cap: float = Field(0.35, gt=0.0, le=1.0, description="throttle the lift never exceeds")
+    lift_timeout_s: float = Field(8.0, gt=0.0, le=120.0)
+    axis_tol_deg: float = Field(8.0, gt=0.0, le=45.0, description="axis vs horizontal")
+
+
+class SafetyConfig(_Section):
+    tilt_tol_deg: float = Field(8.0, gt=0.0, le=45.0)
+    tilt_debounce_frames: int = Field(2, ge=1, le=50)
+    max_angle_deg: float = Field(170.0, gt=0.0, le=179.0)
+    stale_ms: float = Field(100.0, ge=5.0, le=5000.0)
+    frozen_frames: int = Field(20, ge=2, le=10_000, description="MCU clock not advancing")
+    frozen_content_s: float = Field(2.0, ge=0.0, le=60.0, description="identical bytes; 0 = off")
+    invalid_streak: int = Field(10, ge=1, le=10_000)
+    rotation_tol: float = Field(0.06, gt=0.0, le=0.5, description="max |MᵀM − I| element")
+    late_streak: int = Field(5, ge=1, le=10_000, description="consecutive overrun cycles")
+    arm_timeout_s: float = Field(1.0, gt=0.0, le=30.0)
+
+
+class StepConfig(_Section):
+    t_s: float = Field(ge=0.0, le=86_400.0)
+    setpoint_deg: float = Field(ge=0.0, le=179.0)
+
+
+class ControlConfig(_Section):
+    setpoint_deg: float = Field(90.0, ge=0.0, le=179.0)
+    profile: list[StepConfig] = Field(default_factory=list, max_length=10_000)
+    setpoint_rate_deg_s: float = Field(120.0, gt=0.0, le=3600.0)
+    kp: float = Field(0.3, ge=0.0, le=100.0, description="per rad")
+    ki: float = Field(0.5, ge=0.0, le=100.0, description="per rad·s")
+    kd: float = Field(0.05, ge=0.0, le=100.0, description="per rad/s")
+    ks: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward gain on sin(setpoint)")
+    d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
+    i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
+
+    @model_validator(mode="after")
+    def _profile_sorted(self) -> ControlConfig:
+        times = [s.t_s for s in self.profile]
+        if times != sorted(times):
+            raise ValueError("profile steps must be in time order")
+        return self
+
+
+class LandingConfig(_Section):
+    rate_deg_s: float = Field(60.0, gt=0.0, le=3600.0)
+    done_deg: float = Field(8.0, gt=0.0, le=90.0)
+    timeout_s: float = Field(4.0, gt=0.0, le=120.0)
+
+
+class ModelConfig(_Section):
+    """The beam as identified; enables the model-based feed-forward."""
+
+    mass_kg: float = Field(gt=0.0, le=100.0)
+    l_m_m: float = Field(gt=0.0, le=10.0, description="axis to centre of mass")
+    l_t_m: float = Field(gt=0.0, le=10.0, description="axis to propeller")
+    f_max_n: float = Field(gt=0.0, le=10_000.0)
+    g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
+
+
+class PlantConfig(_Section):
+    """The simulated beam (defaults: the seed's script values)."""
+
+    j_kgm2: float = Field(2036.662e-6 + 0.181 * 0.13882**2, gt=0.0, le=100.0)
+    mass_kg: float = Field(0.181, gt=0.0, le=100.0)
+    l_m_m: float = Field(0.13882, gt=0.0, le=10.0)
+    l_t_m: float = Field(0.254, gt=0.0, le=10.0)
+    f_max_n: float = Field(10.0, gt=0.0, le=10_000.0)
+    k_v: float = Field(1.850e-4, ge=0.0, le=10.0)
+    k_a: float = Field(1.058e-4, ge=0.0, le=10.0)
+    motor_tau_s: float = Field(0.03, ge=0.0, le=5.0)
+    g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
+    stop_deg: float = Field(175.0, gt=0.0, le=180.0, description="mechanical end stop")
+
+
+class SimConfig(_Section):
+    plant: PlantConfig = Field(default_factory=PlantConfig)
+    frame_rate_hz: float = Field(200.0, ge=1.0, le=5000.0)
+    status_rate_hz: float = Field(20.0, ge=10.0, le=1000.0)
+    noise: float = Field(0.002, ge=0.0, le=0.2, description="σ per matrix element")
+    heading_drift_deg_s: float = Field(0.2, ge=-90.0, le=90.0)
+    heading_deg: float = Field(30.0, ge=-360.0, le=360.0, description="bearing axis azimuth")
+    mounting_seed: int | None = Field(7, description="random sensor mounting; none = aligned")
+    seed: int = Field(1, ge=0)
+    watchdog_ms: float = Field(100.0, ge=10.0, le=10_000.0)
+
+
+class RigConfig(_Section):
+    serial: SerialConfig = Field(default_factory=SerialConfig)
+    loop: LoopConfig = Field(default_factory=LoopConfig)
+    log: LogConfig = Field(default_factory=LogConfig)
+    calibration: CalibrationConfig = Field(default_factory=CalibrationConfig)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    control: ControlConfig = Field(default_factory=ControlConfig)
+    landing: LandingConfig = Field(default_factory=LandingConfig)
+    model: ModelConfig | None = None
+    sim: SimConfig = Field(default_factory=SimConfig)
+
+
+Overrides = dict[str, dict[str, Any]]
+
+
+def _key(loc: tuple[int | str, ...]) -> str:
+    parts: list[str] = []
+    for p in loc:
+        if isinstance(p, int):
+            parts[-1] = f"{parts[-1]}[{p}]" if parts else f"[{p}]"
+        else:
+            parts.append(p)
+    return ".".join(parts)
+
+
+def validate(data: dict[str, Any], path: str) -> RigConfig:
+    """Validate a parsed document; the first problem becomes one ConfigError."""
+    try:
+        return RigConfig.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        value = err.get("input")
+        if err["type"] != "extra_forbidden" and not isinstance(value, dict | list):
+            msg = f"{msg} (got {value!r})"
+        raise ConfigError(path, _key(tuple(err["loc"])), msg) from None
+
+
+def load(path: str | Path, overrides: Overrides | None = None) -> RigConfig:
+    """Read and validate ``path``; ``overrides`` (from CLI flags) win over the file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(str(p), "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(p), "", f"cannot read: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(p), "", f"TOML syntax error: {exc}") from None
+    for section, values in (overrides or {}).items():
+        current = data.get(section)
+        merged = dict(current) if isinstance(current, dict) else {}
+        merged.update(values)
+        data[section] = merged
+    return validate(data, str(p))

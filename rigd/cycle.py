@@ -1,0 +1,251 @@
+"""One control cycle: decode → angle → safety → PID → encode.
+
+:class:`ControlCycle` is a pure function of its inputs (the bytes received with
+their arrival times, the cycle's time and lateness, link state and stop
+requests) and of its own state. It reads no clock and does no I/O, so the
+daemon, the in-process simulation and replay all run exactly this code.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from .config import RigConfig
+from .estimator import NS, Calibrator, FrameTracker
+from .monitors import check_faults
+from .pid import Pid, PidGains, PidTerms
+from .protocol import THROTTLE_FULL, Decoder, Orientation, Status, encode_command
+from .safety import Event, Fault, FaultCode, State, step
+from .setpoint import Ramp, SetpointProfile
+
+STOP_NONE, STOP_LAND, STOP_KILL = 0, 1, 2
+
+
+@dataclass(frozen=True, slots=True)
+class CycleInput:
+    t_ns: int  # cycle time, ns since the run started (injected clock)
+    late_ns: int = 0  # how far behind its deadline the cycle began
+    rx: Sequence[tuple[int, bytes]] = ()  # (arrival t_ns, chunk) since the last cycle
+    link_up: bool = True
+    stop: int = STOP_NONE
+
+
+@dataclass(slots=True)
+class CycleOutput:
+    tx: bytes
+    record: dict[str, Any]
+    events: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _finite(x: float) -> float | None:
+    """JSON readers such as Foxglove reject NaN and Infinity: map them to null."""
+    return x if math.isfinite(x) else None
+
+
+class ControlCycle:
+    def __init__(self, cfg: RigConfig) -> None:
+        self.cfg = cfg
+        c = cfg.control
+        self.period_ns = round(NS / cfg.loop.rate_hz)
+        self.decoder = Decoder()
+        self.tracker = FrameTracker(cfg.safety)
+        self.calibrator = Calibrator(cfg.calibration)
+        self.pid = Pid(PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit))
+        self.profile = SetpointProfile(c.setpoint_deg, c.profile)
+        self.ramp = Ramp(math.radians(c.setpoint_rate_deg_s))
+        self.state = State.WAIT
+        self.state_since_ns = 0
+        self.fault: Fault | None = None
+        self.status: Status | None = None
+        self.status_ns = -1
+        self.seq = 0
+        self.u = 0.0
+        self.terms: PidTerms | None = None
+        self.cycles = 0
+        self.missed_deadlines = 0
+        self.late_streak = 0
+        self.last_t_ns: int | None = None
+        self._events: list[dict[str, Any]] = []
+        self._pending: Event | Fault | None = None
+
+    # -- inputs ---------------------------------------------------------------
+    def _take_frames(self, rx: Sequence[tuple[int, bytes]]) -> None:
+        for arrival_ns, chunk in rx:
+            for frame in self.decoder.feed(chunk):
+                if isinstance(frame, Orientation):
+                    self._on_orientation(frame, arrival_ns)
+                elif isinstance(frame, Status):
+                    self.status, self.status_ns = frame, arrival_ns
+
+    def _on_orientation(self, frame: Orientation, arrival_ns: int) -> None:
+        m = self.tracker.feed(frame, arrival_ns)
+        if m is None or self._pending is not None:
+            return
+        st = self.state
+        if st is State.WAIT:
+            self._pending = Event.FRAMES_OK
+        elif st is State.CALIBRATE and self.calibrator.feed_still(arrival_ns, m):
+            hand = self.cfg.calibration.mode == "hand"
+            self._pending = Event.STILL_HAND if hand else Event.STILL
+        elif st in (State.LIFT, State.HAND_LIFT):
+            res = self.calibrator.feed_lift(m)
+            if res is None:
+                return
+            if not res.ok:
+                self._pending = Fault(
+                    FaultCode.AXIS_NOT_HORIZONTAL,
+                    "bearing axis is not horizontal: the stand is mounted wrong",
+                    {"axis_tilt_deg": round(math.degrees(res.calibration.axis_tilt_rad), 3),
+                     "tolerance_deg": self.cfg.calibration.axis_tol_deg},
+                )
+                return
+            self.tracker.set_calibration(res.calibration)
+
+    def _account_lateness(self, late_ns: int) -> None:
+        if late_ns > self.period_ns:
+            self.missed_deadlines += late_ns // self.period_ns
+            self.late_streak += 1
+            # The host itself was not running: do not count that against the frames.
+            self.tracker.stall_credit_ns += late_ns
+        else:
+            self.late_streak = 0
+
+    # -- state ----------------------------------------------------------------
+    def _progress(self, inp: CycleInput) -> Event | Fault | None:
+        if inp.stop >= STOP_KILL:
+            return Event.KILL
+        if inp.stop >= STOP_LAND and self.state is not State.LANDING:
+            return Event.STOP
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            return pending
+        st, cal = self.state, self.tracker.calibration
+        if st is State.ARMING and self.status is not None and self.status.armed:
+            if self.status_ns >= self.state_since_ns:
+                return Event.ARM_ACK
+        if st is State.LIFT and cal is not None:
+            return Event.LIFTED
+        if st is State.HAND_LIFT and cal is not None:
+            return Event.HAND_LIFTED
+        if st is State.LANDING and self._landed(inp.t_ns):
+            return Event.LANDED
+        return None
+
+    def _landed(self, t_ns: int) -> bool:
+        land = self.cfg.landing
+        if t_ns - self.state_since_ns > land.timeout_s * NS:
+            return True
+        est = self.tracker.est
+        if self.tracker.calibration is None:
+            angle = self.calibrator.lift_angle(est.matrix) if est.matrix is not None else 0.0
+            return self.u <= 0.0 and math.degrees(angle) < land.done_deg
+        return self.ramp.value <= 0.0 and math.degrees(est.theta) < land.done_deg
+
+    def _transition(self, event: Event | Fault, t_ns: int) -> None:
+        new = step(self.state, event)
+        if new is self.state:
+            return
+        record: dict[str, Any] = {"t": t_ns / NS, "kind": "state", "from": self.state.value,
+                                  "to": new.value}
+        if isinstance(event, Fault):
+            self.fault = event
+            record.update(kind="fault", code=event.code.value, message=event.message,
+                          values=event.values)
+        else:
+            record["event"] = event.value
+        self._events.append(record)
+        self.state, self.state_since_ns = new, t_ns
+        self._on_enter(new)
+
+    def _on_enter(self, st: State) -> None:
+        est = self.tracker.est
+        if st is State.RUN:
+            self.ramp.reset(est.theta)
+            ff = self._feed_forward(est.theta)
+            self.pid.seed(self.u, est.theta, est.theta, est.omega, ff)
+        elif st is State.LANDING:
+            self.ramp.rate = math.radians(self.cfg.landing.rate_deg_s)
+            if self.tracker.calibration is not None and self.terms is None:
+                # Stopped straight out of the lift: land from where the beam is.
+                self.ramp.reset(est.theta)
+                self.pid.seed(self.u, est.theta, est.theta, est.omega, self._feed_forward(est.theta))
+
+    # -- control --------------------------------------------------------------
+    def _feed_forward(self, setpoint: float) -> float:
+        model = self.cfg.model
+        if model is not None:
+            k = model.mass_kg * model.g_m_s2 * model.l_m_m / (model.f_max_n * model.l_t_m)
+            return k * math.sin(setpoint)
+        return self.cfg.control.ks * math.sin(setpoint)
+
+    def _throttle(self, t_ns: int, dt_s: float) -> tuple[float, bool]:
+        st = self.state
+        if st is State.ARMING:
+            return 0.0, True
+        if st is State.LIFT:
+            cal = self.cfg.calibration
+            t_lift = (t_ns - self.state_since_ns) / NS
+            return min(cal.lift_cap, cal.lift_ramp_per_s * t_lift), True
+        if st is State.LANDING and self.tracker.calibration is None:
+            return max(0.0, self.u - self.cfg.calibration.lift_ramp_per_s * dt_s), True
+        if st in (State.RUN, State.LANDING):
+            if st is State.RUN:
+                t_run = (t_ns - self.state_since_ns) / NS
+                sp = self.ramp.step(self.profile.target(t_run), dt_s)
+            else:
+                sp = self.ramp.step(0.0, dt_s)
+            est = self.tracker.est
+            self.terms = self.pid.update(sp, est.theta, est.omega, self._feed_forward(sp), dt_s)
+            return self.terms.u, True
+        return 0.0, False
+
+    def step(self, inp: CycleInput) -> CycleOutput:
+        dt_s = 0.0 if self.last_t_ns is None else (inp.t_ns - self.last_t_ns) / NS
+        self.last_t_ns = inp.t_ns
+        self._account_lateness(inp.late_ns)
+        self._take_frames(inp.rx)
+        fault = check_faults(self, inp)
+        if fault is not None:
+            self._transition(fault, inp.t_ns)
+        else:
+            event = self._progress(inp)
+            if event is not None:
+                self._transition(event, inp.t_ns)
+        self.u, arm = self._throttle(inp.t_ns, dt_s)
+        throttle = round(self.u * THROTTLE_FULL)
+        tx = encode_command(self.seq, throttle, arm)
+        self.seq = (self.seq + 1) & 0xFF
+        self.cycles += 1
+        events, self._events = self._events, []
+        return CycleOutput(tx, self._record(inp, arm), events)
+
+    def disarm_frame(self) -> bytes:
+        """A command with throttle 0 and ARM clear, for shutdown paths."""
+        frame = encode_command(self.seq, 0, False)
+        self.seq = (self.seq + 1) & 0xFF
+        return frame
+
+    def _record(self, inp: CycleInput, arm: bool) -> dict[str, Any]:
+        est, terms = self.tracker.est, self.terms
+        active = terms is not None and self.state in (State.RUN, State.LANDING)
+        return {
+            "t": inp.t_ns / NS,
+            "frame_seq": est.seq,
+            "frame_age": self.tracker.age_ns(inp.t_ns) / NS,
+            "theta": _finite(est.theta),
+            "omega": _finite(est.omega),
+            "tilt": _finite(est.tilt),
+            "setpoint": self.ramp.value if active else None,
+            "error": terms.error if active and terms else None,
+            "p": terms.p if active and terms else None,
+            "i": terms.i if active and terms else None,
+            "d": terms.d if active and terms else None,
+            "ff": terms.ff if active and terms else None,
+            "u": self.u,
+            "arm": arm,
+            "state": self.state.value,
+            "late": inp.late_ns / NS,
+        }

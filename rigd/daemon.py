@@ -1,0 +1,103 @@
+"""The asyncio daemon: wires the runner to the port, the timer, the signals and the log.
+
+This is the only place (with the link and the log writer) that touches I/O.
+The loop is paced on absolute deadlines: each deadline is the previous one plus
+the period, never "sleep after the work", so lateness does not accumulate;
+a deadline already passed is skipped and counted as missed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import time
+from typing import Any
+
+import structlog
+
+from .clock import MonotonicClock
+from .config import RigConfig
+from .link import SerialLink
+from .runner import Runner
+from .sink import Sink
+
+log = structlog.get_logger("rigd")
+
+
+class DeadlinePacer:
+    """Wakes at absolute deadlines on the event loop's clock (``time.monotonic``)."""
+
+    def __init__(self, clock: MonotonicClock) -> None:
+        self.clock = clock
+
+    async def sleep_until(self, deadline_ns: int) -> None:
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[None] = loop.create_future()
+        when = (self.clock.origin_ns + deadline_ns) / 1e9
+        handle = loop.call_at(when, fut.set_result, None)
+        try:
+            await fut
+        finally:
+            handle.cancel()
+
+
+def _log_events(events: list[dict[str, Any]]) -> None:
+    for ev in events:
+        if ev["kind"] == "fault":
+            log.error("fault", code=ev["code"], reason=ev["message"], values=ev["values"],
+                      t=round(ev["t"], 4))
+        else:
+            log.info("state", state=ev["to"], previous=ev["from"], cause=ev.get("event"),
+                     t=round(ev["t"], 4))
+
+
+async def run_loop(runner: Runner, link: SerialLink, clock: MonotonicClock) -> None:
+    """read → update → write, once per deadline, until the runner is finished."""
+    period = runner.period_ns
+    pacer = DeadlinePacer(clock)
+    deadline = clock.now_ns() + period
+    while not runner.finished:
+        await pacer.sleep_until(deadline)
+        now = clock.now_ns()
+        tx = runner.tick(now, max(0, now - deadline), link.take_rx(), link.up)
+        link.send(tx)
+        if runner.last_events:
+            _log_events(runner.last_events)
+        deadline += period
+        if now >= deadline:  # overran past the next slot: skip to the next future one
+            deadline += ((now - deadline) // period + 1) * period
+
+
+async def serve(
+    cfg: RigConfig, port: str, sink: Sink, duration_s: float | None, clock: MonotonicClock
+) -> Runner:
+    """Run one session on an already-resolved port; returns the finished runner."""
+    runner = Runner(cfg, sink, duration_s)
+    loop = asyncio.get_running_loop()
+
+    def on_signal(signum: int) -> None:
+        name = signal.Signals(signum).name
+        runner.request_stop(name)
+        log.warning("signal", signal=name, action="disarm now" if runner.stop_level > 1 else "land")
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, on_signal, sig)
+    link = SerialLink(port, cfg.serial.baudrate, clock)
+    await link.open()
+    log.info("started", port=port, rate_hz=cfg.loop.rate_hz, frame_type=cfg.serial.frame_type,
+             duration_s=duration_s)
+    try:
+        await run_loop(runner, link, clock)
+        # Belt and braces: the last command on the wire is a disarm.
+        link.send(runner.cycle.disarm_frame())
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        link.close()
+    return runner
+
+
+def wall_and_clock() -> tuple[int, MonotonicClock]:
+    """The run's clock and the wall time of its origin (for MCAP log times)."""
+    clock = MonotonicClock()
+    return time.time_ns() - clock.now_ns(), clock

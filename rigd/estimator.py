@@ -1,0 +1,174 @@
+"""From orientation frames to what the controller and the monitors need.
+
+:class:`Calibrator` is the seed's startup procedure (still → M1, lift → M2, axis
+check). :class:`FrameTracker` validates every frame, tracks freshness and
+freezing, and, once calibrated, turns frames into angle, rate and tilt.
+Both are pure: time comes in as arguments.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import CalibrationConfig, SafetyConfig
+from .orientation import (
+    AxisCalibration,
+    Mat3,
+    angle_between,
+    axis_tilt,
+    beam_angle,
+    calibrate_axis,
+    is_rotation,
+    project_to_rotation,
+)
+from .protocol import Orientation
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class AxisResult:
+    calibration: AxisCalibration
+    ok: bool  # axis within tolerance of horizontal
+
+
+class Calibrator:
+    """Still window → M1; first ``lift_frames`` frames past the lift angle → M2."""
+
+    def __init__(self, cfg: CalibrationConfig) -> None:
+        self.cfg = cfg
+        self._window: deque[tuple[int, Mat3]] = deque()
+        self.m1: Mat3 | None = None
+        self._lifted: list[Mat3] = []
+        self.result: AxisResult | None = None
+
+    def feed_still(self, t_ns: int, m: Mat3) -> bool:
+        """Add a rest frame; True once the window is still and M1 is set."""
+        win = self._window
+        win.append((t_ns, m))
+        horizon = t_ns - int(self.cfg.still_window_s * NS)
+        while win and win[0][0] < horizon:
+            win.popleft()
+        if win[0][0] > horizon + NS // 50 or len(win) < 3:
+            return False  # the window does not span the required time yet
+        stack = np.stack([w for _, w in win])
+        # tr(M_i·Mᵀ) for every frame in the window at once.
+        traces = np.einsum("nij,ij->n", stack, m)
+        cos_max = float(np.clip((traces.min() - 1.0) / 2.0, -1.0, 1.0))
+        if math.degrees(math.acos(cos_max)) > self.cfg.still_tol_deg:
+            return False
+        self.m1 = project_to_rotation(stack.mean(axis=0))
+        win.clear()
+        return True
+
+    def lift_angle(self, m: Mat3) -> float:
+        """Unsigned angle from the rest pose (radians); 0 before M1."""
+        return 0.0 if self.m1 is None else angle_between(self.m1, m)
+
+    def feed_lift(self, m: Mat3) -> AxisResult | None:
+        """Add a frame during the lift; the result once M2 is captured."""
+        if self.m1 is None or self.result is not None:
+            return self.result
+        if math.degrees(self.lift_angle(m)) < self.cfg.min_lift_deg:
+            self._lifted.clear()
+            return None
+        self._lifted.append(m)
+        if len(self._lifted) < self.cfg.lift_frames:
+            return None
+        # Frames taken while the beam moves all share the bearing axis, so their
+        # mean projects onto a rotation about the same axis.
+        m2 = project_to_rotation(np.mean(np.stack(self._lifted), axis=0))
+        cal = calibrate_axis(self.m1, m2)
+        if cal is None:
+            return None
+        ok = math.degrees(cal.axis_tilt_rad) <= self.cfg.axis_tol_deg
+        self.result = AxisResult(cal, ok)
+        return self.result
+
+
+@dataclass(slots=True)
+class Estimate:
+    """The latest valid frame and what it means."""
+
+    seq: int = -1
+    t_us: int = 0
+    arrival_ns: int = 0
+    matrix: Mat3 | None = None
+    theta: float = math.nan
+    omega: float = 0.0
+    tilt: float = math.nan
+
+
+class FrameTracker:
+    """Validates frames and keeps the running estimate and the monitor counters."""
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self.est = Estimate()
+        self.calibration: AxisCalibration | None = None
+        self.valid_frames = 0
+        self.invalid_frames = 0
+        self.invalid_streak = 0
+        self.clock_frozen_frames = 0
+        self.tilt_streak = 0
+        self._last_raw: tuple[int, ...] | None = None
+        self._raw_since_ns = 0
+        self.stall_credit_ns = 0
+
+    def feed(self, frame: Orientation, arrival_ns: int) -> Mat3 | None:
+        """Take one orientation frame; the matrix when it is a valid rotation."""
+        m = np.asarray(frame.matrix(), dtype=np.float64)
+        if not is_rotation(m, self.cfg.rotation_tol):
+            self.invalid_frames += 1
+            self.invalid_streak += 1
+            return None
+        self.invalid_streak = 0
+        self.valid_frames += 1
+        est = self.est
+        if est.matrix is not None and frame.t_us == est.t_us:
+            self.clock_frozen_frames += 1
+        else:
+            self.clock_frozen_frames = 0
+        if frame.raw != self._last_raw:
+            self._last_raw = frame.raw
+            self._raw_since_ns = arrival_ns
+        dt_us = (frame.t_us - est.t_us) & 0xFFFFFFFF
+        first = est.matrix is None
+        est.seq, est.t_us, est.arrival_ns, est.matrix = frame.seq, frame.t_us, arrival_ns, m
+        self.stall_credit_ns = 0
+        if self.calibration is not None:
+            self._update_angle(m, dt_us, first)
+        return m
+
+    def _update_angle(self, m: Mat3, dt_us: int, first: bool) -> None:
+        est, cal = self.est, self.calibration
+        assert cal is not None
+        up = m[2]
+        theta = beam_angle(up, cal)
+        if math.isfinite(est.theta) and not first and 0 < dt_us < 1_000_000:
+            est.omega = (theta - est.theta) / (dt_us * 1e-6)
+        else:
+            est.omega = 0.0
+        est.theta = theta
+        est.tilt = axis_tilt(up, cal)
+        over = abs(math.degrees(est.tilt)) > self.cfg.tilt_tol_deg
+        self.tilt_streak = self.tilt_streak + 1 if over else 0
+
+    def set_calibration(self, cal: AxisCalibration) -> None:
+        self.calibration = cal
+        if self.est.matrix is not None:
+            self.est.theta = beam_angle(self.est.matrix[2], cal)
+            self.est.tilt = axis_tilt(self.est.matrix[2], cal)
+
+    def age_ns(self, now_ns: int) -> int:
+        """Frame age, less the time the host itself was stalled since that frame."""
+        if self.est.matrix is None:
+            return 0
+        return max(0, now_ns - self.est.arrival_ns - self.stall_credit_ns)
+
+    def content_frozen_ns(self, now_ns: int) -> int:
+        return 0 if self._last_raw is None else now_ns - self._raw_since_ns

@@ -1,0 +1,95 @@
+"""The hardware link: the serial port, through pyserial-asyncio-fast.
+
+The link only moves bytes and stamps their arrival with the injected clock;
+framing and policy belong to the cycle. Received chunks wait in a list until
+the next cycle takes them (read → update → write).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+import serial
+import serial_asyncio_fast
+
+from .clock import Clock
+from .errors import LinkError
+
+
+class _Protocol(asyncio.Protocol):
+    def __init__(self, link: SerialLink) -> None:
+        self.link = link
+
+    def data_received(self, data: bytes) -> None:
+        self.link.on_bytes(data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.link.on_lost(exc)
+
+
+class SerialLink:
+    def __init__(self, port: str, baudrate: int, clock: Clock) -> None:
+        self.port = port
+        self.baudrate = baudrate
+        self.clock = clock
+        self.up = False
+        self.lost_reason = ""
+        self.bytes_rx = 0
+        self.bytes_tx = 0
+        self.write_errors = 0
+        self._rx: list[tuple[int, bytes]] = []
+        self._transport: Any = None
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        try:
+            self._transport, _ = await serial_asyncio_fast.create_serial_connection(
+                loop, lambda: _Protocol(self), self.port, baudrate=self.baudrate
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise LinkError(f"cannot open {self.port}: {exc}") from exc
+        # Bytes the device sent before we opened are old news.
+        self._transport.serial.reset_input_buffer()
+        self.up = True
+
+    def on_bytes(self, data: bytes) -> None:
+        self._rx.append((self.clock.now_ns(), data))
+        self.bytes_rx += len(data)
+
+    def on_lost(self, exc: Exception | None) -> None:
+        self.up = False
+        self.lost_reason = str(exc) if exc else "closed"
+
+    def take_rx(self) -> list[tuple[int, bytes]]:
+        chunks, self._rx = self._rx, []
+        return chunks
+
+    def send(self, data: bytes) -> None:
+        if not self.up or self._transport is None:
+            return
+        try:
+            self._transport.write(data)
+            self.bytes_tx += len(data)
+        except (serial.SerialException, OSError):
+            self.write_errors += 1
+
+    def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+
+def check_port(path: str) -> None:
+    """Fail early, with a clear reason, on a port that is missing or not a tty."""
+    import os
+
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError as exc:
+        raise LinkError(f"cannot open: {exc.strerror or exc}") from None
+    try:
+        if not os.isatty(fd):
+            raise LinkError("not a tty")
+    finally:
+        os.close(fd)

@@ -1,0 +1,172 @@
+"""The MCAP log: one file per run, written by a thread off the control path.
+
+The control path only puts a tuple on a bounded queue (never blocks; a full
+queue drops the record and counts it). The writer thread encodes JSON,
+compresses small chunks and flushes about once a second, so a crash loses at
+most about a second of log.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from . import __version__
+from .errors import LogError
+
+CYCLE_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "title": "rigd.Cycle",
+    "properties": {
+        "t": {"type": "number", "description": "s since start"},
+        "frame_seq": {"type": "integer"},
+        "frame_age": {"type": "number", "description": "s"},
+        "theta": {"type": ["number", "null"], "description": "rad"},
+        "omega": {"type": ["number", "null"], "description": "rad/s"},
+        "tilt": {"type": ["number", "null"], "description": "axis vs horizontal, rad"},
+        "setpoint": {"type": ["number", "null"], "description": "rad"},
+        "error": {"type": ["number", "null"], "description": "rad"},
+        "p": {"type": ["number", "null"]},
+        "i": {"type": ["number", "null"]},
+        "d": {"type": ["number", "null"]},
+        "ff": {"type": ["number", "null"]},
+        "u": {"type": "number", "description": "throttle 0…1"},
+        "arm": {"type": "boolean"},
+        "state": {"type": "string"},
+        "late": {"type": "number", "description": "s behind the deadline"},
+    },
+}
+EVENT_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "title": "rigd.Event",
+    "properties": {"t": {"type": "number"}, "kind": {"type": "string"}},
+}
+STATS_SCHEMA: dict[str, Any] = {"type": "object", "title": "rigd.Stats"}
+RAW_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "title": "rigd.Raw",
+    "properties": {
+        "cycle": {"type": "integer", "description": "index of the cycle that used the bytes"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    },
+}
+CHANNELS = {
+    "/rigd/cycle": CYCLE_SCHEMA,
+    "/rigd/event": EVENT_SCHEMA,
+    "/rigd/stats": STATS_SCHEMA,
+    "/rigd/rx": RAW_SCHEMA,
+    "/rigd/tx": RAW_SCHEMA,
+}
+_STOP = object()
+
+
+def log_path(log_dir: str | Path, wall_start_s: float) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime(wall_start_s))
+    millis = int((wall_start_s % 1) * 1000)
+    return Path(log_dir) / f"rigd-{stamp}.{millis:03d}Z.mcap"
+
+
+class McapSink:
+    """A Sink that writes MCAP from its own thread."""
+
+    def __init__(
+        self, path: Path, metadata: dict[str, dict[str, str]], wall_start_ns: int,
+        chunk_kib: int = 128, flush_s: float = 1.0, max_queue: int = 200_000,
+    ) -> None:
+        self.path = path
+        self.wall_start_ns = wall_start_ns
+        self.dropped = 0
+        self.error: BaseException | None = None
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed by the thread
+        except OSError as exc:
+            raise LogError(f"cannot create log {path}: {exc.strerror or exc}") from exc
+        self._writer = Writer(self._file, chunk_size=chunk_kib * 1024,
+                              compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"rigd {__version__}")
+        self._channels: dict[str, int] = {}
+        for topic, schema in CHANNELS.items():
+            sid = self._writer.register_schema(topic.rsplit("/", 1)[1], "jsonschema",
+                                               json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        for name, data in metadata.items():
+            self._writer.add_metadata(name, data)
+        self._seq = dict.fromkeys(self._channels, 0)
+        self._queue: queue.Queue[Any] = queue.Queue(max_queue)
+        self._flush_s = flush_s
+        self._thread = threading.Thread(target=self._run, name="rigd-mcap", daemon=True)
+        self._thread.start()
+
+    # -- control path: never blocks -------------------------------------------
+    def _put(self, item: tuple[str, int, Any]) -> None:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
+        self._put(("/rigd/cycle", t_ns, record))
+
+    def event(self, t_ns: int, event: dict[str, Any]) -> None:
+        self._put(("/rigd/event", t_ns, event))
+
+    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
+        self._put(("/rigd/stats", t_ns, dict(stats, log_dropped=self.dropped)))
+
+    def rx(self, t_ns: int, data: bytes, cycle: int) -> None:
+        self._put(("/rigd/rx", t_ns, (cycle, data)))
+
+    def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
+        self._put(("/rigd/tx", t_ns, (cycle, data)))
+
+    def close(self) -> None:
+        """Write what is queued, then the summary and footer."""
+        self._queue.put(_STOP)
+        self._thread.join()
+        if self.error is not None:
+            raise LogError(f"log {self.path}: {self.error}")
+
+    # -- writer thread --------------------------------------------------------
+    def _encode(self, topic: str, payload: Any) -> bytes:
+        if topic in ("/rigd/rx", "/rigd/tx"):
+            cycle, data = payload
+            payload = {"cycle": cycle, "data": base64.b64encode(data).decode()}
+        return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+    def _write(self, item: tuple[str, int, Any]) -> None:
+        topic, t_ns, payload = item
+        log_time = self.wall_start_ns + t_ns
+        seq = self._seq[topic]
+        self._seq[topic] = seq + 1
+        self._writer.add_message(self._channels[topic], log_time, self._encode(topic, payload),
+                                 log_time, sequence=seq)
+
+    def _run(self) -> None:
+        next_flush = time.monotonic() + self._flush_s
+        try:
+            while True:
+                timeout = max(0.0, next_flush - time.monotonic())
+                try:
+                    item = self._queue.get(timeout=timeout)
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    self._write(item)
+                if time.monotonic() >= next_flush:
+                    self._writer.flush()  # closes the chunk: a crash loses ≤ flush_s
+                    next_flush = time.monotonic() + self._flush_s
+            self._writer.finish()
+        except (OSError, ValueError) as exc:
+            self.error = exc
+        finally:
+            self._file.close()

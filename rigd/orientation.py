@@ -1,0 +1,141 @@
+"""Orientation math: rotation checks, the seed's axis calibration, the beam angle.
+
+Conventions follow the seed article: ``M`` maps sensor to world
+(``v_world = M · v_sensor``); columns are the sensor axes, rows their projections
+on north, west and up. Row 3 of ``M`` is therefore "up" seen in sensor
+coordinates, and it is unaffected by heading drift (a rotation of the world
+estimate about the vertical), which is why the running angle is measured with it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+Mat3 = npt.NDArray[np.float64]
+Vec3 = npt.NDArray[np.float64]
+
+
+def as_matrix(rows: list[list[float]]) -> Mat3:
+    return np.asarray(rows, dtype=np.float64).reshape(3, 3)
+
+
+def orthonormality_error(m: Mat3) -> float:
+    """Largest absolute element of ``MᵀM − I``."""
+    return float(np.max(np.abs(m.T @ m - np.eye(3))))
+
+
+def is_rotation(m: Mat3, tol: float) -> bool:
+    """True when ``m`` is finite, orthonormal within ``tol`` and right-handed."""
+    if not np.all(np.isfinite(m)):
+        return False
+    return orthonormality_error(m) <= tol and float(np.linalg.det(m)) > 0.0
+
+
+def project_to_rotation(m: Mat3) -> Mat3:
+    """The nearest rotation in the Frobenius norm (SVD, determinant forced to +1)."""
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    return np.asarray(u @ np.diag([1.0, 1.0, d]) @ vt, dtype=np.float64)
+
+
+def rotation_angle(m_tr: Mat3) -> float:
+    """The seed's ``ψ = acos((tr − 1)/2)``, argument clamped to [−1, 1]: 0…π."""
+    c = (float(np.trace(m_tr)) - 1.0) / 2.0
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+def angle_between(m_a: Mat3, m_b: Mat3) -> float:
+    """Unsigned angle of the rotation that takes ``m_a`` to ``m_b`` (radians)."""
+    # tr(M_b · M_aᵀ) is the element-wise dot product; no matrix product needed.
+    return rotation_angle_from_trace(float(np.sum(m_a * m_b)))
+
+
+def rotation_angle_from_trace(trace: float) -> float:
+    c = (trace - 1.0) / 2.0
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+def rotation_axis(m_tr: Mat3) -> Vec3 | None:
+    """Unit axis from the antisymmetric part (the seed's formula), or None if ψ ≈ 0.
+
+    The seed divides by ``2 sin ψ``; with noise the result is not unit length,
+    so it is normalised instead, which gives the same direction.
+    """
+    a = np.array(
+        [m_tr[2, 1] - m_tr[1, 2], m_tr[0, 2] - m_tr[2, 0], m_tr[1, 0] - m_tr[0, 1]],
+        dtype=np.float64,
+    )
+    norm = float(np.linalg.norm(a))
+    if norm < 1e-9:
+        return None
+    return a / norm
+
+
+@dataclass(frozen=True, slots=True)
+class AxisCalibration:
+    """The bearing axis found from the rest pose M1 and a lifted pose M2."""
+
+    lift_rad: float  # ψ between M1 and M2
+    axis_world: Vec3  # unit, oriented so that the lift is a positive rotation
+    axis_sensor: Vec3  # the same axis in sensor coordinates (fixed to the beam)
+    up_rest_sensor: Vec3  # "up" in sensor coordinates at rest (row 3 of M1)
+    axis_tilt_rad: float  # angle between the axis and the horizontal plane at calibration
+
+    @property
+    def axis_to_vertical_rad(self) -> float:
+        return math.pi / 2 - self.axis_tilt_rad
+
+
+def calibrate_axis(m1: Mat3, m2: Mat3) -> AxisCalibration | None:
+    """The seed's calibration: ``M_tr = M2·M1ᵀ``, ψ from the trace, axis from the
+    antisymmetric part. None when the two poses are too close to define an axis."""
+    m_tr = m2 @ m1.T
+    axis_world = rotation_axis(m_tr)
+    if axis_world is None:
+        return None
+    lift = rotation_angle(m_tr)
+    # The axis is fixed to the beam, so it has the same sensor coordinates in
+    # both poses; M1ᵀ is M1⁻¹ for a rotation.
+    axis_sensor = m1.T @ axis_world
+    axis_sensor /= float(np.linalg.norm(axis_sensor))
+    tilt = math.asin(max(-1.0, min(1.0, abs(float(axis_world[2])))))
+    return AxisCalibration(lift, axis_world, axis_sensor, m1[2].copy(), tilt)
+
+
+def beam_angle(up_sensor: Vec3, cal: AxisCalibration) -> float:
+    """Signed beam angle (radians, −π…π), 0 at rest, positive in the lift direction.
+
+    "Up" in sensor coordinates turns about the axis by −θ when the beam turns by
+    +θ; the angle is measured between the projections of rest-up and current-up
+    on the plane normal to the axis, so it is continuous through ±π/2 and beyond.
+    """
+    d = cal.axis_sensor
+    a = cal.up_rest_sensor - float(d @ cal.up_rest_sensor) * d
+    b = up_sensor - float(d @ up_sensor) * d
+    cross = np.cross(b, a)
+    return math.atan2(float(d @ cross), float(a @ b))
+
+
+def axis_tilt(up_sensor: Vec3, cal: AxisCalibration) -> float:
+    """Signed angle between the bearing axis and the horizontal (radians).
+
+    Zero while the stand stands upright; it grows when the stand tips over.
+    Rotation about the axis and heading drift leave it unchanged.
+    """
+    n = float(np.linalg.norm(up_sensor))
+    if n == 0.0 or not math.isfinite(n):
+        return math.nan
+    return math.asin(max(-1.0, min(1.0, float(cal.axis_sensor @ up_sensor) / n)))
+
+
+def rot(axis: Vec3, angle_rad: float) -> Mat3:
+    """Rodrigues' rotation matrix about a unit ``axis``."""
+    k = np.asarray(axis, dtype=np.float64)
+    k = k / float(np.linalg.norm(k))
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    s, c = math.sin(angle_rad), math.cos(angle_rad)
+    return np.asarray(np.eye(3) + s * kx + (1.0 - c) * (kx @ kx), dtype=np.float64)

@@ -1,0 +1,86 @@
+"""The seed's PID, done right: a tiny pure core with the measured dt passed in.
+
+``u = P + I + D + FF`` with ``P = Kp·e``, ``I = ∫Ki·e dt`` (clamped, with
+conditional integration as anti-windup), ``D = −Kd·ω_f`` (derivative on the
+measurement, so a setpoint step does not kick; ω low-pass filtered) and a
+feed-forward supplied by the caller. Output clamped to [u_min, u_max].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    kp: float
+    ki: float
+    kd: float
+    d_filter_hz: float
+    i_limit: float
+    u_min: float = 0.0
+    u_max: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class PidTerms:
+    u: float
+    p: float
+    i: float
+    d: float
+    ff: float
+    error: float
+    saturated: bool  # the unclamped sum was outside [u_min, u_max]
+    i_clamped: bool  # the integrator sat at its limit
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class Pid:
+    def __init__(self, gains: PidGains) -> None:
+        self.gains = gains
+        self.i_term = 0.0
+        self.rate_filtered = 0.0
+        self._last: PidTerms | None = None
+
+    def seed(self, u: float, setpoint: float, measurement: float, rate: float, ff: float) -> None:
+        """Bumpless start: set the integrator so the next output equals ``u``."""
+        g = self.gains
+        self.rate_filtered = rate if math.isfinite(rate) else 0.0
+        p = g.kp * (setpoint - measurement)
+        d = -g.kd * self.rate_filtered
+        self.i_term = _clamp(u - p - d - ff, -g.i_limit, g.i_limit)
+
+    def update(
+        self, setpoint: float, measurement: float, rate: float, ff: float, dt_s: float
+    ) -> PidTerms:
+        """One step. A non-finite input holds the last output and never reaches the
+        integrator or the filter."""
+        g = self.gains
+        if not all(math.isfinite(x) for x in (setpoint, measurement, rate, ff, dt_s)) or dt_s <= 0:
+            last = self._last
+            if last is None:
+                return PidTerms(g.u_min, 0.0, self.i_term, 0.0, 0.0, 0.0, False, False)
+            return last
+        # First-order low-pass on the measured rate (the D filter).
+        alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * g.d_filter_hz))
+        self.rate_filtered += alpha * (rate - self.rate_filtered)
+        error = setpoint - measurement
+        p = g.kp * error
+        d = -g.kd * self.rate_filtered
+        # Conditional integration: do not integrate further into a saturated output.
+        unclamped = p + self.i_term + d + ff
+        pushing_high = unclamped >= g.u_max and error > 0
+        pushing_low = unclamped <= g.u_min and error < 0
+        if not (pushing_high or pushing_low):
+            self.i_term += g.ki * error * dt_s
+        i_clamped = abs(self.i_term) >= g.i_limit
+        self.i_term = _clamp(self.i_term, -g.i_limit, g.i_limit)
+        total = p + self.i_term + d + ff
+        u = _clamp(total, g.u_min, g.u_max)
+        terms = PidTerms(u, p, self.i_term, d, ff, error, u != total, i_clamped)
+        self._last = terms
+        return terms

@@ -1,0 +1,92 @@
+"""The manager: drives the cycle, bounds the run, hands everything to the log.
+
+It is shared by the asyncio daemon and the in-process simulation; neither adds
+control logic of its own. ``tick`` is read → update → write for one deadline.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict
+from typing import Any
+
+from .config import RigConfig
+from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
+from .estimator import NS
+from .safety import State
+from .sink import Sink
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_FAULT = 3
+
+
+class Runner:
+    def __init__(self, cfg: RigConfig, sink: Sink, duration_s: float | None = None) -> None:
+        self.cfg = cfg
+        self.sink = sink
+        self.cycle = ControlCycle(cfg)
+        rate = cfg.loop.rate_hz
+        self.period_ns = self.cycle.period_ns
+        # A bounded run is a number of cycles; its landing happens inside it.
+        self.max_cycles = None if duration_s is None else max(1, round(duration_s * rate))
+        land_cycles = round(cfg.landing.timeout_s * rate)
+        self._land_at = None if self.max_cycles is None else max(0, self.max_cycles - land_cycles)
+        self.stop_level = STOP_NONE
+        self.stop_reason = ""
+        self._next_stats_ns = 0
+        self.last_events: list[dict[str, Any]] = []
+
+    @property
+    def state(self) -> State:
+        return self.cycle.state
+
+    def request_stop(self, reason: str) -> None:
+        """First call: land. Second call: disarm at once."""
+        self.stop_level = STOP_KILL if self.stop_level >= STOP_LAND else STOP_LAND
+        self.stop_reason = reason
+
+    @property
+    def finished(self) -> bool:
+        if self.max_cycles is not None and self.cycle.cycles >= self.max_cycles:
+            return True
+        return self.stop_level > STOP_NONE and self.state in (State.DONE, State.FAULT)
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_FAULT if self.state is State.FAULT else EXIT_OK
+
+    def tick(
+        self, t_ns: int, late_ns: int, rx: Sequence[tuple[int, bytes]], link_up: bool
+    ) -> bytes:
+        stop = self.stop_level
+        if self._land_at is not None and self.cycle.cycles >= self._land_at:
+            stop = max(stop, STOP_LAND)
+        index = self.cycle.cycles
+        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop))
+        sink = self.sink
+        if self.cfg.log.raw:
+            for arrival_ns, chunk in rx:
+                sink.rx(arrival_ns, chunk, index)
+            sink.tx(t_ns, out.tx, index)
+        sink.cycle(t_ns, out.record)
+        for ev in out.events:
+            sink.event(t_ns, ev)
+        if t_ns >= self._next_stats_ns:
+            self._next_stats_ns = t_ns + NS
+            sink.stats(t_ns, self.counters(t_ns))
+        self.last_events = out.events
+        return out.tx
+
+    def counters(self, t_ns: int) -> dict[str, Any]:
+        c = self.cycle
+        dec = asdict(c.decoder.stats)
+        dec["by_type"] = {str(k): v for k, v in dec["by_type"].items()}
+        return {
+            "t": t_ns / NS,
+            "cycles": c.cycles,
+            "missed_deadlines": c.missed_deadlines,
+            "valid_frames": c.tracker.valid_frames,
+            "invalid_frames": c.tracker.invalid_frames,
+            "decoder": dec,
+        }

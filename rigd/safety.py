@@ -1,0 +1,105 @@
+"""The safety state machine: explicit states, events and one transition table.
+
+The table is the single source of truth (docs/safety.md is written from it, and
+a table-driven test walks it). FAULT is latched: no event leaves it; only a
+restart of the process does. Any (state, event) pair not in the table leaves the
+state unchanged, except that every fault event leads to FAULT from every state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Final
+
+
+class State(str, Enum):
+    WAIT = "WAIT"  # disarmed, waiting for valid frames
+    CALIBRATE = "CALIBRATE"  # disarmed, waiting for the beam to be still at rest (M1)
+    ARMING = "ARMING"  # ARM with throttle 0 until the device reports armed
+    HAND_LIFT = "HAND_LIFT"  # disarmed, the operator lifts the beam by hand (M2)
+    LIFT = "LIFT"  # throttle ramp until the lift angle (M2); passes at once if calibrated
+    RUN = "RUN"  # closed loop on the setpoint
+    LANDING = "LANDING"  # setpoint ramping to rest, then disarm
+    DONE = "DONE"  # disarmed after a stop; heartbeat only
+    FAULT = "FAULT"  # latched: motor off until the process restarts
+
+    @property
+    def armed(self) -> bool:
+        return self in _ARMED_STATES
+
+
+_ARMED_STATES: Final = frozenset({State.ARMING, State.LIFT, State.RUN, State.LANDING})
+
+
+class Event(str, Enum):
+    FRAMES_OK = "frames_ok"
+    STILL = "still"  # M1 captured (motor lift)
+    STILL_HAND = "still_hand"  # M1 captured (hand lift)
+    ARM_ACK = "arm_ack"  # device reports armed
+    LIFTED = "lifted"  # M2 captured and the axis is horizontal
+    HAND_LIFTED = "hand_lifted"  # as LIFTED, in hand mode, before the motor is armed
+    STOP = "stop"  # signal or end of a bounded run: land
+    LANDED = "landed"
+    KILL = "kill"  # second signal: disarm at once
+
+
+class FaultCode(str, Enum):
+    AXIS_TILT = "axis_tilt"
+    AXIS_NOT_HORIZONTAL = "axis_not_horizontal"
+    LIFT_TIMEOUT = "lift_timeout"
+    STILL_TIMEOUT = "still_timeout"
+    ARM_TIMEOUT = "arm_timeout"
+    OVER_ANGLE = "over_angle"
+    STALE = "stale"
+    FROZEN = "frozen_sensor"
+    INVALID_FRAMES = "invalid_frames"
+    LINK_LOST = "link_lost"
+    DEVICE_WATCHDOG = "device_watchdog"
+    DEVICE_SENSOR = "device_sensor_fault"
+    DEVICE_DISARMED = "device_disarmed"
+    DEADLINES = "missed_deadlines"
+
+
+@dataclass(frozen=True, slots=True)
+class Fault:
+    """Why the rig stopped: a code, a human sentence and the values that tripped it."""
+
+    code: FaultCode
+    message: str
+    values: dict[str, float | int | str] = field(default_factory=dict)
+
+
+TRANSITIONS: Final[dict[tuple[State, Event], State]] = {
+    (State.WAIT, Event.FRAMES_OK): State.CALIBRATE,
+    (State.WAIT, Event.STOP): State.DONE,
+    (State.WAIT, Event.KILL): State.DONE,
+    (State.CALIBRATE, Event.STILL): State.ARMING,
+    (State.CALIBRATE, Event.STILL_HAND): State.HAND_LIFT,
+    (State.CALIBRATE, Event.STOP): State.DONE,
+    (State.CALIBRATE, Event.KILL): State.DONE,
+    # Motor lift: arm first, then ramp. Hand lift: lift first, then arm.
+    (State.ARMING, Event.ARM_ACK): State.LIFT,
+    (State.ARMING, Event.STOP): State.DONE,
+    (State.ARMING, Event.KILL): State.DONE,
+    (State.HAND_LIFT, Event.HAND_LIFTED): State.ARMING,
+    (State.HAND_LIFT, Event.STOP): State.DONE,
+    (State.HAND_LIFT, Event.KILL): State.DONE,
+    (State.LIFT, Event.LIFTED): State.RUN,
+    (State.LIFT, Event.STOP): State.LANDING,
+    (State.LIFT, Event.KILL): State.DONE,
+    (State.RUN, Event.STOP): State.LANDING,
+    (State.RUN, Event.KILL): State.DONE,
+    (State.LANDING, Event.LANDED): State.DONE,
+    (State.LANDING, Event.KILL): State.DONE,
+}
+"""Every legal non-fault transition. Fault events are handled by :func:`step`."""
+
+
+def step(state: State, event: Event | Fault) -> State:
+    """The pure transition function."""
+    if state is State.FAULT:
+        return State.FAULT
+    if isinstance(event, Fault):
+        return State.FAULT
+    return TRANSITIONS.get((state, event), state)

@@ -1,0 +1,195 @@
+"""The simulated MCU, sans-I/O: bytes in, bytes out, time passed in.
+
+It plays the firmware's side of protocol v1 (see docs/protocol.md, "Device
+rules"), drives :class:`BeamPlant` at 1 kHz and renders the orientation matrix
+the way a 6-axis fusion on a randomly mounted sensor would: with noise, a slow
+heading drift and the quantisation of the frame type.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import SimConfig
+from ..orientation import Mat3, rot
+from ..protocol import (
+    PC_TO_MCU,
+    STATUS_ARMED,
+    STATUS_WATCHDOG,
+    THROTTLE_FULL,
+    Command,
+    Decoder,
+    FrameType,
+    encode_orientation,
+    encode_status,
+)
+from .faults import FaultPlan
+from .plant import BeamPlant
+
+NS = 1_000_000_000
+STEP_NS = 1_000_000  # plant integration step: 1 kHz
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def random_rotation(seed: int | None) -> Mat3:
+    """A uniformly random sensor mounting (identity when ``seed`` is None)."""
+    if seed is None:
+        return np.eye(3)
+    q, r = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    q = q @ np.diag(np.sign(np.diag(r)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return np.asarray(q, dtype=np.float64)
+
+
+@dataclass(slots=True)
+class DeviceCounters:
+    commands: int = 0
+    ignored_throttle: int = 0  # non-zero throttle refused until a re-arm
+    watchdog_trips: int = 0
+    frames_sent: int = 0
+    frames_dropped: int = 0
+    bytes_corrupted: int = 0
+    paused_ns: int = 0  # the simulator's own stalls credited to its watchdog
+
+
+class SimDevice:
+    def __init__(self, cfg: SimConfig, frame_type: FrameType, faults: FaultPlan | None = None):
+        self.cfg = cfg
+        self.frame_type = frame_type
+        self.faults = faults or FaultPlan()
+        self.plant = BeamPlant(cfg.plant)
+        self.plant.blocked = self.faults.blocked
+        self.rng = np.random.default_rng(cfg.seed)
+        self.mount = random_rotation(cfg.mounting_seed)
+        h = math.radians(cfg.heading_deg)
+        self._across = np.array([-math.sin(h), math.cos(h), 0.0])
+        axis0 = np.array([math.cos(h), math.sin(h), 0.0])
+        self.axis_world = rot(self._across, math.radians(self.faults.mount_tilt_deg)) @ axis0
+        self.decoder = Decoder(accept=PC_TO_MCU)
+        self.counters = DeviceCounters()
+        self.t_ns = 0
+        self.armed = False
+        self.watchdog_flag = False
+        self.throttle = 0  # applied, 0…10000
+        self.last_cmd_ns = 0
+        self.closed = False
+        self._seq = {FrameType.STATUS: 0, frame_type: 0}
+        self._next_frame_ns = 0
+        self._next_status_ns = 0
+        self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
+        self._invalid_left = self.faults.invalid_frames
+
+    # -- host → device --------------------------------------------------------
+    def receive(self, data: bytes, t_ns: int) -> None:
+        for frame in self.decoder.feed(data):
+            if isinstance(frame, Command):
+                self._on_command(frame, t_ns)
+
+    def _on_command(self, cmd: Command, t_ns: int) -> None:
+        self.counters.commands += 1
+        self.last_cmd_ns = t_ns
+        if not cmd.arm:
+            self.armed, self.throttle = False, 0
+            return
+        if not self.armed:
+            if cmd.throttle == 0:  # the re-arm handshake
+                self.armed, self.watchdog_flag = True, False
+            else:
+                self.counters.ignored_throttle += 1
+            return
+        self.throttle = cmd.throttle
+
+    def credit_pause(self, paused_ns: int) -> None:
+        """The simulator itself was not running: that time is not the host's fault."""
+        self.last_cmd_ns += paused_ns
+        self.counters.paused_ns += paused_ns
+
+    # -- device → host --------------------------------------------------------
+    def next_event_ns(self) -> int:
+        """When the device next has something to send."""
+        return min(self._next_frame_ns, self._next_status_ns)
+
+    def advance(self, t_ns: int) -> list[tuple[int, bytes]]:
+        """Run the MCU up to ``t_ns``; the frames it sent, with their send times."""
+        out: list[tuple[int, bytes]] = []
+        while self.t_ns + STEP_NS <= t_ns and not self.closed:
+            self.t_ns += STEP_NS
+            self._tick(out)
+        return out
+
+    def _tick(self, out: list[tuple[int, bytes]]) -> None:
+        t_ns, t_s, f = self.t_ns, self.t_ns / NS, self.faults
+        if f.active(f.close_at_s, t_s):
+            self.closed = True
+            return
+        if t_ns - self.last_cmd_ns > self.cfg.watchdog_ms * 1e6:
+            if self.armed:
+                self.counters.watchdog_trips += 1
+            self.armed, self.throttle, self.watchdog_flag = False, 0, True
+        self.plant.gravity_scale = math.cos(f.tip_rad(t_s))
+        self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
+        if t_ns >= self._next_frame_ns:
+            self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)
+            if not f.active(f.stop_at_s, t_s):
+                self._emit(out, self._orientation_frame(t_ns, t_s))
+        if t_ns >= self._next_status_ns:
+            self._next_status_ns += round(NS / self.cfg.status_rate_hz)
+            self._emit(out, self._status_frame())
+
+    def _emit(self, out: list[tuple[int, bytes]], frame: bytes) -> None:
+        f = self.faults
+        if f.drop_rate and self.rng.random() < f.drop_rate:
+            self.counters.frames_dropped += 1
+            return
+        if f.corrupt_rate:
+            frame = self._corrupt(frame)
+        self.counters.frames_sent += 1
+        out.append((self.t_ns, frame))
+
+    def _corrupt(self, frame: bytes) -> bytes:
+        hits = self.rng.random(len(frame)) < self.faults.corrupt_rate
+        if not hits.any():
+            return frame
+        buf = bytearray(frame)
+        for k in np.flatnonzero(hits):
+            buf[k] ^= 1 << int(self.rng.integers(8))
+            self.counters.bytes_corrupted += 1
+        return bytes(buf)
+
+    def _status_frame(self) -> bytes:
+        flags = (STATUS_ARMED if self.armed else 0) | (STATUS_WATCHDOG if self.watchdog_flag else 0)
+        seq = self._next_seq(FrameType.STATUS)
+        return encode_status(seq, flags, self.throttle if self.armed else 0)
+
+    def _next_seq(self, ft: FrameType) -> int:
+        seq = self._seq[ft]
+        self._seq[ft] = (seq + 1) & 0xFF
+        return seq
+
+    def true_matrix(self, t_s: float) -> Mat3:
+        """Sensor→world rotation of the ideal fusion at time ``t_s``."""
+        tip = rot(self._across, self.faults.tip_rad(t_s))
+        drift = rot(UP, math.radians(self.cfg.heading_drift_deg_s * t_s))
+        beam = rot(self.axis_world, self.plant.s.theta)
+        return np.asarray(drift @ tip @ beam @ self.mount, dtype=np.float64)
+
+    def _orientation_frame(self, t_ns: int, t_s: float) -> bytes:
+        f = self.faults
+        seq = self._next_seq(self.frame_type)
+        if self._frozen is not None:  # the link still works; clock and content do not
+            return encode_orientation(seq, self._frozen[0], self._frozen[1], self.frame_type)
+        m = self.true_matrix(t_s)
+        if f.active(f.invalid_at_s, t_s) and self._invalid_left > 0:
+            self._invalid_left -= 1
+            m = 0.6 * m  # CRC-valid, but not a rotation
+        if self.cfg.noise:
+            m = m + self.rng.normal(scale=self.cfg.noise, size=(3, 3))
+        scale, lim = (127.0, 127) if self.frame_type is FrameType.ORIENT8 else (16384.0, 32767)
+        raw = np.clip(np.rint(m * scale), -lim, lim).astype(int).ravel().tolist()
+        if f.active(f.freeze_at_s, t_s):
+            self._frozen = (t_ns // 1000, raw)
+        return encode_orientation(seq, t_ns // 1000, raw, self.frame_type)

@@ -1,0 +1,35 @@
+"""Faults the simulated rig can inject (also reachable as ``rigd sim`` flags)."""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class FaultPlan(BaseModel):
+    """Times are seconds since the simulated MCU booted; None = never."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    tip_at_s: float | None = Field(None, ge=0.0, description="the stand starts to tip over")
+    tip_rate_deg_s: float = Field(300.0, gt=0.0, le=10_000.0, description="slow lean ≈ 5")
+    tip_max_deg: float = Field(80.0, gt=0.0, le=90.0)
+    mount_tilt_deg: float = Field(0.0, ge=-90.0, le=90.0, description="axis tilt at start")
+    freeze_at_s: float | None = Field(None, ge=0.0, description="sensor freezes")
+    stop_at_s: float | None = Field(None, ge=0.0, description="orientation frames stop")
+    close_at_s: float | None = Field(None, ge=0.0, description="the device is unplugged")
+    blocked: bool = Field(False, description="the beam cannot move")
+    invalid_at_s: float | None = Field(None, ge=0.0, description="burst of non-rotations")
+    invalid_frames: int = Field(20, ge=1, le=1_000_000)
+    corrupt_rate: float = Field(0.0, ge=0.0, le=1.0, description="per byte")
+    drop_rate: float = Field(0.0, ge=0.0, le=1.0, description="per frame")
+
+    def tip_rad(self, t_s: float) -> float:
+        if self.tip_at_s is None or t_s < self.tip_at_s:
+            return 0.0
+        return math.radians(min(self.tip_max_deg, (t_s - self.tip_at_s) * self.tip_rate_deg_s))
+
+    @staticmethod
+    def active(at_s: float | None, t_s: float) -> bool:
+        return at_s is not None and t_s >= at_s

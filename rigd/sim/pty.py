@@ -1,0 +1,76 @@
+"""The simulated rig on a real pseudo-terminal, in real time.
+
+The device speaks the exact wire bytes on the pty's master side; the daemon
+opens the slave side like any USB-CDC port. The simulator detects its own
+pauses (the whole virtual machine stalling) and credits them to the device's
+watchdog, so only a stall of the host alone trips it.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import tty
+from collections.abc import Callable
+
+from ..clock import Clock, MonotonicClock
+from .device import SimDevice
+
+PAUSE_NS = 20_000_000  # a wake-up this much later than asked is our own stall
+MAX_WAIT_NS = 5_000_000
+
+
+class PtyRig:
+    def __init__(self, device: SimDevice, clock: Clock | None = None) -> None:
+        self.device = device
+        self.clock = clock or MonotonicClock()
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line discipline: bytes are bytes
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self._slave)
+        self.write_drops = 0
+        self.closed = False
+
+    def _write(self, frames: list[tuple[int, bytes]]) -> None:
+        for _, frame in frames:
+            try:
+                os.write(self.master, frame)
+            except BlockingIOError:
+                self.write_drops += 1  # nobody is reading: the frame is lost, as on USB
+
+    def _read(self, now_ns: int) -> None:
+        while True:
+            try:
+                data = os.read(self.master, 4096)
+            except (BlockingIOError, OSError):
+                return
+            if not data:
+                return
+            self.device.receive(data, now_ns)
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            os.close(self.master)
+            os.close(self._slave)
+
+    def serve(self, should_stop: Callable[[], bool], lifeline_fd: int | None = None) -> None:
+        """Play the device until ``should_stop()``, the lifeline closes or the device unplugs."""
+        dev, clock = self.device, self.clock
+        last, asked = clock.now_ns(), 0
+        watch = [self.master] + ([lifeline_fd] if lifeline_fd is not None else [])
+        while not should_stop():
+            now = clock.now_ns()
+            overslept = now - last - asked
+            if overslept > PAUSE_NS:
+                dev.credit_pause(overslept)
+            self._write(dev.advance(now))
+            if dev.closed:
+                break
+            self._read(now)
+            last = now
+            asked = max(0, min(MAX_WAIT_NS, dev.next_event_ns() + 1 - now))
+            ready, _, _ = select.select(watch, [], [], asked / 1e9)
+            if lifeline_fd is not None and lifeline_fd in ready and not os.read(lifeline_fd, 64):
+                break
+        self.close()

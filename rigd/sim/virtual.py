@@ -1,0 +1,77 @@
+"""The simulated rig in-process, on a simulated clock: fast and deterministic.
+
+:class:`VirtualLink` is a link backend like the serial one (python-can's
+virtual bus is the model): the runner cannot tell it from a port. The bytes it
+carries are the exact wire bytes; only the transport and the clock differ.
+"""
+
+from __future__ import annotations
+
+from ..clock import SimClock
+from ..config import RigConfig
+from ..protocol import FrameType
+from ..runner import Runner
+from ..sink import MemorySink, Sink
+from .device import SimDevice
+from .faults import FaultPlan
+
+DEFAULT_LATENCY_NS = 200_000  # one way, USB-CDC-like
+
+
+class VirtualLink:
+    def __init__(self, device: SimDevice, clock: SimClock, latency_ns: int = DEFAULT_LATENCY_NS):
+        self.device = device
+        self.clock = clock
+        self.latency_ns = latency_ns
+        self._inflight: list[tuple[int, bytes]] = []
+        self.bytes_rx = 0
+        self.bytes_tx = 0
+
+    @property
+    def up(self) -> bool:
+        return not self.device.closed
+
+    def take_rx(self) -> list[tuple[int, bytes]]:
+        """Everything the device sent that has arrived by now, with arrival times."""
+        now = self.clock.now_ns()
+        lat = self.latency_ns
+        self._inflight.extend((t + lat, b) for t, b in self.device.advance(now - lat))
+        ready = [c for c in self._inflight if c[0] <= now]
+        self._inflight = [c for c in self._inflight if c[0] > now]
+        self.bytes_rx += sum(len(b) for _, b in ready)
+        return ready
+
+    def send(self, data: bytes) -> None:
+        if not self.up:
+            return
+        t = self.clock.now_ns() + self.latency_ns
+        lat = self.latency_ns
+        self._inflight.extend((ts + lat, b) for ts, b in self.device.advance(t))
+        self.device.receive(data, t)
+        self.bytes_tx += len(data)
+
+
+def frame_type_of(cfg: RigConfig) -> FrameType:
+    return FrameType.ORIENT8 if cfg.serial.frame_type == "orient8" else FrameType.ORIENT16
+
+
+def run_virtual(
+    cfg: RigConfig,
+    duration_s: float,
+    faults: FaultPlan | None = None,
+    sink: Sink | None = None,
+    start_ns: int = 3_000_000,
+) -> tuple[Runner, SimDevice]:
+    """Run the daemon's runner against the simulated rig for ``duration_s``."""
+    clock = SimClock(start_ns)
+    device = SimDevice(cfg.sim, frame_type_of(cfg), faults)
+    link = VirtualLink(device, clock)
+    runner = Runner(cfg, sink if sink is not None else MemorySink(), duration_s)
+    deadline = start_ns
+    while not runner.finished:
+        clock.t_ns = deadline
+        tx = runner.tick(deadline, 0, link.take_rx(), link.up)
+        link.send(tx)
+        deadline += runner.period_ns
+    runner.sink.close()
+    return runner, device

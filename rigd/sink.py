@@ -1,0 +1,48 @@
+"""Where the runner hands every cycle, event and raw chunk: the log's interface.
+
+The hand-off never blocks the control path. :class:`MemorySink` keeps
+everything in lists (an in-process backend for tests and tools); the MCAP
+backend lives in :mod:`rigd.mcaplog`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+
+class Sink(Protocol):
+    def cycle(self, t_ns: int, record: dict[str, Any]) -> None: ...
+    def event(self, t_ns: int, event: dict[str, Any]) -> None: ...
+    def stats(self, t_ns: int, stats: dict[str, Any]) -> None: ...
+    def rx(self, t_ns: int, data: bytes, cycle: int) -> None: ...
+    def tx(self, t_ns: int, data: bytes, cycle: int) -> None: ...
+    def close(self) -> None: ...
+
+
+@dataclass
+class MemorySink:
+    cycles: list[dict[str, Any]] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    stats_records: list[dict[str, Any]] = field(default_factory=list)
+    rx_chunks: list[tuple[int, bytes, int]] = field(default_factory=list)
+    tx_frames: list[tuple[int, bytes, int]] = field(default_factory=list)
+    closed: bool = False
+
+    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
+        self.cycles.append(record)
+
+    def event(self, t_ns: int, event: dict[str, Any]) -> None:
+        self.events.append(event)
+
+    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
+        self.stats_records.append(stats)
+
+    def rx(self, t_ns: int, data: bytes, cycle: int) -> None:
+        self.rx_chunks.append((t_ns, data, cycle))
+
+    def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
+        self.tx_frames.append((t_ns, data, cycle))
+
+    def close(self) -> None:
+        self.closed = True
