@@ -77,7 +77,7 @@ class ControlConfig(_Section):
     ki: float = Field(0.5, ge=0.0, le=100.0, description="per rad·s")
     kd: float = Field(0.05, ge=0.0, le=100.0, description="per rad/s")
     ks: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward gain on sin(setpoint)")
-    d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
+    d_filter_hz: float = Field(10.0, gt=0.0, le=1000.0)
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
 
     @model_validator(mode="after")

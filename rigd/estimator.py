@@ -19,6 +19,7 @@ from .orientation import (
     AxisCalibration,
     Mat3,
     angle_between,
+    angles_between,
     axis_tilt,
     beam_angle,
     calibrate_axis,
@@ -56,12 +57,11 @@ class Calibrator:
         if win[0][0] > horizon + NS // 50 or len(win) < 3:
             return False  # the window does not span the required time yet
         stack = np.stack([w for _, w in win])
-        # tr(M_i·Mᵀ) for every frame in the window at once.
-        traces = np.einsum("nij,ij->n", stack, m)
-        cos_max = float(np.clip((traces.min() - 1.0) / 2.0, -1.0, 1.0))
-        if math.degrees(math.acos(cos_max)) > self.cfg.still_tol_deg:
+        mean = project_to_rotation(stack.mean(axis=0))
+        # Every frame's angle from the window's mean pose, all at once.
+        if math.degrees(float(angles_between(stack, mean).max())) > self.cfg.still_tol_deg:
             return False
-        self.m1 = project_to_rotation(stack.mean(axis=0))
+        self.m1 = mean
         win.clear()
         return True
 

@@ -43,20 +43,31 @@ def project_to_rotation(m: Mat3) -> Mat3:
 
 
 def rotation_angle(m_tr: Mat3) -> float:
-    """The seed's ``ψ = acos((tr − 1)/2)``, argument clamped to [−1, 1]: 0…π."""
-    c = (float(np.trace(m_tr)) - 1.0) / 2.0
-    return math.acos(max(-1.0, min(1.0, c)))
+    """Angle ψ (0…π) of the rotation ``m_tr``.
+
+    The seed uses ``acos((tr − 1)/2)``. For an exact rotation that equals
+    ``atan2(‖a‖, tr − 1)`` with ``a`` the antisymmetric part (``‖a‖ = 2 sin ψ``),
+    but acos is ill-conditioned near 0: a quantised frame whose rows are 1 %
+    short reads as 8° away from itself. The atan2 form stays within the noise.
+    """
+    tr = float(m_tr[0, 0] + m_tr[1, 1] + m_tr[2, 2])
+    ax = float(m_tr[2, 1] - m_tr[1, 2])
+    ay = float(m_tr[0, 2] - m_tr[2, 0])
+    az = float(m_tr[1, 0] - m_tr[0, 1])
+    return math.atan2(math.sqrt(ax * ax + ay * ay + az * az), tr - 1.0)
 
 
 def angle_between(m_a: Mat3, m_b: Mat3) -> float:
     """Unsigned angle of the rotation that takes ``m_a`` to ``m_b`` (radians)."""
-    # tr(M_b · M_aᵀ) is the element-wise dot product; no matrix product needed.
-    return rotation_angle_from_trace(float(np.sum(m_a * m_b)))
+    return rotation_angle(m_b @ m_a.T)
 
 
-def rotation_angle_from_trace(trace: float) -> float:
-    c = (trace - 1.0) / 2.0
-    return math.acos(max(-1.0, min(1.0, c)))
+def angles_between(stack: npt.NDArray[np.float64], m_ref: Mat3) -> npt.NDArray[np.float64]:
+    """:func:`angle_between` for every matrix of an (n, 3, 3) stack at once."""
+    p = stack @ m_ref.T
+    tr = p[:, 0, 0] + p[:, 1, 1] + p[:, 2, 2]
+    a = np.stack([p[:, 2, 1] - p[:, 1, 2], p[:, 0, 2] - p[:, 2, 0], p[:, 1, 0] - p[:, 0, 1]])
+    return np.asarray(np.arctan2(np.linalg.norm(a, axis=0), tr - 1.0), dtype=np.float64)
 
 
 def rotation_axis(m_tr: Mat3) -> Vec3 | None:

@@ -1,0 +1,57 @@
+"""Reading a run's MCAP back for the end-to-end tests (with the mcap package's reader)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.reader import make_reader
+
+
+@dataclass
+class RunLog:
+    cycles: list[dict[str, Any]] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    tx: list[dict[str, Any]] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+
+    def hold_error_deg(self, after_s: float, target_deg: float) -> float:
+        """Largest |θ − target| in RUN after ``after_s`` seconds of RUN."""
+        run = [c for c in self.cycles if c["state"] == "RUN"]
+        t0 = run[0]["t"]
+        held = [c for c in run if c["t"] - t0 >= after_s]
+        return max(abs(math.degrees(c["theta"]) - target_deg) for c in held)
+
+    def faults(self) -> list[dict[str, Any]]:
+        return [e for e in self.events if e["kind"] == "fault"]
+
+
+def read_log(path: Path) -> RunLog:
+    out = RunLog()
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None, "no summary: not closed"
+        out.counts = {summary.channels[k].topic: v
+                      for k, v in summary.statistics.channel_message_counts.items()}
+        for _, channel, message in reader.iter_messages():
+            body = json.loads(message.data)
+            if channel.topic == "/rigd/cycle":
+                out.cycles.append(body)
+            elif channel.topic == "/rigd/event":
+                out.events.append(body)
+            elif channel.topic == "/rigd/tx":
+                out.tx.append(body)
+        for md in reader.iter_metadata():
+            out.metadata[md.name] = dict(md.metadata)
+    return out
+
+
+def only_log(log_dir: Path) -> Path:
+    logs = sorted(log_dir.glob("*.mcap"))
+    assert len(logs) == 1, f"expected one MCAP in {log_dir}, found {logs}"
+    return logs[0]
