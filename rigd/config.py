@@ -53,7 +53,7 @@ class CalibrationConfig(_Section):
 
 class SafetyConfig(_Section):
     tilt_tol_deg: float = Field(8.0, gt=0.0, le=45.0)
-    tilt_debounce_frames: int = Field(2, ge=1, le=50)
+    tilt_debounce_frames: int = Field(3, ge=1, le=49, description="median over this many")
     max_angle_deg: float = Field(170.0, gt=0.0, le=179.0)
     stale_ms: float = Field(100.0, ge=5.0, le=5000.0)
     frozen_frames: int = Field(20, ge=2, le=10_000, description="MCU clock not advancing")
@@ -77,7 +77,8 @@ class ControlConfig(_Section):
     ki: float = Field(0.5, ge=0.0, le=100.0, description="per rad·s")
     kd: float = Field(0.05, ge=0.0, le=100.0, description="per rad/s")
     ks: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward gain on sin(setpoint)")
-    d_filter_hz: float = Field(10.0, gt=0.0, le=1000.0)
+    d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
+    rate_window_frames: int = Field(4, ge=2, le=100, description="frames in the rate fit")
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
 
     @model_validator(mode="after")

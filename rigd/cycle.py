@@ -51,7 +51,7 @@ class ControlCycle:
         c = cfg.control
         self.period_ns = round(NS / cfg.loop.rate_hz)
         self.decoder = Decoder()
-        self.tracker = FrameTracker(cfg.safety)
+        self.tracker = FrameTracker(cfg.safety, c.rate_window_frames)
         self.calibrator = Calibrator(cfg.calibration)
         self.pid = Pid(PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit))
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)

@@ -106,7 +106,7 @@ class Estimate:
 class FrameTracker:
     """Validates frames and keeps the running estimate and the monitor counters."""
 
-    def __init__(self, cfg: SafetyConfig) -> None:
+    def __init__(self, cfg: SafetyConfig, rate_window: int = 4) -> None:
         self.cfg = cfg
         self.est = Estimate()
         self.calibration: AxisCalibration | None = None
@@ -114,10 +114,16 @@ class FrameTracker:
         self.invalid_frames = 0
         self.invalid_streak = 0
         self.clock_frozen_frames = 0
-        self.tilt_streak = 0
+        self.tilt_recent: deque[float] = deque(maxlen=cfg.tilt_debounce_frames)
+        self.tilt_over = False
         self._last_raw: tuple[int, ...] | None = None
         self._raw_since_ns = 0
         self.stall_credit_ns = 0
+        # Rate from a least-squares line through the last frames, on the MCU's
+        # clock: differencing two ORIENT8 frames turns one quantisation step
+        # (0.45°) into ±1.6 rad/s of noise at 200 Hz.
+        self._rate_window: deque[tuple[float, float]] = deque(maxlen=rate_window)
+        self._mcu_s = 0.0
 
     def feed(self, frame: Orientation, arrival_ns: int) -> Mat3 | None:
         """Take one orientation frame; the matrix when it is a valid rotation."""
@@ -149,14 +155,22 @@ class FrameTracker:
         assert cal is not None
         up = m[2]
         theta = beam_angle(up, cal)
-        if math.isfinite(est.theta) and not first and 0 < dt_us < 1_000_000:
-            est.omega = (theta - est.theta) / (dt_us * 1e-6)
+        if first or not 0 < dt_us < 1_000_000:
+            self._rate_window.clear()  # a gap or a clock jump: start the fit afresh
+            self._mcu_s = 0.0
         else:
-            est.omega = 0.0
+            self._mcu_s += dt_us * 1e-6
+        self._rate_window.append((self._mcu_s, theta))
+        est.omega = _slope(self._rate_window)
         est.theta = theta
         est.tilt = axis_tilt(up, cal)
-        over = abs(math.degrees(est.tilt)) > self.cfg.tilt_tol_deg
-        self.tilt_streak = self.tilt_streak + 1 if over else 0
+        # Debounce: the median of the last few frames must exceed the tolerance,
+        # so one glitch cannot trip it and quantisation noise cannot hide a lean.
+        recent = self.tilt_recent
+        recent.append(abs(est.tilt))
+        median = sorted(recent)[len(recent) // 2]
+        self.tilt_over = (len(recent) == recent.maxlen
+                          and math.degrees(median) > self.cfg.tilt_tol_deg)
 
     def set_calibration(self, cal: AxisCalibration) -> None:
         self.calibration = cal
@@ -172,3 +186,15 @@ class FrameTracker:
 
     def content_frozen_ns(self, now_ns: int) -> int:
         return 0 if self._last_raw is None else now_ns - self._raw_since_ns
+
+
+def _slope(points: deque[tuple[float, float]]) -> float:
+    """Least-squares slope of (t, y) points; 0 with fewer than two."""
+    n = len(points)
+    if n < 2:
+        return 0.0
+    t_mean = sum(t for t, _ in points) / n
+    y_mean = sum(y for _, y in points) / n
+    num = sum((t - t_mean) * (y - y_mean) for t, y in points)
+    den = sum((t - t_mean) ** 2 for t, _ in points)
+    return num / den if den > 0 else 0.0

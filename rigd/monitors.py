@@ -80,10 +80,10 @@ def _geometry(c: ControlCycle, inp: CycleInput) -> Fault | None:
     if t.calibration is None or not c.state.armed:
         return None
     tilt_deg = math.degrees(t.est.tilt)
-    if t.tilt_streak >= cfg.tilt_debounce_frames:
+    if t.tilt_over:
         return Fault(FaultCode.AXIS_TILT, "bearing axis tilted away from horizontal: stand tipped",
                      {"tilt_deg": round(tilt_deg, 3), "tolerance_deg": cfg.tilt_tol_deg,
-                      "frames": t.tilt_streak})
+                      "median_of_frames": cfg.tilt_debounce_frames})
     theta_deg = math.degrees(t.est.theta)
     if abs(theta_deg) > cfg.max_angle_deg:
         return Fault(FaultCode.OVER_ANGLE, "beam angle beyond the maximum",

@@ -37,6 +37,7 @@ class Driver:
         self.period_ns = self.cycle.period_ns
         self.t_ns = 0
         self.mount = random_rotation(mounting_seed)
+        self.axis = AXIS
         self.seq = 0
         self.t_us = 0
         self.status_flags = 0
@@ -44,7 +45,7 @@ class Driver:
         self._dec = Decoder(PC_TO_MCU)
 
     def pose_frame(self, theta_rad: float, tip: float = 0.0, advance_us: int = 5000) -> bytes:
-        m = rot(ACROSS, tip) @ rot(AXIS, theta_rad) @ self.mount
+        m = rot(ACROSS, tip) @ rot(self.axis, theta_rad) @ self.mount
         raw = np.clip(np.rint(m * 16384), -32767, 32767).astype(int).ravel().tolist()
         self.t_us += advance_us
         self.seq = (self.seq + 1) & 0xFF

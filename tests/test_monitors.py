@@ -6,9 +6,10 @@ import math
 
 import pytest
 
-from cyclekit import Driver
+from cyclekit import ACROSS, AXIS, Driver
 from rigd.config import RigConfig
 from rigd.cycle import STOP_KILL, STOP_LAND
+from rigd.orientation import rot
 from rigd.protocol import STATUS_ARMED, STATUS_WATCHDOG
 from rigd.safety import FaultCode, State
 
@@ -113,9 +114,9 @@ def test_missed_deadline_streak(streak: int) -> None:
 
 @pytest.mark.parametrize("frames", [1, 2])
 def test_tilt_debounce(frames: int) -> None:
-    """One frame past the tilt tolerance is debounced; the second faults, and the
-    command in that same cycle is throttle 0 with ARM clear."""
-    d = Driver(cfg(safety={"tilt_tol_deg": 8.0, "tilt_debounce_frames": 2}))
+    """One frame past the tilt tolerance is debounced (median of 3); the second
+    faults, and the command in that same cycle is throttle 0 with ARM clear."""
+    d = Driver(cfg(safety={"tilt_tol_deg": 8.0, "tilt_debounce_frames": 3}))
     d.to_run()
     d.hold(5)
     d.hold(frames, tip=math.radians(8.5))
@@ -125,6 +126,16 @@ def test_tilt_debounce(frames: int) -> None:
         assert abs(d.cycle.fault.values["tilt_deg"]) == pytest.approx(8.5, abs=0.05)
     else:
         assert d.state is State.RUN
+
+
+def test_a_single_tilt_glitch_does_not_fault() -> None:
+    """Isolated frames far past the tolerance, between good ones, are ignored."""
+    d = Driver()
+    d.to_run()
+    for _ in range(20):
+        d.hold(1, tip=math.radians(40))
+        d.hold(2)
+    assert d.state is State.RUN
 
 
 def test_tilt_below_tolerance_never_faults() -> None:
@@ -167,31 +178,20 @@ def test_lift_timeout(extra_ns: int) -> None:
 
 
 def test_axis_not_horizontal_faults_at_calibration() -> None:
-    """A lift about an axis 12° off horizontal faults as soon as M2 is taken,
-    while the lift throttle is still below its cap."""
+    """A stand on a 12° slope faults as soon as M2 is taken, while the lift
+    throttle is still below its cap."""
     d = Driver()
-    from cyclekit import ACROSS, AXIS
-    from rigd.orientation import rot
-
-    d.mount = rot(ACROSS, math.radians(12)) @ d.mount  # the whole stand on a slope
-    slope_axis = rot(ACROSS, math.radians(12)) @ AXIS
+    d.axis = rot(ACROSS, math.radians(12)) @ AXIS
     while d.state is not State.ARMING:
         d.tick(d.pose_frame(0.0))
     d.tick(d.pose_frame(0.0), d.status(STATUS_ARMED))
-    import numpy as np
-
-    from rigd.protocol import FrameType, encode_orientation
-
     theta = 0.0
-    base = rot(ACROSS, math.radians(-12)) @ d.mount
     while d.state is State.LIFT:
         theta += 0.004
-        m = rot(ACROSS, math.radians(12)) @ rot(AXIS, theta) @ base
-        assert np.allclose(m, rot(slope_axis, theta) @ d.mount)
-        raw = np.rint(m * 16384).astype(int).ravel().tolist()
-        d.t_us += 5000
-        d.tick(encode_orientation(0, d.t_us, raw, FrameType.ORIENT16), d.status(STATUS_ARMED))
+        d.tick(d.pose_frame(theta), d.status(STATUS_ARMED))
     assert_fault(d, FaultCode.AXIS_NOT_HORIZONTAL)
+    assert d.cycle.fault is not None
+    assert d.cycle.fault.values["axis_tilt_deg"] == pytest.approx(12.0, abs=0.1)
     assert max(c.throttle for c in d.commands) < 0.35 * 10000
 
 

@@ -78,8 +78,8 @@ class SimDevice:
         self.last_cmd_ns = 0
         self.closed = False
         self._seq = {FrameType.STATUS: 0, frame_type: 0}
-        self._next_frame_ns = 0
-        self._next_status_ns = 0
+        self._next_frame_ns = round(NS / cfg.frame_rate_hz)
+        self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
         self._invalid_left = self.faults.invalid_frames
 

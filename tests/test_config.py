@@ -1,0 +1,108 @@
+"""rig.toml: the shipped files validate, and every mistake is one clear line, exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+from rigd.cli import main
+from rigd.config import RigConfig, load
+from rigd.errors import ConfigError
+
+
+@pytest.mark.parametrize("name", ["rig.toml", "sim.toml"])
+def test_shipped_configs_validate(name: str) -> None:
+    """config/rig.toml and config/sim.toml load without errors."""
+    cfg = load(ROOT / "config" / name)
+    assert cfg.loop.rate_hz > 0
+
+
+def test_rig_toml_states_the_defaults() -> None:
+    """The annotated rig.toml says what the code's defaults are, with the real port."""
+    cfg = load(ROOT / "config" / "rig.toml")
+    defaults = RigConfig()
+    for section in ("serial", "loop", "log", "calibration", "safety", "control", "landing"):
+        assert getattr(cfg, section) == getattr(defaults, section), section
+    assert cfg.serial.port == "/dev/ttyACM0"
+
+
+def test_sim_toml_plant_is_the_seed_script() -> None:
+    """sim.toml's plant matches the digest's script values (the code's defaults)."""
+    cfg = load(ROOT / "config" / "sim.toml")
+    assert cfg.sim.plant.model_dump() == pytest.approx(RigConfig().sim.plant.model_dump(),
+                                                       rel=1e-3)
+    assert cfg.serial.port == "sim"
+
+
+CASES = [
+    ("[loop]\nrate_hz = 'fast'\n", "loop.rate_hz"),
+    ("[loop]\nrate_hz = 5.0\n", "loop.rate_hz"),
+    ("[serial]\nprot = 'x'\n", "serial.prot"),
+    ("[control]\nsetpoint_deg = 200\n", "control.setpoint_deg"),
+    ("[log]\ndir = ''\n", "log.dir"),
+    ("[nope]\n", "nope"),
+    ("[control]\nprofile = [{t_s = 2.0, setpoint_deg = 10.0}, {t_s = 1.0, setpoint_deg = 20.0}]\n",
+     "control"),
+    ("[control]\nprofile = [{t_s = 1.0, setpoint = 20.0}]\n", "control.profile[0]"),
+]
+
+
+@pytest.mark.parametrize(("text", "key"), CASES)
+def test_mistakes_name_the_key(tmp_path: Path, text: str, key: str) -> None:
+    """Wrong type, out of bounds, unknown key: the error names file and key."""
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load(p)
+    assert exc.value.key.startswith(key)
+    assert str(p) in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_toml_syntax_error_has_the_line(tmp_path: Path) -> None:
+    """A TOML syntax error reports the line it is on."""
+    p = tmp_path / "bad.toml"
+    p.write_text("[loop]\nrate_hz = 200\n[serial\n")
+    with pytest.raises(ConfigError, match="line 3"):
+        load(p)
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    """A missing config file is a ConfigError, also a ValueError."""
+    with pytest.raises(ValueError, match="no such file"):
+        load(tmp_path / "absent.toml")
+
+
+@pytest.mark.parametrize(("text", "args"), [
+    ("[loop]\nrate_hz = -1\n", []),
+    ("[serial]\nport = '/nonexistent/tty'\n", []),
+    ("", ["--port", "/dev/null"]),
+    ("", ["--duration", "-3"]),
+])
+def test_cli_bad_config_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, args: list[str]
+) -> None:
+    """The daemon answers a bad config, a missing port or a non-tty port with one
+    line on stderr and exit status 2, never a traceback."""
+    p = tmp_path / "rig.toml"
+    p.write_text(text)
+    code = main(["--config", str(p), "--log-dir", str(tmp_path / "logs"), *args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "logs").exists() or not list((tmp_path / "logs").iterdir())
+
+
+def test_python_dash_m_rigd_reports_config_errors(tmp_path: Path) -> None:
+    """`python -m rigd` is the same entry point, with the same exit status."""
+    p = tmp_path / "rig.toml"
+    p.write_text("[loop]\nrate = 1\n")
+    r = subprocess.run([sys.executable, "-m", "rigd", "--config", str(p)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "loop.rate" in r.stderr and "unknown key" in r.stderr

@@ -1,0 +1,95 @@
+"""The PID core: terms, derivative on measurement, anti-windup, bumpless start."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rigd.pid import Pid, PidGains
+
+G = PidGains(kp=0.3, ki=0.5, kd=0.05, d_filter_hz=1e6, i_limit=0.5)
+
+
+def test_terms_add_up_and_are_exposed() -> None:
+    """u = P + I + D + FF with each term as defined, inside the clamp."""
+    pid = Pid(G)
+    t = pid.update(setpoint=1.0, measurement=0.5, rate=0.2, ff=0.1, dt_s=0.01)
+    assert t.p == pytest.approx(0.3 * 0.5)
+    assert t.i == pytest.approx(0.5 * 0.5 * 0.01)
+    assert t.d == pytest.approx(-0.05 * 0.2, rel=1e-4)
+    assert t.ff == 0.1
+    assert t.u == pytest.approx(t.p + t.i + t.d + t.ff)
+    assert not t.saturated
+
+
+def test_setpoint_step_does_not_kick_the_derivative() -> None:
+    """D acts on the measured rate only: a setpoint jump leaves D unchanged."""
+    pid = Pid(G)
+    a = pid.update(0.0, 0.0, 0.0, 0.0, 0.005)
+    b = pid.update(1.5, 0.0, 0.0, 0.0, 0.005)
+    assert a.d == b.d == 0.0
+
+
+def test_rate_filter_is_a_first_order_low_pass() -> None:
+    """With a 10 Hz filter, a rate step reaches 1 − 1/e of its value after ≈ 16 ms."""
+    pid = Pid(PidGains(0.0, 0.0, 1.0, d_filter_hz=10.0, i_limit=1.0, u_min=-10, u_max=10))
+    tau = 1 / (2 * math.pi * 10.0)
+    t = None
+    for _ in range(round(tau / 1e-5)):
+        t = pid.update(0.0, 0.0, 1.0, 0.0, 1e-5)
+    assert t is not None and -t.d == pytest.approx(1 - math.exp(-1), abs=0.01)
+
+
+def test_conditional_integration_stops_windup_at_saturation() -> None:
+    """While the output is pinned at u_max by a positive error, I does not grow."""
+    pid = Pid(G)
+    for _ in range(5):
+        pid.update(10.0, 0.0, 0.0, 0.0, 0.01)  # P alone saturates
+    i_before = pid.i_term
+    t = pid.update(10.0, 0.0, 0.0, 0.0, 0.01)
+    assert t.saturated and t.u == 1.0
+    assert pid.i_term == i_before
+
+
+def test_integrator_limit() -> None:
+    """|I| never exceeds i_limit, and the record says when it sits there."""
+    pid = Pid(PidGains(0.0, 100.0, 0.0, 10.0, i_limit=0.2))
+    t = None
+    for _ in range(100):
+        t = pid.update(1.0, 0.0, 0.0, 0.0, 0.01)
+    assert t is not None and t.i == 0.2 and t.i_clamped
+
+
+def test_output_clamped_to_zero_one() -> None:
+    """Thrust is never negative and never above full."""
+    pid = Pid(G)
+    assert pid.update(-5.0, 0.0, 0.0, 0.0, 0.01).u == 0.0
+    assert pid.update(5.0, 0.0, 0.0, 0.0, 0.01).u == 1.0
+
+
+@given(st.floats(0.0, 1.0), st.floats(-3, 3), st.floats(-3, 3), st.floats(-5, 5),
+       st.floats(0, 0.2))
+def test_bumpless_seed(u: float, setpoint: float, theta: float, rate: float, ff: float) -> None:
+    """After seeding, the first output equals the lift throttle (when reachable
+    within the integrator limit)."""
+    pid = Pid(G)
+    pid.seed(u, setpoint, theta, rate, ff)
+    t = pid.update(setpoint, theta, rate, ff, 1e-9)
+    need = u - G.kp * (setpoint - theta) + G.kd * rate - ff
+    if abs(need) < G.i_limit - 1e-6:
+        assert t.u == pytest.approx(u, abs=1e-6)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_input_never_reaches_the_integrator(bad: float) -> None:
+    """A NaN or infinite measurement holds the last output; I and the filter stay."""
+    pid = Pid(G)
+    good = pid.update(1.0, 0.5, 0.0, 0.1, 0.01)
+    i, f = pid.i_term, pid.rate_filtered
+    for args in ((bad, 0.5, 0.0), (1.0, bad, 0.0), (1.0, 0.5, bad)):
+        held = pid.update(*args, ff=0.1, dt_s=0.01)
+        assert held == good
+    assert (pid.i_term, pid.rate_filtered) == (i, f)
