@@ -98,8 +98,10 @@ class ControlCycle:
                 self._pending = Fault(
                     FaultCode.AXIS_NOT_HORIZONTAL,
                     "bearing axis is not horizontal: the stand is mounted wrong",
-                    {"axis_tilt_deg": round(math.degrees(res.calibration.axis_tilt_rad), 3),
-                     "tolerance_deg": self.cfg.calibration.axis_tol_deg},
+                    {
+                        "axis_tilt_deg": round(math.degrees(res.calibration.axis_tilt_rad), 3),
+                        "tolerance_deg": self.cfg.calibration.axis_tol_deg,
+                    },
                 )
                 return
             self.tracker.set_calibration(res.calibration)
@@ -115,17 +117,18 @@ class ControlCycle:
 
     # -- state ----------------------------------------------------------------
     def _progress(self, inp: CycleInput) -> Event | Fault | None:
+        pending, self._pending = self._pending, None
+        if isinstance(pending, Fault):  # a fault found while decoding outranks a stop
+            return pending
         if inp.stop >= STOP_KILL:
             return Event.KILL
         if inp.stop >= STOP_LAND and self.state is not State.LANDING:
             return Event.STOP
-        pending, self._pending = self._pending, None
         if pending is not None:
             return pending
         st, cal = self.state, self.tracker.calibration
-        if st is State.ARMING and self.status is not None and self.status.armed:
-            if self.status_ns >= self.state_since_ns:
-                return Event.ARM_ACK
+        if st is State.ARMING and self._arm_acknowledged():
+            return Event.ARM_ACK
         if st is State.LIFT and cal is not None:
             return Event.LIFTED
         if st is State.HAND_LIFT and cal is not None:
@@ -133,6 +136,11 @@ class ControlCycle:
         if st is State.LANDING and self._landed(inp.t_ns):
             return Event.LANDED
         return None
+
+    def _arm_acknowledged(self) -> bool:
+        """A STATUS that arrived since ARMING began reports the motor armed."""
+        s = self.status
+        return s is not None and s.armed and self.status_ns >= self.state_since_ns
 
     def _landed(self, t_ns: int) -> bool:
         land = self.cfg.landing
@@ -148,12 +156,17 @@ class ControlCycle:
         new = step(self.state, event)
         if new is self.state:
             return
-        record: dict[str, Any] = {"t": t_ns / NS, "kind": "state", "from": self.state.value,
-                                  "to": new.value}
+        record: dict[str, Any] = {
+            "t": t_ns / NS,
+            "kind": "state",
+            "from": self.state.value,
+            "to": new.value,
+        }
         if isinstance(event, Fault):
             self.fault = event
-            record.update(kind="fault", code=event.code.value, message=event.message,
-                          values=event.values)
+            record.update(
+                kind="fault", code=event.code.value, message=event.message, values=event.values
+            )
         else:
             record["event"] = event.value
         self._events.append(record)
@@ -170,8 +183,9 @@ class ControlCycle:
             self.ramp.rate = math.radians(self.cfg.landing.rate_deg_s)
             if self.tracker.calibration is not None and self.terms is None:
                 # Stopped straight out of the lift: land from where the beam is.
+                ff = self._feed_forward(est.theta)
                 self.ramp.reset(est.theta)
-                self.pid.seed(self.u, est.theta, est.theta, est.omega, self._feed_forward(est.theta))
+                self.pid.seed(self.u, est.theta, est.theta, est.omega, ff)
 
     # -- control --------------------------------------------------------------
     def _feed_forward(self, setpoint: float) -> float:

@@ -44,11 +44,21 @@ class DeadlinePacer:
 def _log_events(events: list[dict[str, Any]]) -> None:
     for ev in events:
         if ev["kind"] == "fault":
-            log.error("fault", code=ev["code"], reason=ev["message"], values=ev["values"],
-                      t=round(ev["t"], 4))
+            log.error(
+                "fault",
+                code=ev["code"],
+                reason=ev["message"],
+                values=ev["values"],
+                t=round(ev["t"], 4),
+            )
         else:
-            log.info("state", state=ev["to"], previous=ev["from"], cause=ev.get("event"),
-                     t=round(ev["t"], 4))
+            log.info(
+                "state",
+                state=ev["to"],
+                previous=ev["from"],
+                cause=ev.get("event"),
+                t=round(ev["t"], 4),
+            )
 
 
 async def run_loop(runner: Runner, link: SerialLink, clock: MonotonicClock) -> None:
@@ -84,8 +94,13 @@ async def serve(
         loop.add_signal_handler(sig, on_signal, sig)
     link = SerialLink(port, cfg.serial.baudrate, clock)
     await link.open()
-    log.info("started", port=port, rate_hz=cfg.loop.rate_hz, frame_type=cfg.serial.frame_type,
-             duration_s=duration_s)
+    log.info(
+        "started",
+        port=port,
+        rate_hz=cfg.loop.rate_hz,
+        frame_type=cfg.serial.frame_type,
+        duration_s=duration_s,
+    )
     try:
         await run_loop(runner, link, clock)
         # Belt and braces: the last command on the wire is a disarm.

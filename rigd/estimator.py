@@ -169,8 +169,9 @@ class FrameTracker:
         recent = self.tilt_recent
         recent.append(abs(est.tilt))
         median = sorted(recent)[len(recent) // 2]
-        self.tilt_over = (len(recent) == recent.maxlen
-                          and math.degrees(median) > self.cfg.tilt_tol_deg)
+        self.tilt_over = (
+            len(recent) == recent.maxlen and math.degrees(median) > self.cfg.tilt_tol_deg
+        )
 
     def set_calibration(self, cal: AxisCalibration) -> None:
         self.calibration = cal

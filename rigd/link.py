@@ -40,9 +40,11 @@ class SerialLink:
         self.write_errors = 0
         self._rx: list[tuple[int, bytes]] = []
         self._transport: Any = None
+        self.rx_event: asyncio.Event | None = None  # set when bytes are waiting
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
+        self.rx_event = asyncio.Event()
         try:
             self._transport, _ = await serial_asyncio_fast.create_serial_connection(
                 loop, lambda: _Protocol(self), self.port, baudrate=self.baudrate
@@ -56,13 +58,19 @@ class SerialLink:
     def on_bytes(self, data: bytes) -> None:
         self._rx.append((self.clock.now_ns(), data))
         self.bytes_rx += len(data)
+        if self.rx_event is not None:
+            self.rx_event.set()
 
     def on_lost(self, exc: Exception | None) -> None:
         self.up = False
         self.lost_reason = str(exc) if exc else "closed"
+        if self.rx_event is not None:
+            self.rx_event.set()  # wake anyone waiting: there is news
 
     def take_rx(self) -> list[tuple[int, bytes]]:
         chunks, self._rx = self._rx, []
+        if self.rx_event is not None:
+            self.rx_event.clear()
         return chunks
 
     def send(self, data: bytes) -> None:

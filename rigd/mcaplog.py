@@ -77,8 +77,13 @@ class McapSink:
     """A Sink that writes MCAP from its own thread."""
 
     def __init__(
-        self, path: Path, metadata: dict[str, dict[str, str]], wall_start_ns: int,
-        chunk_kib: int = 128, flush_s: float = 1.0, max_queue: int = 200_000,
+        self,
+        path: Path,
+        metadata: dict[str, dict[str, str]],
+        wall_start_ns: int,
+        chunk_kib: int = 128,
+        flush_s: float = 1.0,
+        max_queue: int = 200_000,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -89,13 +94,15 @@ class McapSink:
             self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed by the thread
         except OSError as exc:
             raise LogError(f"cannot create log {path}: {exc.strerror or exc}") from exc
-        self._writer = Writer(self._file, chunk_size=chunk_kib * 1024,
-                              compression=CompressionType.ZSTD)
+        self._writer = Writer(
+            self._file, chunk_size=chunk_kib * 1024, compression=CompressionType.ZSTD
+        )
         self._writer.start(profile="", library=f"rigd {__version__}")
         self._channels: dict[str, int] = {}
         for topic, schema in CHANNELS.items():
-            sid = self._writer.register_schema(topic.rsplit("/", 1)[1], "jsonschema",
-                                               json.dumps(schema).encode())
+            sid = self._writer.register_schema(
+                topic.rsplit("/", 1)[1], "jsonschema", json.dumps(schema).encode()
+            )
             self._channels[topic] = self._writer.register_channel(topic, "json", sid)
         for name, data in metadata.items():
             self._writer.add_metadata(name, data)
@@ -146,8 +153,9 @@ class McapSink:
         log_time = self.wall_start_ns + t_ns
         seq = self._seq[topic]
         self._seq[topic] = seq + 1
-        self._writer.add_message(self._channels[topic], log_time, self._encode(topic, payload),
-                                 log_time, sequence=seq)
+        self._writer.add_message(
+            self._channels[topic], log_time, self._encode(topic, payload), log_time, sequence=seq
+        )
 
     def _run(self) -> None:
         next_flush = time.monotonic() + self._flush_s

@@ -46,9 +46,15 @@ def _invalid(c: ControlCycle, inp: CycleInput) -> Fault | None:
     t = c.tracker
     if t.invalid_streak < c.cfg.safety.invalid_streak:
         return None
-    return Fault(FaultCode.INVALID_FRAMES, "a streak of frames that are not rotations",
-                 {"streak": t.invalid_streak, "limit": c.cfg.safety.invalid_streak,
-                  "invalid_total": t.invalid_frames})
+    return Fault(
+        FaultCode.INVALID_FRAMES,
+        "a streak of frames that are not rotations",
+        {
+            "streak": t.invalid_streak,
+            "limit": c.cfg.safety.invalid_streak,
+            "invalid_total": t.invalid_frames,
+        },
+    )
 
 
 def _stale(c: ControlCycle, inp: CycleInput) -> Fault | None:
@@ -58,20 +64,28 @@ def _stale(c: ControlCycle, inp: CycleInput) -> Fault | None:
     age_ms = t.age_ns(inp.t_ns) / 1e6
     if age_ms <= c.cfg.safety.stale_ms:
         return None
-    return Fault(FaultCode.STALE, "no fresh orientation frame",
-                 {"age_ms": round(age_ms, 3), "limit_ms": c.cfg.safety.stale_ms,
-                  "last_seq": t.est.seq})
+    return Fault(
+        FaultCode.STALE,
+        "no fresh orientation frame",
+        {"age_ms": round(age_ms, 3), "limit_ms": c.cfg.safety.stale_ms, "last_seq": t.est.seq},
+    )
 
 
 def _frozen(c: ControlCycle, inp: CycleInput) -> Fault | None:
     t, cfg = c.tracker, c.cfg.safety
     if t.clock_frozen_frames >= cfg.frozen_frames:
-        return Fault(FaultCode.FROZEN, "sensor frozen: MCU clock stopped advancing",
-                     {"frames": t.clock_frozen_frames, "t_us": t.est.t_us})
+        return Fault(
+            FaultCode.FROZEN,
+            "sensor frozen: MCU clock stopped advancing",
+            {"frames": t.clock_frozen_frames, "t_us": t.est.t_us},
+        )
     frozen_s = t.content_frozen_ns(inp.t_ns) / NS
     if cfg.frozen_content_s > 0 and frozen_s > cfg.frozen_content_s and c.state.armed:
-        return Fault(FaultCode.FROZEN, "sensor frozen: identical frames",
-                     {"seconds": round(frozen_s, 3), "limit_s": cfg.frozen_content_s})
+        return Fault(
+            FaultCode.FROZEN,
+            "sensor frozen: identical frames",
+            {"seconds": round(frozen_s, 3), "limit_s": cfg.frozen_content_s},
+        )
     return None
 
 
@@ -81,32 +95,53 @@ def _geometry(c: ControlCycle, inp: CycleInput) -> Fault | None:
         return None
     tilt_deg = math.degrees(t.est.tilt)
     if t.tilt_over:
-        return Fault(FaultCode.AXIS_TILT, "bearing axis tilted away from horizontal: stand tipped",
-                     {"tilt_deg": round(tilt_deg, 3), "tolerance_deg": cfg.tilt_tol_deg,
-                      "median_of_frames": cfg.tilt_debounce_frames})
+        return Fault(
+            FaultCode.AXIS_TILT,
+            "bearing axis tilted away from horizontal: stand tipped",
+            {
+                "tilt_deg": round(tilt_deg, 3),
+                "tolerance_deg": cfg.tilt_tol_deg,
+                "median_of_frames": cfg.tilt_debounce_frames,
+            },
+        )
     theta_deg = math.degrees(t.est.theta)
     if abs(theta_deg) > cfg.max_angle_deg:
-        return Fault(FaultCode.OVER_ANGLE, "beam angle beyond the maximum",
-                     {"theta_deg": round(theta_deg, 3), "max_deg": cfg.max_angle_deg})
+        return Fault(
+            FaultCode.OVER_ANGLE,
+            "beam angle beyond the maximum",
+            {"theta_deg": round(theta_deg, 3), "max_deg": cfg.max_angle_deg},
+        )
     return None
 
 
 def _deadlines(c: ControlCycle, inp: CycleInput) -> Fault | None:
     if c.late_streak < c.cfg.safety.late_streak:
         return None
-    return Fault(FaultCode.DEADLINES, "a streak of missed loop deadlines",
-                 {"streak": c.late_streak, "late_ms": round(inp.late_ns / 1e6, 3),
-                  "missed_total": c.missed_deadlines})
+    return Fault(
+        FaultCode.DEADLINES,
+        "a streak of missed loop deadlines",
+        {
+            "streak": c.late_streak,
+            "late_ms": round(inp.late_ns / 1e6, 3),
+            "missed_total": c.missed_deadlines,
+        },
+    )
 
 
 def _timeouts(c: ControlCycle, inp: CycleInput) -> Fault | None:
     cal, in_state_s = c.cfg.calibration, (inp.t_ns - c.state_since_ns) / NS
     limits = {
         State.CALIBRATE: (cal.still_timeout_s, FaultCode.STILL_TIMEOUT, "beam never came to rest"),
-        State.ARMING: (c.cfg.safety.arm_timeout_s, FaultCode.ARM_TIMEOUT,
-                       "device did not confirm arming"),
-        State.LIFT: (cal.lift_timeout_s, FaultCode.LIFT_TIMEOUT,
-                     "beam did not reach the lift angle (blocked?)"),
+        State.ARMING: (
+            c.cfg.safety.arm_timeout_s,
+            FaultCode.ARM_TIMEOUT,
+            "device did not confirm arming",
+        ),
+        State.LIFT: (
+            cal.lift_timeout_s,
+            FaultCode.LIFT_TIMEOUT,
+            "beam did not reach the lift angle (blocked?)",
+        ),
     }
     limit = limits.get(c.state)
     if limit is None or in_state_s <= limit[0] or inp.stop:
@@ -120,7 +155,14 @@ def _timeouts(c: ControlCycle, inp: CycleInput) -> Fault | None:
 
 
 MONITORS: tuple[Monitor, ...] = (
-    _link, _device, _invalid, _stale, _frozen, _geometry, _deadlines, _timeouts,
+    _link,
+    _device,
+    _invalid,
+    _stale,
+    _frozen,
+    _geometry,
+    _deadlines,
+    _timeouts,
 )
 
 

@@ -76,8 +76,11 @@ class Orientation:
     def matrix(self) -> list[list[float]]:
         s = self.scale
         r = self.raw
-        return [[r[0] / s, r[1] / s, r[2] / s], [r[3] / s, r[4] / s, r[5] / s],
-                [r[6] / s, r[7] / s, r[8] / s]]
+        return [
+            [r[0] / s, r[1] / s, r[2] / s],
+            [r[3] / s, r[4] / s, r[5] / s],
+            [r[6] / s, r[7] / s, r[8] / s],
+        ]
 
 
 @dataclass(frozen=True, slots=True)

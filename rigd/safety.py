@@ -9,11 +9,11 @@ state unchanged, except that every fault event leads to FAULT from every state.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Final
 
 
-class State(str, Enum):
+class State(StrEnum):
     WAIT = "WAIT"  # disarmed, waiting for valid frames
     CALIBRATE = "CALIBRATE"  # disarmed, waiting for the beam to be still at rest (M1)
     ARMING = "ARMING"  # ARM with throttle 0 until the device reports armed
@@ -32,7 +32,7 @@ class State(str, Enum):
 _ARMED_STATES: Final = frozenset({State.ARMING, State.LIFT, State.RUN, State.LANDING})
 
 
-class Event(str, Enum):
+class Event(StrEnum):
     FRAMES_OK = "frames_ok"
     STILL = "still"  # M1 captured (motor lift)
     STILL_HAND = "still_hand"  # M1 captured (hand lift)
@@ -44,7 +44,7 @@ class Event(str, Enum):
     KILL = "kill"  # second signal: disarm at once
 
 
-class FaultCode(str, Enum):
+class FaultCode(StrEnum):
     AXIS_TILT = "axis_tilt"
     AXIS_NOT_HORIZONTAL = "axis_not_horizontal"
     LIFT_TIMEOUT = "lift_timeout"

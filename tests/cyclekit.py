@@ -59,13 +59,21 @@ class Driver:
     def status(self, flags: int) -> bytes:
         return encode_status(0, flags, 0)
 
-    def tick(self, *chunks: bytes, late_ns: int = 0, link_up: bool = True, stop: int = 0,
-             dt_ns: int | None = None, arrival_ns: int | None = None) -> CycleOutput:
+    def tick(
+        self,
+        *chunks: bytes,
+        late_ns: int = 0,
+        link_up: bool = True,
+        stop: int = 0,
+        dt_ns: int | None = None,
+        arrival_ns: int | None = None,
+    ) -> CycleOutput:
         """One cycle, ``dt_ns`` after the previous one; ``chunks`` arrive just before it."""
         self.t_ns += self.period_ns if dt_ns is None else dt_ns
         at = self.t_ns - 1000 if arrival_ns is None else arrival_ns
-        out = self.cycle.step(CycleInput(self.t_ns, late_ns, [(at, c) for c in chunks],
-                                         link_up, stop))
+        out = self.cycle.step(
+            CycleInput(self.t_ns, late_ns, [(at, c) for c in chunks], link_up, stop)
+        )
         (cmd,) = self._dec.feed(out.tx)
         assert isinstance(cmd, Command)
         self.commands.append(cmd)
@@ -94,7 +102,9 @@ class Driver:
     def hold(self, n: int, theta: float | None = None, **kw: float) -> CycleOutput:
         out = None
         for _ in range(n):
-            out = self.tick(self.pose_frame(self.theta if theta is None else theta, **kw),
-                            self.status(STATUS_ARMED))
+            out = self.tick(
+                self.pose_frame(self.theta if theta is None else theta, **kw),
+                self.status(STATUS_ARMED),
+            )
         assert out is not None
         return out

@@ -14,6 +14,7 @@ serves until stdin closes or SIGTERM.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import random
@@ -84,8 +85,12 @@ def random_mounting(rng: random.Random):
     # A random rotation from a random unit quaternion (Shoemake).
     u1, u2, u3 = rng.random(), rng.random(), rng.random()
     a, b = math.sqrt(1 - u1), math.sqrt(u1)
-    w, x, y, z = (a * math.sin(2 * math.pi * u2), a * math.cos(2 * math.pi * u2),
-                  b * math.sin(2 * math.pi * u3), b * math.cos(2 * math.pi * u3))
+    w, x, y, z = (
+        a * math.sin(2 * math.pi * u2),
+        a * math.cos(2 * math.pi * u2),
+        b * math.sin(2 * math.pi * u3),
+        b * math.cos(2 * math.pi * u3),
+    )
     return [
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -95,8 +100,17 @@ def random_mounting(rng: random.Random):
 
 # --- the device ------------------------------------------------------------------
 
-BEAM = {"m": 0.25, "l_m": 0.12, "J": 0.0062, "F_max": 8.0, "l_T": 0.23, "k_v": 5e-4,
-        "k_a": 2e-4, "tau": 0.04, "g": 9.81}
+BEAM = {
+    "m": 0.25,
+    "l_m": 0.12,
+    "J": 0.0062,
+    "F_max": 8.0,
+    "l_T": 0.23,
+    "k_v": 5e-4,
+    "k_a": 2e-4,
+    "tau": 0.04,
+    "g": 9.81,
+}
 
 
 class Device:
@@ -130,17 +144,25 @@ class Device:
         b = BEAM
         u = self.throttle / 10000 if self.armed else 0.0
         self.u_motor += (u - self.u_motor) * dt / b["tau"]
-        torque = (b["F_max"] * self.u_motor * b["l_T"] - b["m"] * b["g"] * b["l_m"]
-                  * math.sin(self.theta) - b["k_v"] * self.omega
-                  - b["k_a"] * self.omega * abs(self.omega))
-        self.omega += torque / b["J"] * dt  # semi-implicit Euler
+        torque = (
+            b["F_max"] * self.u_motor * b["l_T"]
+            - b["m"] * b["g"] * b["l_m"] * math.sin(self.theta)
+            - b["k_v"] * self.omega
+            - b["k_a"] * self.omega * abs(self.omega)
+        )
+        self.omega += torque / b["J"] * dt  # semi-implicit Euler, unlike rigd's RK4
         self.theta += self.omega * dt
 
     def orient16(self, t: float) -> bytes:
-        m = matmul(axis_angle([0, 0, 1], self.drift_rad_s * t),
-                   matmul(axis_angle(self.axis, self.theta), self.mount))
-        raw = [max(-32767, min(32767, round((m[i][j] + self.rng.gauss(0, 0.001)) * 16384)))
-               for i in range(3) for j in range(3)]
+        m = matmul(
+            axis_angle([0, 0, 1], self.drift_rad_s * t),
+            matmul(axis_angle(self.axis, self.theta), self.mount),
+        )
+        raw = [
+            max(-32767, min(32767, round((m[i][j] + self.rng.gauss(0, 0.001)) * 16384)))
+            for i in range(3)
+            for j in range(3)
+        ]
         body = struct.pack("<I9h", int(t * 1e6) & 0xFFFFFFFF, *raw)
         self.seq_o += 1
         return frame(0x02, self.seq_o, body)
@@ -148,7 +170,9 @@ class Device:
     def status(self) -> bytes:
         flags = (1 if self.armed else 0) | (2 if self.wd_flag else 0)
         self.seq_s += 1
-        return frame(0x03, self.seq_s, struct.pack("<BH", flags, self.throttle if self.armed else 0))
+        return frame(
+            0x03, self.seq_s, struct.pack("<BH", flags, self.throttle if self.armed else 0)
+        )
 
 
 def main() -> int:
@@ -182,14 +206,10 @@ def main() -> int:
                 next_status += 0.05
                 out += dev.status()
             if out:
-                try:
+                with contextlib.suppress(BlockingIOError):
                     os.write(master, out)
-                except BlockingIOError:
-                    pass
-        try:
+        with contextlib.suppress(BlockingIOError, OSError):
             buf += os.read(master, 4096)
-        except (BlockingIOError, OSError):
-            pass
         for throttle, flags in parse_commands(buf):
             dev.command(throttle, flags, wall)
         ready, _, _ = select.select([master, sys.stdin], [], [], 0.001)

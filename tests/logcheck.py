@@ -36,8 +36,10 @@ def read_log(path: Path) -> RunLog:
         reader = make_reader(fh)
         summary = reader.get_summary()
         assert summary is not None and summary.statistics is not None, "no summary: not closed"
-        out.counts = {summary.channels[k].topic: v
-                      for k, v in summary.statistics.channel_message_counts.items()}
+        out.counts = {
+            summary.channels[k].topic: v
+            for k, v in summary.statistics.channel_message_counts.items()
+        }
         for _, channel, message in reader.iter_messages():
             body = json.loads(message.data)
             if channel.topic == "/rigd/cycle":

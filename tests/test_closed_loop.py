@@ -74,8 +74,11 @@ def test_tip_over_faults_within_three_cycles(rate_deg_s: float) -> None:
     tol = cfg.safety.tilt_tol_deg
     crossed_s = tip_at + tol / rate_deg_s  # the true tilt passes the tolerance
     true_over = next(k for k, c in enumerate(sink.cycles) if c["t"] >= crossed_s)
-    seen_over = next(k for k, c in enumerate(sink.cycles)
-                     if c["tilt"] is not None and abs(math.degrees(c["tilt"])) > tol)
+    seen_over = next(
+        k
+        for k, c in enumerate(sink.cycles)
+        if c["tilt"] is not None and abs(math.degrees(c["tilt"])) > tol
+    )
     faulted = next(k for k, c in enumerate(sink.cycles) if c["state"] == "FAULT")
     assert faulted - seen_over <= 3
     # ORIENT8 resolves 1/127 rad ≈ 0.45°: a slow lean is seen that much late.
@@ -111,15 +114,14 @@ def test_profile_of_steps_is_followed() -> None:
     run_ = [c for c in sink.cycles if c["state"] == "RUN"]
     t0 = run_[0]["t"]
     at60 = [math.degrees(c["theta"]) for c in run_ if 4.5 < c["t"] - t0 < 6.0]
-    at120 = [math.degrees(c["theta"]) for c in run_ if 10.5 < c["t"] - t0]
+    at120 = [math.degrees(c["theta"]) for c in run_ if c["t"] - t0 > 10.5]
     assert max(abs(x - 60) for x in at60) < 1.0
     assert max(abs(x - 120) for x in at120) < 1.0
 
 
 def test_orient16_at_100_hz_frames_with_a_200_hz_loop() -> None:
     """Frames slower than the loop: the cycle reuses the latest frame and holds."""
-    _, sink, runner, _ = run(14.0, serial={"frame_type": "orient16"},
-                             sim={"frame_rate_hz": 100.0})
+    _, sink, runner, _ = run(14.0, serial={"frame_type": "orient16"}, sim={"frame_rate_hz": 100.0})
     assert runner.cycle.fault is None
     assert hold_error_deg(sink, 5.0, 90.0) < 1.0
 

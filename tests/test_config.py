@@ -33,8 +33,7 @@ def test_rig_toml_states_the_defaults() -> None:
 def test_sim_toml_plant_is_the_seed_script() -> None:
     """sim.toml's plant matches the digest's script values (the code's defaults)."""
     cfg = load(ROOT / "config" / "sim.toml")
-    assert cfg.sim.plant.model_dump() == pytest.approx(RigConfig().sim.plant.model_dump(),
-                                                       rel=1e-3)
+    assert cfg.sim.plant.model_dump() == pytest.approx(RigConfig().sim.plant.model_dump(), rel=1e-3)
     assert cfg.serial.port == "sim"
 
 
@@ -45,8 +44,11 @@ CASES = [
     ("[control]\nsetpoint_deg = 200\n", "control.setpoint_deg"),
     ("[log]\ndir = ''\n", "log.dir"),
     ("[nope]\n", "nope"),
-    ("[control]\nprofile = [{t_s = 2.0, setpoint_deg = 10.0}, {t_s = 1.0, setpoint_deg = 20.0}]\n",
-     "control"),
+    (
+        "[control]\nprofile = [{t_s = 2.0, setpoint_deg = 10.0},"
+        " {t_s = 1.0, setpoint_deg = 20.0}]\n",
+        "control",
+    ),
     ("[control]\nprofile = [{t_s = 1.0, setpoint = 20.0}]\n", "control.profile[0]"),
 ]
 
@@ -77,12 +79,15 @@ def test_missing_file(tmp_path: Path) -> None:
         load(tmp_path / "absent.toml")
 
 
-@pytest.mark.parametrize(("text", "args"), [
-    ("[loop]\nrate_hz = -1\n", []),
-    ("[serial]\nport = '/nonexistent/tty'\n", []),
-    ("", ["--port", "/dev/null"]),
-    ("", ["--duration", "-3"]),
-])
+@pytest.mark.parametrize(
+    ("text", "args"),
+    [
+        ("[loop]\nrate_hz = -1\n", []),
+        ("[serial]\nport = '/nonexistent/tty'\n", []),
+        ("", ["--port", "/dev/null"]),
+        ("", ["--duration", "-3"]),
+    ],
+)
 def test_cli_bad_config_is_one_line_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, args: list[str]
 ) -> None:
@@ -102,7 +107,11 @@ def test_python_dash_m_rigd_reports_config_errors(tmp_path: Path) -> None:
     """`python -m rigd` is the same entry point, with the same exit status."""
     p = tmp_path / "rig.toml"
     p.write_text("[loop]\nrate = 1\n")
-    r = subprocess.run([sys.executable, "-m", "rigd", "--config", str(p)],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "rigd", "--config", str(p)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2
     assert "loop.rate" in r.stderr and "unknown key" in r.stderr

@@ -168,8 +168,9 @@ def test_lift_timeout(extra_ns: int) -> None:
     entered = d.t_ns
     while d.t_ns - entered < 1_000_000_000 - d.period_ns:
         d.tick(d.pose_frame(0.0), d.status(STATUS_ARMED))
-    d.tick(d.pose_frame(0.0), d.status(STATUS_ARMED),
-           dt_ns=entered + 1_000_000_000 + extra_ns - d.t_ns)
+    d.tick(
+        d.pose_frame(0.0), d.status(STATUS_ARMED), dt_ns=entered + 1_000_000_000 + extra_ns - d.t_ns
+    )
     if extra_ns:
         assert_fault(d, FaultCode.LIFT_TIMEOUT)
         assert max(c.throttle for c in d.commands) <= 0.35 * 10000
@@ -222,7 +223,7 @@ def test_fault_is_latched_through_good_frames_and_stop() -> None:
     d.tick(d.pose_frame(d.theta), stop=STOP_LAND)
     d.tick(d.pose_frame(d.theta), stop=STOP_KILL)
     assert d.state is State.FAULT
-    assert all(c.throttle == 0 and not c.arm for c in d.commands[n - 1:])
+    assert all(c.throttle == 0 and not c.arm for c in d.commands[n - 1 :])
 
 
 def test_stop_lands_then_disarms() -> None:

@@ -59,8 +59,13 @@ def test_rotation_angle_is_robust_to_short_rows() -> None:
     assert math.degrees(math.acos(c)) > 5
 
 
-@given(seeds, st.floats(0, 2 * math.pi), st.floats(math.radians(20), math.radians(60)),
-       st.floats(math.radians(-170), math.radians(170)), st.floats(-0.05, 0.05))
+@given(
+    seeds,
+    st.floats(0, 2 * math.pi),
+    st.floats(math.radians(20), math.radians(60)),
+    st.floats(math.radians(-170), math.radians(170)),
+    st.floats(-0.05, 0.05),
+)
 def test_calibration_then_angle_over_the_whole_range(
     seed: int, heading: float, lift: float, theta: float, drift: float
 ) -> None:
@@ -76,8 +81,9 @@ def test_calibration_then_angle_over_the_whole_range(
     assert abs(axis_tilt(m[2], cal)) < 1e-6
 
 
-@given(seeds, st.floats(0, 2 * math.pi), st.floats(math.radians(1), math.radians(60)),
-       st.floats(-3, 3))
+@given(
+    seeds, st.floats(0, 2 * math.pi), st.floats(math.radians(1), math.radians(60)), st.floats(-3, 3)
+)
 def test_tilt_measures_the_stand_tipping_over(
     seed: int, heading: float, tip: float, theta: float
 ) -> None:

@@ -70,8 +70,7 @@ def test_output_clamped_to_zero_one() -> None:
     assert pid.update(5.0, 0.0, 0.0, 0.0, 0.01).u == 1.0
 
 
-@given(st.floats(0.0, 1.0), st.floats(-3, 3), st.floats(-3, 3), st.floats(-5, 5),
-       st.floats(0, 0.2))
+@given(st.floats(0.0, 1.0), st.floats(-3, 3), st.floats(-3, 3), st.floats(-5, 5), st.floats(0, 0.2))
 def test_bumpless_seed(u: float, setpoint: float, theta: float, rate: float, ff: float) -> None:
     """After seeding, the first output equals the lift throttle (when reachable
     within the integrator limit)."""

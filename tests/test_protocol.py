@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import struct
 
 from hypothesis import given
@@ -32,18 +33,24 @@ def test_crc_is_ccitt_false() -> None:
 def test_frame_sizes_match_the_spec_table() -> None:
     """Each type's frame size is the one in docs/protocol.md."""
     sizes = {t: frame_size(t) for t in BODY_LEN}
-    assert sizes == {FrameType.ORIENT8: 19, FrameType.ORIENT16: 28, FrameType.STATUS: 9,
-                     FrameType.COMMAND: 9}
+    assert sizes == {
+        FrameType.ORIENT8: 19,
+        FrameType.ORIENT16: 28,
+        FrameType.STATUS: 9,
+        FrameType.COMMAND: 9,
+    }
 
 
 def test_worked_examples_from_the_protocol_doc() -> None:
     """The hex examples printed in docs/protocol.md are what the encoder produces."""
     ident8 = [127, 0, 0, 0, 127, 0, 0, 0, 127]
     assert encode_orientation(7, 1_000_000, ident8, FrameType.ORIENT8).hex(" ") == (
-        "a5 5a 01 07 40 42 0f 00 7f 00 00 00 7f 00 00 00 7f f8 5e")
+        "a5 5a 01 07 40 42 0f 00 7f 00 00 00 7f 00 00 00 7f f8 5e"
+    )
     ident16 = [16384, 0, 0, 0, 16384, 0, 0, 0, 16384]
     assert encode_orientation(7, 1_000_000, ident16, FrameType.ORIENT16).hex(" ") == (
-        "a5 5a 02 07 40 42 0f 00 00 40 00 00 00 00 00 00 00 40 00 00 00 00 00 00 00 40 c4 85")
+        "a5 5a 02 07 40 42 0f 00 00 40 00 00 00 00 00 00 00 40 00 00 00 00 00 00 00 40 c4 85"
+    )
     assert encode_status(3, 0x01, 1234).hex(" ") == "a5 5a 03 03 01 d2 04 f3 60"
     assert encode_command(9, 2500, True).hex(" ") == "a5 5a 81 09 c4 09 01 74 3a"
 
@@ -51,9 +58,11 @@ def test_worked_examples_from_the_protocol_doc() -> None:
 def test_round_trip_each_type() -> None:
     """Every frame type decodes to the fields it was encoded from."""
     raw = (1, -2, 3, -4, 5, -6, 7, -8, 9)
-    stream = (encode_orientation(1, 2**32 - 1, raw, FrameType.ORIENT8)
-              + encode_orientation(2, 5, [x * 1000 for x in raw], FrameType.ORIENT16)
-              + encode_status(3, 0x06, 10000))
+    stream = (
+        encode_orientation(1, 2**32 - 1, raw, FrameType.ORIENT8)
+        + encode_orientation(2, 5, [x * 1000 for x in raw], FrameType.ORIENT16)
+        + encode_status(3, 0x06, 10000)
+    )
     frames = Decoder().feed(stream)
     assert frames == [
         Orientation(1, 2**32 - 1, raw, FrameType.ORIENT8),
@@ -87,11 +96,18 @@ def test_counts_bad_crc_unknown_type_garbage_and_gaps() -> None:
 
 orient_raw8 = st.lists(st.integers(-128, 127), min_size=9, max_size=9)
 frame_st = st.one_of(
-    st.builds(lambda s, t, r: encode_orientation(s, t, r, FrameType.ORIENT8),
-              st.integers(0, 255), st.integers(0, 2**32 - 1), orient_raw8),
-    st.builds(lambda s, t, r: encode_orientation(s, t, r, FrameType.ORIENT16),
-              st.integers(0, 255), st.integers(0, 2**32 - 1),
-              st.lists(st.integers(-32768, 32767), min_size=9, max_size=9)),
+    st.builds(
+        lambda s, t, r: encode_orientation(s, t, r, FrameType.ORIENT8),
+        st.integers(0, 255),
+        st.integers(0, 2**32 - 1),
+        orient_raw8,
+    ),
+    st.builds(
+        lambda s, t, r: encode_orientation(s, t, r, FrameType.ORIENT16),
+        st.integers(0, 255),
+        st.integers(0, 2**32 - 1),
+        st.lists(st.integers(-32768, 32767), min_size=9, max_size=9),
+    ),
     st.builds(encode_status, st.integers(0, 255), st.integers(0, 255), st.integers(0, 65535)),
 )
 
@@ -100,7 +116,7 @@ def feed_chunked(data: bytes, cuts: list[int]) -> tuple[list[object], Decoder]:
     dec = Decoder()
     out: list[object] = []
     points = sorted({c % (len(data) + 1) for c in cuts} | {0, len(data)})
-    for a, b in zip(points, points[1:], strict=False):
+    for a, b in itertools.pairwise(points):
         out += dec.feed(data[a:b])
     return out, dec
 
@@ -120,8 +136,16 @@ def test_arbitrary_bytes_never_raise(data: bytes, cuts: list[int]) -> None:
     """Any bytes in any chunks: no exception, and every byte is accounted for."""
     frames, dec = feed_chunked(data, cuts)
     s = dec.stats
-    used = sum(frame_size(0x01 if isinstance(f, Orientation) and f.frame_type == 1 else
-                          0x02 if isinstance(f, Orientation) else 0x03) for f in frames)
+    used = sum(
+        frame_size(
+            0x01
+            if isinstance(f, Orientation) and f.frame_type == 1
+            else 0x02
+            if isinstance(f, Orientation)
+            else 0x03
+        )
+        for f in frames
+    )
     assert s.bytes_in == len(data)
     assert used + s.skipped_bytes + dec.pending == len(data)
 

@@ -11,15 +11,15 @@ from rigd.safety import TRANSITIONS, Event, Fault, FaultCode, State, step
 ALL_PAIRS = list(itertools.product(State, Event))
 
 
-@pytest.mark.parametrize(("state", "event", "expected"),
-                         [(s, e, n) for (s, e), n in TRANSITIONS.items()])
+@pytest.mark.parametrize(
+    ("state", "event", "expected"), [(s, e, n) for (s, e), n in TRANSITIONS.items()]
+)
 def test_every_table_entry(state: State, event: Event, expected: State) -> None:
     """Each listed transition goes where the table says."""
     assert step(state, event) is expected
 
 
-@pytest.mark.parametrize(("state", "event"),
-                         [p for p in ALL_PAIRS if p not in TRANSITIONS])
+@pytest.mark.parametrize(("state", "event"), [p for p in ALL_PAIRS if p not in TRANSITIONS])
 def test_pairs_not_in_the_table_change_nothing(state: State, event: Event) -> None:
     """An event with no entry for the current state is ignored."""
     assert step(state, event) is state

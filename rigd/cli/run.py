@@ -13,9 +13,9 @@ from typing import Any
 import structlog
 
 from .. import __version__
-from ..config import SIM_PORT, ConfigError, RigConfig, load, validate
+from ..config import SIM_PORT, RigConfig, load, validate
 from ..daemon import serve, wall_and_clock
-from ..errors import LinkError, LogError
+from ..errors import ConfigError, LinkError, LogError
 from ..link import check_port
 from ..logsetup import configure
 from ..mcaplog import McapSink, log_path
@@ -32,8 +32,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="rig.toml (default: the built-in simulated rig)")
     p.add_argument("--port", help="serial port, overrides serial.port ('sim': built-in rig)")
     p.add_argument("--log-dir", help="overrides log.dir")
-    p.add_argument("--duration", type=float, metavar="SECONDS",
-                   help="bounded run of SECONDS × loop.rate_hz cycles, ending with the landing")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="SECONDS",
+        help="bounded run of SECONDS × loop.rate_hz cycles, ending with the landing",
+    )
     p.add_argument("--log-format", choices=("auto", "console", "json"), default="auto")
     return p
 
@@ -94,8 +98,13 @@ async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
         return EXIT_USAGE
     wall0, clock = wall_and_clock()
     try:
-        sink = McapSink(log_path(cfg.log.dir, wall0 / 1e9), _metadata(cfg, port, wall0,
-                        args.duration), wall0, cfg.log.chunk_kib, cfg.log.flush_s)
+        sink = McapSink(
+            log_path(cfg.log.dir, wall0 / 1e9),
+            _metadata(cfg, port, wall0, args.duration),
+            wall0,
+            cfg.log.chunk_kib,
+            cfg.log.flush_s,
+        )
     except LogError as exc:
         print(f"rigd: config error: {where}: log.dir: {exc}", file=sys.stderr)
         if embedded:
@@ -111,9 +120,14 @@ async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
         _finish(sink, runner, clock.now_ns())
         if embedded:
             await embedded.stop()
-    log.info("stopped", state=runner.state.value, cycles=runner.cycle.cycles,
-             missed_deadlines=runner.cycle.missed_deadlines, log=str(sink.path),
-             exit_code=runner.exit_code)
+    log.info(
+        "stopped",
+        state=runner.state.value,
+        cycles=runner.cycle.cycles,
+        missed_deadlines=runner.cycle.missed_deadlines,
+        log=str(sink.path),
+        exit_code=runner.exit_code,
+    )
     return runner.exit_code
 
 
@@ -121,8 +135,11 @@ def _finish(sink: McapSink, runner: Runner | None, t_ns: int) -> None:
     if runner is not None:
         fault = runner.cycle.fault
         end: dict[str, Any] = {
-            "t": t_ns / 1e9, "kind": "end", "state": runner.state.value,
-            "exit_code": runner.exit_code, "stop_reason": runner.stop_reason,
+            "t": t_ns / 1e9,
+            "kind": "end",
+            "state": runner.state.value,
+            "exit_code": runner.exit_code,
+            "stop_reason": runner.stop_reason,
             "cycles": runner.cycle.cycles,
             "fault": None if fault is None else fault.code.value,
         }

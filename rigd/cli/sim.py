@@ -9,7 +9,8 @@ from collections.abc import Sequence
 from types import FrameType as PyFrame
 from typing import Any
 
-from ..config import ConfigError, RigConfig, load
+from ..config import RigConfig, load
+from ..errors import ConfigError
 from ..protocol import FrameType
 from ..runner import EXIT_USAGE
 from ..sim.device import SimDevice

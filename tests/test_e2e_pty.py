@@ -1,0 +1,168 @@
+"""End to end: the real `rigd` process against a device on a real pty.
+
+Each test starts processes and waits for them to end (or for their first line
+of output); nothing sleeps. Durations are the real time the runs take.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from conftest import ROOT
+from logcheck import only_log, read_log
+from rigd.protocol import PC_TO_MCU, Command, Decoder
+
+RIGD = [sys.executable, "-m", "rigd"]
+
+
+@contextmanager
+def device(args: list[str]) -> Iterator[str]:
+    """A device process that prints `PORT <path>` and serves until stdin closes."""
+    proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("PORT "), line
+        yield line.split()[1]
+    finally:
+        assert proc.stdin is not None
+        proc.stdin.close()
+        proc.terminate()
+        proc.wait(10)
+
+
+def rigd(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*RIGD, *args, "--log-format", "json"],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
+
+
+def test_built_in_sim_run_holds_90_and_logs_every_cycle(tmp_path: Path) -> None:
+    """`rigd --config config/sim.toml --duration 20`: calibrates, climbs to 90°,
+    holds within ±1° after settling, one MCAP with duration × rate cycles (±1 %),
+    exit 0."""
+    r = rigd("--config", "config/sim.toml", "--duration", "20", "--log-dir", str(tmp_path))
+    assert r.returncode == 0, r.stderr[-2000:]
+    log = read_log(only_log(tmp_path))
+    assert abs(log.counts["/rigd/cycle"] - 20 * 200) <= 0.01 * 20 * 200
+    states = [e["to"] for e in log.events if e["kind"] in ("state", "fault")]
+    assert states[:4] == ["CALIBRATE", "ARMING", "LIFT", "RUN"], states
+    assert not log.faults()
+    assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0
+    assert log.events[-1]["kind"] == "end" and log.events[-1]["exit_code"] == 0
+    assert "config" in log.metadata and "rigd" in log.metadata
+
+
+def test_independent_device_over_pty(tmp_path: Path) -> None:
+    """Against a device rigd did not write (another beam, ORIENT16 at 250 Hz, random
+    mounting and bearing azimuth, faster heading drift) given with --port: the
+    same calibrate, climb and ±1° hold."""
+    rig = [sys.executable, str(ROOT / "tests" / "independent_rig.py"), "--seed", "20261212"]
+    with device(rig) as port:
+        r = rigd(
+            "--config",
+            "config/rig.toml",
+            "--port",
+            port,
+            "--duration",
+            "15",
+            "--log-dir",
+            str(tmp_path),
+        )
+    assert r.returncode == 0, r.stderr[-2000:]
+    log = read_log(only_log(tmp_path))
+    assert abs(log.counts["/rigd/cycle"] - 15 * 200) <= 0.01 * 15 * 200
+    assert not log.faults()
+    assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0
+    assert log.metadata["rigd"]["port"] == port
+
+
+def test_tip_over_over_pty_latches_fault(tmp_path: Path) -> None:
+    """`rigd sim --tip-at 5`: the daemon faults on axis tilt within 3 cycles of the
+    measured tilt passing the tolerance, its next command is throttle 0 with ARM
+    clear, it stays in FAULT until the run ends, and exits with the FAULT status."""
+    with device([*RIGD, "sim", "--lifeline", "--tip-at", "5"]) as port:
+        r = rigd("--port", port, "--duration", "8", "--log-dir", str(tmp_path))
+    assert r.returncode == 3, r.stderr[-2000:]
+    log = read_log(only_log(tmp_path))
+    (fault,) = log.faults()
+    assert fault["code"] == "axis_tilt"
+    tol = 8.0
+    seen = next(
+        k
+        for k, c in enumerate(log.cycles)
+        if c["tilt"] is not None and abs(math.degrees(c["tilt"])) > tol
+    )
+    faulted = next(k for k, c in enumerate(log.cycles) if c["state"] == "FAULT")
+    assert faulted - seen <= 3
+    assert all(c["state"] == "FAULT" for c in log.cycles[faulted:])
+    dec = Decoder(PC_TO_MCU)
+    import base64
+
+    cmds = [dec.feed(base64.b64decode(t["data"]))[0] for t in log.tx]
+    assert all(isinstance(c, Command) for c in cmds)
+    after = [c for t, c in zip(log.tx, cmds, strict=True) if t["cycle"] >= faulted]
+    assert after and all(c.throttle == 0 and not c.arm for c in after)
+    assert '"fault"' in r.stderr and "axis_tilt" in r.stderr
+
+
+def run_until_state(tmp_path: Path, state: str, signals: list[int]) -> tuple[int, list[str]]:
+    """Run the daemon on the built-in rig; once it logs ``state``, send ``signals``
+    one at a time, each after the daemon has logged the one before (the kernel
+    merges a signal sent while the same one is still pending)."""
+    import json
+
+    proc = subprocess.Popen(
+        [*RIGD, "--log-dir", str(tmp_path), "--log-format", "json"],
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+    assert proc.stderr is not None
+    lines, pending = [], list(signals)
+    for line in proc.stderr:
+        lines.append(line)
+        rec = json.loads(line)
+        reached = rec.get("event") == "state" and rec.get("state") == state
+        if pending and (reached or (rec.get("event") == "signal" and len(pending) < len(signals))):
+            proc.send_signal(pending.pop(0))
+        if not pending:
+            break
+    lines += proc.stderr.readlines()
+    return proc.wait(30), lines
+
+
+def test_sigterm_while_holding_lands_then_exits_0(tmp_path: Path) -> None:
+    """SIGTERM in RUN: controlled landing, disarm, exit 0, the log closed."""
+    import signal
+
+    code, _ = run_until_state(tmp_path, "RUN", [signal.SIGTERM])
+    assert code == 0
+    log = read_log(only_log(tmp_path))
+    states = [e["to"] for e in log.events if e["kind"] == "state"]
+    assert states[-2:] == ["LANDING", "DONE"]
+    assert log.events[-1]["stop_reason"] == "SIGTERM"
+    landing = [c for c in log.cycles if c["state"] == "LANDING"]
+    assert len(landing) <= 4.0 * 200 + 1  # landing.timeout_s bounds it
+
+
+def test_two_sigints_disarm_at_once(tmp_path: Path) -> None:
+    """A second SIGINT disarms immediately instead of landing."""
+    import signal
+
+    code, _ = run_until_state(tmp_path, "RUN", [signal.SIGINT, signal.SIGINT])
+    assert code == 0
+    log = read_log(only_log(tmp_path))
+    last = [e for e in log.events if e["kind"] == "state"][-1]
+    assert last["to"] == "DONE" and last["event"] == "kill"
+    landing = [c for c in log.cycles if c["state"] == "LANDING"]
+    assert len(landing) <= 2
