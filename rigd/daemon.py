@@ -66,13 +66,22 @@ async def run_loop(runner: Runner, link: SerialLink, clock: MonotonicClock) -> N
     period = runner.period_ns
     pacer = DeadlinePacer(clock)
     deadline = clock.now_ns() + period
+    next_warning_ns = 0
     while not runner.finished:
         await pacer.sleep_until(deadline)
         now = clock.now_ns()
-        tx = runner.tick(now, max(0, now - deadline), link.take_rx(), link.up)
+        late = max(0, now - deadline)
+        tx = runner.tick(now, late, link.take_rx(), link.up)
         link.send(tx)
         if runner.last_events:
             _log_events(runner.last_events)
+        if late > period and now >= next_warning_ns:  # at most one line a second
+            next_warning_ns = now + 1_000_000_000
+            log.warning(
+                "missed deadline",
+                late_ms=round(late / 1e6, 3),
+                missed_total=runner.cycle.missed_deadlines,
+            )
         deadline += period
         if now >= deadline:  # overran past the next slot: skip to the next future one
             deadline += ((now - deadline) // period + 1) * period

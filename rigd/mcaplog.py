@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import queue
 import threading
 import time
@@ -65,6 +66,17 @@ CHANNELS = {
     "/rigd/tx": RAW_SCHEMA,
 }
 _STOP = object()
+
+
+def _finite(value: Any) -> Any:
+    """The same structure with every non-finite float replaced by null."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
 
 
 def log_path(log_dir: str | Path, wall_start_s: float) -> Path:
@@ -146,7 +158,10 @@ class McapSink:
         if topic in ("/rigd/rx", "/rigd/tx"):
             cycle, data = payload
             payload = {"cycle": cycle, "data": base64.b64encode(data).decode()}
-        return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+        try:
+            return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+        except ValueError:  # a NaN got in somewhere: JSON readers would reject it
+            return json.dumps(_finite(payload), separators=(",", ":")).encode()
 
     def _write(self, item: tuple[str, int, Any]) -> None:
         topic, t_ns, payload = item

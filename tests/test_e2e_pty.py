@@ -166,3 +166,56 @@ def test_two_sigints_disarm_at_once(tmp_path: Path) -> None:
     assert last["to"] == "DONE" and last["event"] == "kill"
     landing = [c for c in log.cycles if c["state"] == "LANDING"]
     assert len(landing) <= 2
+
+
+def stall_once_running(tmp_path: Path, whole_group: bool) -> tuple[int, Path]:
+    """Run 6 s on the built-in rig; 250 ms into RUN, stop the daemon (and, with
+    ``whole_group``, its simulator too, as a stall of the whole machine does)."""
+    import json
+    import os
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [*RIGD, "--duration", "6", "--log-dir", str(tmp_path), "--log-format", "json"],
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        start_new_session=True,
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if json.loads(line).get("state") == "RUN":
+            break
+    if whole_group:
+        os.killpg(proc.pid, signal.SIGSTOP)
+    else:
+        os.kill(proc.pid, signal.SIGSTOP)
+    time.sleep(0.25)  # allowed: this is the injected stall itself, not a wait for an event
+    if whole_group:
+        os.killpg(proc.pid, signal.SIGCONT)
+    else:
+        os.kill(proc.pid, signal.SIGCONT)
+    proc.stderr.read()
+    return proc.wait(60), only_log(tmp_path)
+
+
+def test_whole_machine_stall_is_not_a_fault(tmp_path: Path) -> None:
+    """Daemon and simulator paused together for 250 ms (what a VM stall does): the
+    simulator credits its own pause to its watchdog and the daemon credits its own
+    lateness to the frame age, so the run carries on without a FAULT."""
+    code, path = stall_once_running(tmp_path, whole_group=True)
+    log = read_log(path)
+    assert not log.faults(), log.faults()
+    assert code == 0
+    assert max(c["late"] for c in log.cycles) > 0.2  # the stall did happen
+
+
+def test_daemon_stall_alone_trips_the_device_watchdog(tmp_path: Path) -> None:
+    """The daemon alone stopped for 250 ms: the device's watchdog cuts the motor and
+    the daemon, on resuming, latches FAULT instead of carrying on."""
+    code, path = stall_once_running(tmp_path, whole_group=False)
+    log = read_log(path)
+    (fault,) = log.faults()
+    assert fault["code"] in ("device_watchdog", "device_disarmed")
+    assert code == 3

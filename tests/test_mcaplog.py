@@ -1,0 +1,40 @@
+"""The MCAP writer: readable files, no NaN, the hand-off never blocks."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from mcap.reader import make_reader
+
+from rigd.mcaplog import McapSink
+
+
+def test_writes_channels_metadata_and_no_nan(tmp_path: Path) -> None:
+    """Every channel and the metadata are in the file; non-finite values are null."""
+    path = tmp_path / "run.mcap"
+    sink = McapSink(path, {"config": {"json": "{}"}}, wall_start_ns=1_700_000_000 * 10**9)
+    sink.cycle(1000, {"t": 1e-6, "theta": 0.5, "u": 0.1})
+    sink.event(2000, {"t": 2e-6, "kind": "fault", "values": {"x": math.nan}})
+    sink.rx(500, b"\xa5\x5a\x03", 0)
+    sink.tx(1000, b"\x00\x01", 0)
+    sink.stats(1000, {"t": 0.0})
+    sink.close()
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        msgs = {c.topic: (json.loads(m.data), m.log_time) for _, c, m in reader.iter_messages()}
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert msgs["/rigd/event"][0]["values"]["x"] is None
+    assert msgs["/rigd/cycle"][1] == 1_700_000_000 * 10**9 + 1000
+    assert msgs["/rigd/rx"][0] == {"cycle": 0, "data": "pVoD"}
+    assert meta["config"] == {"json": "{}"}
+
+
+def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path: Path) -> None:
+    """With the queue full, a hand-off returns at once and counts a drop."""
+    sink = McapSink(tmp_path / "run.mcap", {}, 0, max_queue=1)
+    for k in range(5000):
+        sink.cycle(k, {"t": k})
+    assert sink.dropped > 0
+    sink.close()
