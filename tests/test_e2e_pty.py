@@ -7,6 +7,7 @@ of output); nothing sleeps. Durations are the real time the runs take.
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -20,10 +21,21 @@ from rigd.protocol import PC_TO_MCU, Command, Decoder
 RIGD = [sys.executable, "-m", "rigd"]
 
 
+def one_cpu() -> None:
+    """Run the daemon and its device on the same CPU. The build machines stall
+    one CPU at a time too; a stall that hits only the daemon rightly trips the
+    device watchdog, which would fail these runs by chance. On one CPU a stall
+    hits both, and the device credits its own pauses (tested below with
+    SIGSTOP, which stops one process whatever its CPU)."""
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
 @contextmanager
 def device(args: list[str]) -> Iterator[str]:
     """A device process that prints `PORT <path>` and serves until stdin closes."""
-    proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, preexec_fn=one_cpu
+    )
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()
@@ -43,6 +55,7 @@ def rigd(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=timeout,
         cwd=ROOT,
+        preexec_fn=one_cpu,
     )
 
 
@@ -126,6 +139,7 @@ def run_until_state(tmp_path: Path, state: str, signals: list[int]) -> tuple[int
         stderr=subprocess.PIPE,
         text=True,
         cwd=ROOT,
+        preexec_fn=one_cpu,
     )
     assert proc.stderr is not None
     lines, pending = [], list(signals)
@@ -182,6 +196,7 @@ def stall_once_running(tmp_path: Path, whole_group: bool) -> tuple[int, Path]:
         text=True,
         cwd=ROOT,
         start_new_session=True,
+        preexec_fn=one_cpu,
     )
     assert proc.stderr is not None
     for line in proc.stderr:
