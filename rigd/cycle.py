@@ -31,6 +31,7 @@ class CycleInput:
     rx: Sequence[tuple[int, bytes]] = ()  # (arrival t_ns, chunk) since the last cycle
     link_up: bool = True
     stop: int = STOP_NONE
+    link_error: str = ""  # why the link went down, when it did
 
 
 @dataclass(slots=True)
@@ -70,6 +71,7 @@ class ControlCycle:
         self.last_t_ns: int | None = None
         self._events: list[dict[str, Any]] = []
         self._pending: Event | Fault | None = None
+        self._frame_type: str = cfg.serial.frame_type
 
     # -- inputs ---------------------------------------------------------------
     def _take_frames(self, rx: Sequence[tuple[int, bytes]]) -> None:
@@ -81,6 +83,16 @@ class ControlCycle:
                     self.status, self.status_ns = frame, arrival_ns
 
     def _on_orientation(self, frame: Orientation, arrival_ns: int) -> None:
+        if self.tracker.valid_frames == 0 and frame.frame_type.name.lower() != self._frame_type:
+            self._events.append(
+                {
+                    "t": arrival_ns / NS,
+                    "kind": "notice",
+                    "message": f"device sends {frame.frame_type.name}, "
+                    f"config says {self._frame_type.upper()}",
+                }
+            )
+            self._frame_type = frame.frame_type.name.lower()
         m = self.tracker.feed(frame, arrival_ns)
         if m is None or self._pending is not None:
             return

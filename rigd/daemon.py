@@ -43,7 +43,9 @@ class DeadlinePacer:
 
 def _log_events(events: list[dict[str, Any]]) -> None:
     for ev in events:
-        if ev["kind"] == "fault":
+        if ev["kind"] == "notice":
+            log.warning("notice", message=ev["message"], t=round(ev["t"], 4))
+        elif ev["kind"] == "fault":
             log.error(
                 "fault",
                 code=ev["code"],
@@ -71,7 +73,7 @@ async def run_loop(runner: Runner, link: SerialLink, clock: MonotonicClock) -> N
         await pacer.sleep_until(deadline)
         now = clock.now_ns()
         late = max(0, now - deadline)
-        tx = runner.tick(now, late, link.take_rx(), link.up)
+        tx = runner.tick(now, late, link.take_rx(), link.up, link.lost_reason)
         link.send(tx)
         if runner.last_events:
             _log_events(runner.last_events)

@@ -25,7 +25,11 @@ _AFTER_ARM_ACK = frozenset({State.LIFT, State.RUN, State.LANDING})
 def _link(c: ControlCycle, inp: CycleInput) -> Fault | None:
     if inp.link_up:
         return None
-    return Fault(FaultCode.LINK_LOST, "serial link lost (device unplugged or port closed)")
+    return Fault(
+        FaultCode.LINK_LOST,
+        "serial link lost (device unplugged or port closed)",
+        {"error": inp.link_error or "closed", "rx_bytes": c.decoder.stats.bytes_in},
+    )
 
 
 def _device(c: ControlCycle, inp: CycleInput) -> Fault | None:

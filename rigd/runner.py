@@ -57,13 +57,18 @@ class Runner:
         return EXIT_FAULT if self.state is State.FAULT else EXIT_OK
 
     def tick(
-        self, t_ns: int, late_ns: int, rx: Sequence[tuple[int, bytes]], link_up: bool
+        self,
+        t_ns: int,
+        late_ns: int,
+        rx: Sequence[tuple[int, bytes]],
+        link_up: bool,
+        link_error: str = "",
     ) -> bytes:
         stop = self.stop_level
         if self._land_at is not None and self.cycle.cycles >= self._land_at:
             stop = max(stop, STOP_LAND)
         index = self.cycle.cycles
-        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop))
+        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop, link_error))
         sink = self.sink
         if self.cfg.log.raw:
             for arrival_ns, chunk in rx:

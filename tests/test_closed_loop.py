@@ -11,11 +11,14 @@ import math
 import pytest
 
 from cyclekit import Driver
+from rigd.clock import SimClock
 from rigd.config import RigConfig
-from rigd.protocol import PC_TO_MCU, STATUS_ARMED, Command, Decoder
+from rigd.protocol import PC_TO_MCU, STATUS_ARMED, Command, Decoder, FrameType
+from rigd.runner import Runner
 from rigd.safety import FaultCode, State
+from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
-from rigd.sim.virtual import run_virtual
+from rigd.sim.virtual import VirtualLink, run_virtual
 from rigd.sink import MemorySink
 
 
@@ -152,3 +155,69 @@ def test_hand_lift_arms_only_after_the_axis_is_known() -> None:
     d.tick(d.pose_frame(theta), d.status(STATUS_ARMED))
     d.tick(d.pose_frame(theta), d.status(STATUS_ARMED))
     assert d.state is State.RUN
+
+
+@pytest.mark.parametrize(
+    ("plan", "code"),
+    [
+        (FaultPlan(stop_at_s=5.0), FaultCode.STALE),
+        (FaultPlan(freeze_at_s=5.0), FaultCode.FROZEN),
+        (FaultPlan(invalid_at_s=5.0, invalid_frames=50), FaultCode.INVALID_FRAMES),
+        (FaultPlan(close_at_s=5.0), FaultCode.LINK_LOST),
+        (FaultPlan(sensor_fault_at_s=5.0), FaultCode.DEVICE_SENSOR),
+    ],
+    ids=lambda v: v.value if isinstance(v, FaultCode) else "",
+)
+def test_injected_device_faults_latch_the_right_code(plan: FaultPlan, code: FaultCode) -> None:
+    """Each fault the simulated rig injects while holding ends in FAULT with its own
+    code, and every command from then on is a disarmed heartbeat."""
+    _, sink, runner, _ = run(8.0, plan)
+    assert runner.cycle.fault is not None and runner.cycle.fault.code is code
+    faulted = next(k for k, c in enumerate(sink.cycles) if c["state"] == "FAULT")
+    assert sink.cycles[faulted]["t"] >= 5.0
+    assert all(not c.arm and c.throttle == 0 for c in commands(sink)[faulted:])
+
+
+def test_stale_fault_within_the_configured_age() -> None:
+    """Frames stop: FAULT(stale) once the last frame is stale_ms old, not later."""
+    cfg, sink, _, _ = run(8.0, FaultPlan(stop_at_s=5.0))
+    faulted = next(c for c in sink.cycles if c["state"] == "FAULT")
+    last_frame_s = 5.0  # the device sends its last frame just before 5 s
+    limit_s = cfg.safety.stale_ms / 1000
+    assert faulted["t"] - last_frame_s <= limit_s + 2 / cfg.loop.rate_hz
+
+
+def test_bumpless_transfer_from_lift_to_run() -> None:
+    """The first RUN throttle equals the last LIFT throttle (integrator seeded)."""
+    _, sink, _, _ = run(6.0)
+    k = next(k for k, c in enumerate(sink.cycles) if c["state"] == "RUN")
+    assert sink.cycles[k - 1]["state"] == "LIFT"
+    assert sink.cycles[k]["u"] == pytest.approx(sink.cycles[k - 1]["u"], abs=0.02)
+
+
+def test_model_feed_forward_replaces_ks() -> None:
+    """With [model], FF is m·g·l_m·sin(setpoint)/(F_max·l_T), not ks·sin(setpoint)."""
+    model = {"mass_kg": 0.181, "l_m_m": 0.13882, "l_t_m": 0.254, "f_max_n": 10.0}
+    _, sink, runner, _ = run(12.0, model=model)
+    assert runner.cycle.fault is None
+    k_ff = 0.181 * 9.81 * 0.13882 / (10.0 * 0.254)
+    for c in sink.cycles:
+        if c["state"] == "RUN":
+            assert c["ff"] == pytest.approx(k_ff * math.sin(c["setpoint"]), rel=1e-9)
+    assert hold_error_deg(sink, 4.0, 90.0) < 1.0
+
+
+def test_frame_type_other_than_configured_is_a_notice() -> None:
+    """A device that sends ORIENT16 while the config says orient8 still flies, and
+    the log says so, once."""
+    cfg = RigConfig.model_validate({"serial": {"frame_type": "orient8"}})
+    clock = SimClock(3_000_000)
+    link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT16), clock)
+    sink = MemorySink()
+    runner = Runner(cfg, sink, 8.0)
+    while not runner.finished:
+        link.send(runner.tick(clock.t_ns, 0, link.take_rx(), link.up))
+        clock.advance(runner.period_ns)
+    notices = [e for e in sink.events if e["kind"] == "notice"]
+    assert len(notices) == 1 and "ORIENT16" in notices[0]["message"]
+    assert runner.cycle.fault is None and runner.state is State.DONE

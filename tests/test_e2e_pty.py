@@ -234,3 +234,17 @@ def test_daemon_stall_alone_trips_the_device_watchdog(tmp_path: Path) -> None:
     (fault,) = log.faults()
     assert fault["code"] in ("device_watchdog", "device_disarmed")
     assert code == 3
+
+
+def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) -> None:
+    """The pty closes mid-run: FAULT(link lost), the daemon stays up in FAULT and
+    keeps logging to the end of the run, the log is complete, exit status 3."""
+    with device([*RIGD, "sim", "--lifeline", "--close-at", "3"]) as port:
+        r = rigd("--port", port, "--duration", "5", "--log-dir", str(tmp_path))
+    assert r.returncode == 3, r.stderr[-2000:]
+    log = read_log(only_log(tmp_path))
+    (fault,) = log.faults()
+    assert fault["code"] == "link_lost"
+    assert log.counts["/rigd/cycle"] == 5 * 200
+    assert log.cycles[-1]["state"] == "FAULT"
+    assert log.events[-1]["kind"] == "end"

@@ -24,6 +24,7 @@ _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--freeze-at": ("freeze_at_s", float, "freeze the sensor at SECONDS"),
     "--stop-at": ("stop_at_s", float, "stop sending orientation frames at SECONDS"),
     "--close-at": ("close_at_s", float, "unplug the device (close the pty) at SECONDS"),
+    "--sensor-fault-at": ("sensor_fault_at_s", float, "report a sensor fault from SECONDS"),
     "--invalid-at": ("invalid_at_s", float, "send non-rotation frames from SECONDS"),
     "--invalid-frames": ("invalid_frames", int, "how many non-rotation frames"),
     "--corrupt-rate": ("corrupt_rate", float, "probability that a byte is corrupted"),
@@ -70,5 +71,10 @@ def main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     print(f"PORT {rig.path}", flush=True)
+    print(
+        f"rigd sim: simulated rig on {rig.path}; fly it with: rigd --port {rig.path}",
+        file=sys.stderr,
+        flush=True,
+    )
     rig.serve(lambda: stop, sys.stdin.fileno() if args.lifeline else None)
     return 0

@@ -18,6 +18,7 @@ from ..orientation import Mat3, rot
 from ..protocol import (
     PC_TO_MCU,
     STATUS_ARMED,
+    STATUS_SENSOR_FAULT,
     STATUS_WATCHDOG,
     THROTTLE_FULL,
     Command,
@@ -162,6 +163,8 @@ class SimDevice:
 
     def _status_frame(self) -> bytes:
         flags = (STATUS_ARMED if self.armed else 0) | (STATUS_WATCHDOG if self.watchdog_flag else 0)
+        if self.faults.active(self.faults.sensor_fault_at_s, self.t_ns / NS):
+            flags |= STATUS_SENSOR_FAULT
         seq = self._next_seq(FrameType.STATUS)
         return encode_status(seq, flags, self.throttle if self.armed else 0)
 

@@ -20,6 +20,7 @@ class FaultPlan(BaseModel):
     stop_at_s: float | None = Field(None, ge=0.0, description="orientation frames stop")
     close_at_s: float | None = Field(None, ge=0.0, description="the device is unplugged")
     blocked: bool = Field(False, description="the beam cannot move")
+    sensor_fault_at_s: float | None = Field(None, ge=0.0, description="STATUS sensor-fault bit")
     invalid_at_s: float | None = Field(None, ge=0.0, description="burst of non-rotations")
     invalid_frames: int = Field(20, ge=1, le=1_000_000)
     corrupt_rate: float = Field(0.0, ge=0.0, le=1.0, description="per byte")
