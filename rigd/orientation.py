@@ -100,6 +100,10 @@ class AxisCalibration:
     def axis_to_vertical_rad(self) -> float:
         return math.pi / 2 - self.axis_tilt_rad
 
+    # The same two vectors as plain floats, for the per-frame scalar maths.
+    axis_sensor_tuple: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    up_rest_perp: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rest up ⊥ axis
+
 
 def calibrate_axis(m1: Mat3, m2: Mat3) -> AxisCalibration | None:
     """The seed's calibration: ``M_tr = M2·M1ᵀ``, ψ from the trace, axis from the
@@ -114,7 +118,17 @@ def calibrate_axis(m1: Mat3, m2: Mat3) -> AxisCalibration | None:
     axis_sensor = m1.T @ axis_world
     axis_sensor /= float(np.linalg.norm(axis_sensor))
     tilt = math.asin(max(-1.0, min(1.0, abs(float(axis_world[2])))))
-    return AxisCalibration(lift, axis_world, axis_sensor, m1[2].copy(), tilt)
+    up_rest = m1[2].copy()
+    perp = up_rest - float(axis_sensor @ up_rest) * axis_sensor
+    return AxisCalibration(
+        lift,
+        axis_world,
+        axis_sensor,
+        up_rest,
+        tilt,
+        (float(axis_sensor[0]), float(axis_sensor[1]), float(axis_sensor[2])),
+        (float(perp[0]), float(perp[1]), float(perp[2])),
+    )
 
 
 def beam_angle(up_sensor: Vec3, cal: AxisCalibration) -> float:
@@ -123,12 +137,17 @@ def beam_angle(up_sensor: Vec3, cal: AxisCalibration) -> float:
     "Up" in sensor coordinates turns about the axis by −θ when the beam turns by
     +θ; the angle is measured between the projections of rest-up and current-up
     on the plane normal to the axis, so it is continuous through ±π/2 and beyond.
+    Written in scalars: it runs every frame, and numpy's cross product costs
+    tens of microseconds on 3-vectors.
     """
-    d = cal.axis_sensor
-    a = cal.up_rest_sensor - float(d @ cal.up_rest_sensor) * d
-    b = up_sensor - float(d @ up_sensor) * d
-    cross = np.cross(b, a)
-    return math.atan2(float(d @ cross), float(a @ b))
+    dx, dy, dz = cal.axis_sensor_tuple
+    ax, ay, az = cal.up_rest_perp
+    ux, uy, uz = float(up_sensor[0]), float(up_sensor[1]), float(up_sensor[2])
+    k = dx * ux + dy * uy + dz * uz
+    bx, by, bz = ux - k * dx, uy - k * dy, uz - k * dz
+    # d · (b × a) and a · b
+    cross = dx * (by * az - bz * ay) + dy * (bz * ax - bx * az) + dz * (bx * ay - by * ax)
+    return math.atan2(cross, ax * bx + ay * by + az * bz)
 
 
 def axis_tilt(up_sensor: Vec3, cal: AxisCalibration) -> float:
@@ -137,10 +156,12 @@ def axis_tilt(up_sensor: Vec3, cal: AxisCalibration) -> float:
     Zero while the stand stands upright; it grows when the stand tips over.
     Rotation about the axis and heading drift leave it unchanged.
     """
-    n = float(np.linalg.norm(up_sensor))
+    dx, dy, dz = cal.axis_sensor_tuple
+    ux, uy, uz = float(up_sensor[0]), float(up_sensor[1]), float(up_sensor[2])
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
     if n == 0.0 or not math.isfinite(n):
         return math.nan
-    return math.asin(max(-1.0, min(1.0, float(cal.axis_sensor @ up_sensor) / n)))
+    return math.asin(max(-1.0, min(1.0, (dx * ux + dy * uy + dz * uz) / n)))
 
 
 def rot(axis: Vec3, angle_rad: float) -> Mat3:
