@@ -42,12 +42,17 @@ def main() -> None:
     runs = []
     for _ in range(5):
         costs = sorted(one_run())
-        runs.append({"p50_us": statistics.median(costs),
-                     "p99_us": costs[int(0.99 * len(costs))], "max_us": costs[-1]})
+        runs.append(
+            {
+                "p50_us": statistics.median(costs),
+                "p99_us": costs[int(0.99 * len(costs))],
+                "max_us": costs[-1],
+            }
+        )
     result = {
         "what": "Runner.tick (ControlCycle.step + hand-off to an in-memory sink), 4000 cycles",
         "machine": f"{platform.machine()}, {platform.python_implementation()} "
-                   f"{platform.python_version()}",
+        f"{platform.python_version()}",
         "median_of_runs": {k: statistics.median(r[k] for r in runs) for k in runs[0]},
         "runs": runs,
     }

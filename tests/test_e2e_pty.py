@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from conftest import ROOT
-from logcheck import only_log, read_log
+from logcheck import RunLog, only_log, read_log
 from rigd.protocol import PC_TO_MCU, Command, Decoder
 
 RIGD = [sys.executable, "-m", "rigd"]
@@ -57,6 +57,19 @@ def rigd(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
         cwd=ROOT,
         preexec_fn=one_cpu,
     )
+
+
+def faulted_run(
+    tmp_path: Path, sim_flags: list[str], duration_s: int, code: str
+) -> tuple[RunLog, subprocess.CompletedProcess[str]]:
+    """A run against `rigd sim` with ``sim_flags`` that must end in FAULT(``code``)."""
+    with device([*RIGD, "sim", "--lifeline", *sim_flags]) as port:
+        r = rigd("--port", port, "--duration", str(duration_s), "--log-dir", str(tmp_path))
+    assert r.returncode == 3, r.stderr[-2000:]
+    log = read_log(only_log(tmp_path))
+    (fault,) = log.faults()
+    assert fault["code"] == code
+    return log, r
 
 
 def test_built_in_sim_run_holds_90_and_logs_every_cycle(tmp_path: Path) -> None:
@@ -103,12 +116,7 @@ def test_tip_over_over_pty_latches_fault(tmp_path: Path) -> None:
     """`rigd sim --tip-at 5`: the daemon faults on axis tilt within 3 cycles of the
     measured tilt passing the tolerance, its next command is throttle 0 with ARM
     clear, it stays in FAULT until the run ends, and exits with the FAULT status."""
-    with device([*RIGD, "sim", "--lifeline", "--tip-at", "5"]) as port:
-        r = rigd("--port", port, "--duration", "8", "--log-dir", str(tmp_path))
-    assert r.returncode == 3, r.stderr[-2000:]
-    log = read_log(only_log(tmp_path))
-    (fault,) = log.faults()
-    assert fault["code"] == "axis_tilt"
+    log, r = faulted_run(tmp_path, ["--tip-at", "5"], 8, "axis_tilt")
     tol = 8.0
     seen = next(
         k
@@ -239,12 +247,7 @@ def test_daemon_stall_alone_trips_the_device_watchdog(tmp_path: Path) -> None:
 def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) -> None:
     """The pty closes mid-run: FAULT(link lost), the daemon stays up in FAULT and
     keeps logging to the end of the run, the log is complete, exit status 3."""
-    with device([*RIGD, "sim", "--lifeline", "--close-at", "3"]) as port:
-        r = rigd("--port", port, "--duration", "5", "--log-dir", str(tmp_path))
-    assert r.returncode == 3, r.stderr[-2000:]
-    log = read_log(only_log(tmp_path))
-    (fault,) = log.faults()
-    assert fault["code"] == "link_lost"
+    log, _ = faulted_run(tmp_path, ["--close-at", "3"], 5, "link_lost")
     assert log.counts["/rigd/cycle"] == 5 * 200
     assert log.cycles[-1]["state"] == "FAULT"
     assert log.events[-1]["kind"] == "end"

@@ -71,10 +71,11 @@ def main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     print(f"PORT {rig.path}", flush=True)
-    print(
-        f"rigd sim: simulated rig on {rig.path}; fly it with: rigd --port {rig.path}",
-        file=sys.stderr,
-        flush=True,
-    )
+    if sys.stderr.isatty():  # a person started it; under the daemon stderr is its log
+        print(
+            f"rigd sim: simulated rig on {rig.path}; fly it with: rigd --port {rig.path}",
+            file=sys.stderr,
+            flush=True,
+        )
     rig.serve(lambda: stop, sys.stdin.fileno() if args.lifeline else None)
     return 0
