@@ -66,6 +66,7 @@ class ControlCycle:
         self.u = 0.0
         self.terms: PidTerms | None = None
         self.cycles = 0
+        self.target: float | None = None  # the setpoint the ramp is heading for (rad)
         self.missed_deadlines = 0
         self.late_streak = 0
         self.last_t_ns: int | None = None
@@ -88,6 +89,7 @@ class ControlCycle:
                 {
                     "t": arrival_ns / NS,
                     "kind": "notice",
+                    "cycle": self.cycles,
                     "message": f"device sends {frame.frame_type.name}, "
                     f"config says {self._frame_type.upper()}",
                 }
@@ -171,6 +173,7 @@ class ControlCycle:
         record: dict[str, Any] = {
             "t": t_ns / NS,
             "kind": "state",
+            "cycle": self.cycles,
             "from": self.state.value,
             "to": new.value,
         }
@@ -218,11 +221,21 @@ class ControlCycle:
         if st is State.LANDING and self.tracker.calibration is None:
             return max(0.0, self.u - self.cfg.calibration.lift_ramp_per_s * dt_s), True
         if st in (State.RUN, State.LANDING):
-            if st is State.RUN:
-                t_run = (t_ns - self.state_since_ns) / NS
-                sp = self.ramp.step(self.profile.target(t_run), dt_s)
-            else:
-                sp = self.ramp.step(0.0, dt_s)
+            t_run = (t_ns - self.state_since_ns) / NS
+            target = self.profile.target(t_run) if st is State.RUN else 0.0
+            if target != self.target:
+                # Replay measures each step against the commanded final value.
+                self.target = target
+                self._events.append(
+                    {
+                        "t": t_ns / NS,
+                        "kind": "setpoint",
+                        "cycle": self.cycles,
+                        "target": target,
+                        "from": self.ramp.value,
+                    }
+                )
+            sp = self.ramp.step(target, dt_s)
             est = self.tracker.est
             self.terms = self.pid.update(sp, est.theta, est.omega, self._feed_forward(sp), dt_s)
             return self.terms.u, True

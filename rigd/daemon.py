@@ -9,6 +9,7 @@ a deadline already passed is skipped and counted as missed.
 from __future__ import annotations
 
 import asyncio
+import math
 import signal
 import time
 from typing import Any
@@ -43,9 +44,10 @@ class DeadlinePacer:
 
 def _log_events(events: list[dict[str, Any]]) -> None:
     for ev in events:
-        if ev["kind"] == "notice":
+        kind = ev["kind"]
+        if kind == "notice":
             log.warning("notice", message=ev["message"], t=round(ev["t"], 4))
-        elif ev["kind"] == "fault":
+        elif kind == "fault":
             log.error(
                 "fault",
                 code=ev["code"],
@@ -53,13 +55,17 @@ def _log_events(events: list[dict[str, Any]]) -> None:
                 values=ev["values"],
                 t=round(ev["t"], 4),
             )
-        else:
+        elif kind == "state":
             log.info(
                 "state",
                 state=ev["to"],
                 previous=ev["from"],
                 cause=ev.get("event"),
                 t=round(ev["t"], 4),
+            )
+        elif kind == "setpoint":
+            log.info(
+                "setpoint", target_deg=round(math.degrees(ev["target"]), 3), t=round(ev["t"], 4)
             )
 
 

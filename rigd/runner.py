@@ -36,6 +36,7 @@ class Runner:
         self.stop_reason = ""
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
+        self._last_inputs: tuple[int, bool, str] = (STOP_NONE, True, "")
 
     @property
     def state(self) -> State:
@@ -68,8 +69,24 @@ class Runner:
         if self._land_at is not None and self.cycle.cycles >= self._land_at:
             stop = max(stop, STOP_LAND)
         index = self.cycle.cycles
-        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop, link_error))
+        inputs = (stop, link_up, link_error)
         sink = self.sink
+        if inputs != self._last_inputs:
+            # Inputs that are not bytes, logged when they change, so that replay can
+            # feed the cycle exactly what it saw.
+            self._last_inputs = inputs
+            sink.event(
+                t_ns,
+                {
+                    "t": t_ns / NS,
+                    "kind": "input",
+                    "cycle": index,
+                    "stop": stop,
+                    "link_up": link_up,
+                    "link_error": link_error,
+                },
+            )
+        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop, link_error))
         if self.cfg.log.raw:
             for arrival_ns, chunk in rx:
                 sink.rx(arrival_ns, chunk, index)

@@ -49,7 +49,7 @@ def test_calibrates_climbs_holds_and_lands() -> None:
     """20 s on the seed's beam: calibrate, climb to 90°, hold ±1°, land, disarm;
     exactly duration × rate cycles."""
     cfg, sink, runner, dev = run(20.0)
-    states = [e["to"] for e in sink.events]
+    states = [e["to"] for e in sink.events if e["kind"] == "state"]
     assert states == ["CALIBRATE", "ARMING", "LIFT", "RUN", "LANDING", "DONE"]
     assert len(sink.cycles) == 20 * 200
     assert hold_error_deg(sink, 5.0, 90.0) < 1.0
