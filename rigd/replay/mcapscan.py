@@ -1,0 +1,163 @@
+"""A linear MCAP scan that survives a killed writer and keeps up with long logs.
+
+The ``mcap`` package's seeking reader refuses a file without a footer, and its
+record-by-record Python objects cost ≈ 7 µs per message, too slow for an hour
+of 500 Hz cycles. This scanner reads the file once, front to back, record by
+record: it keeps every chunk whose CRC checks out, stops at the first record
+cut short, skips the channels nobody asked for without decoding them, and says
+how the file ended. It reads rigd's own files (and any chunked MCAP with zstd,
+lz4 or no compression); the tests cross-check it against the ``mcap`` reader.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import zstandard
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, len(compression)
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+
+
+@dataclass
+class ScanReport:
+    """What the scan found out about the file itself."""
+
+    clean: bool = False  # ended with a footer and the closing magic
+    end: str = "not read"  # "clean", or why the scan stopped
+    last_log_time: int | None = None
+    first_log_time: int | None = None
+    chunks: int = 0
+    bad_chunks: int = 0  # CRC mismatch or undecodable: skipped
+    messages: int = 0
+    intact_bytes: int = 0
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    topics: dict[int, str] = field(default_factory=dict)
+    schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
+    channels: dict[int, tuple[int, str, str]] = field(default_factory=dict)  # schema, topic, enc
+
+
+def _string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    return bytes(buf[pos + 4 : pos + 4 + n]).decode(), pos + 4 + n
+
+
+def _string_map(buf: bytes | memoryview, pos: int) -> dict[str, str]:
+    (n,) = _U32.unpack_from(buf, pos)
+    end, pos, out = pos + 4 + n, pos + 4, {}
+    while pos < end:
+        k, pos = _string(buf, pos)
+        v, pos = _string(buf, pos)
+        out[k] = v
+    return out
+
+
+class McapScan:
+    """Iterate ``(topic, log_time_ns, data)`` of the chosen topics, in file order."""
+
+    def __init__(self, path: str | Path, topics: Iterable[str] | None = None,
+                 validate_crcs: bool = True) -> None:
+        self.path = Path(path)
+        self.want = None if topics is None else frozenset(topics)
+        self.validate_crcs = validate_crcs
+        self.report = ScanReport()
+        self._zstd = zstandard.ZstdDecompressor()
+
+    def __iter__(self) -> Iterator[tuple[str, int, bytes]]:
+        with self.path.open("rb") as fh:
+            if fh.read(len(MAGIC)) != MAGIC:
+                self.report.end = "not an MCAP file (bad magic)"
+                return
+            yield from self._records(fh)
+
+    def _records(self, fh: IO[bytes]) -> Iterator[tuple[str, int, bytes]]:
+        rep = self.report
+        while True:
+            head = fh.read(9)
+            if len(head) < 9:
+                rep.end = "cut (no footer)"
+                return
+            op, length = _REC.unpack(head)
+            body = fh.read(length)
+            if len(body) < length:
+                rep.end = "cut inside a record"
+                return
+            if op == OP_CHUNK:
+                yield from self._chunk(body)
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                yield from self._inner(body, op, 0, length)
+            elif op == OP_METADATA:
+                name, pos = _string(body, 0)
+                rep.metadata[name] = _string_map(body, pos)
+            elif op == OP_FOOTER:
+                rep.clean = fh.read(len(MAGIC)) == MAGIC
+                rep.end = "clean" if rep.clean else "footer without closing magic"
+                return
+            rep.intact_bytes = fh.tell()
+
+    def _chunk(self, body: bytes) -> Iterator[tuple[str, int, bytes]]:
+        rep = self.report
+        _, _, size, crc, clen = _CHUNK.unpack_from(body, 0)
+        compression = body[_CHUNK.size : _CHUNK.size + clen].decode()
+        pos = _CHUNK.size + clen
+        (n,) = struct.unpack_from("<Q", body, pos)
+        data = body[pos + 8 : pos + 8 + n]
+        try:
+            if compression == "zstd":
+                data = self._zstd.decompress(data, max_output_size=size)
+            elif compression == "lz4":
+                import lz4.frame  # optional: rigd writes zstd
+
+                data = lz4.frame.decompress(data)
+            elif compression:
+                raise ValueError(compression)
+        except (zstandard.ZstdError, ValueError, ImportError):
+            rep.bad_chunks += 1
+            return
+        if self.validate_crcs and crc and zlib.crc32(data) != crc:
+            rep.bad_chunks += 1
+            return
+        rep.chunks += 1
+        mv = memoryview(data)
+        p, end = 0, len(data)
+        while p + 9 <= end:
+            op, length = _REC.unpack_from(mv, p)
+            yield from self._inner(mv, op, p + 9, length)
+            p += 9 + length
+
+    def _inner(self, buf: bytes | memoryview, op: int, pos: int,
+               length: int) -> Iterator[tuple[str, int, bytes]]:
+        rep = self.report
+        if op == OP_MESSAGE:
+            channel, _, log_time, _ = _MSG.unpack_from(buf, pos)
+            rep.messages += 1
+            if rep.first_log_time is None:
+                rep.first_log_time = log_time
+            rep.last_log_time = log_time
+            topic = rep.topics.get(channel)
+            if topic is not None and (self.want is None or topic in self.want):
+                yield topic, log_time, bytes(buf[pos + _MSG.size : pos + length])
+        elif op == OP_CHANNEL:
+            (cid,) = _U16.unpack_from(buf, pos)
+            (sid,) = _U16.unpack_from(buf, pos + 2)
+            topic, p = _string(buf, pos + 4)
+            encoding, _ = _string(buf, p)
+            rep.topics[cid] = topic
+            rep.channels[cid] = (sid, topic, encoding)
+        elif op == OP_SCHEMA:
+            (sid,) = _U16.unpack_from(buf, pos)
+            name, p = _string(buf, pos + 2)
+            encoding, p = _string(buf, p)
+            (n,) = _U32.unpack_from(buf, p)
+            rep.schemas[sid] = (name, encoding, bytes(buf[p + 4 : p + 4 + n]))

@@ -1,0 +1,222 @@
+"""One pass over a run's log: everything ``rigd replay`` reports.
+
+Memory stays bounded however long the log: quantiles come from fixed
+histograms (10 µs bins), step metrics are computed on the fly
+(:mod:`.steps`), and the plot series are decimated to a fixed size.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import orjson
+
+from ..config import RigConfig
+from .mcapscan import ScanReport
+from .steps import StepTracker
+
+BIN_S = 10e-6
+N_BINS = 100_000  # 10 µs bins up to 1 s; the last bin takes everything above
+MIN_STEP_RAD = math.radians(0.5)
+
+
+class Histogram:
+    def __init__(self) -> None:
+        self.counts = [0] * (N_BINS + 1)
+        self.n = 0
+        self.max = 0.0
+
+    def add(self, x: float) -> None:
+        k = int(x / BIN_S)
+        self.counts[k if k < N_BINS else N_BINS] += 1
+        self.n += 1
+        if x > self.max:
+            self.max = x
+
+    def quantile(self, q: float) -> float | None:
+        if not self.n:
+            return None
+        rank, acc = q * self.n, 0
+        for k, c in enumerate(self.counts):
+            acc += c
+            if acc >= rank:
+                return min(self.max, (k + 1) * BIN_S)  # upper edge of the bin
+        return self.max
+
+
+class Decimated:
+    """At most ``cap`` rows: when full, keep every other row and double the stride."""
+
+    def __init__(self, cap: int = 20_000) -> None:
+        self.cap, self.stride, self.rows, self._k = cap, 1, [], 0
+        self.rows: list[tuple[Any, ...]]
+
+    def add(self, row: tuple[Any, ...]) -> None:
+        self._k += 1
+        if self._k < self.stride:
+            return
+        self._k = 0
+        self.rows.append(row)
+        if len(self.rows) >= self.cap:
+            self.rows = self.rows[::2]
+            self.stride *= 2
+
+
+@dataclass
+class Summary:
+    report: ScanReport
+    rigd: dict[str, str] = field(default_factory=dict)
+    config: RigConfig | None = None
+    cycles: int = 0
+    t_first: float | None = None
+    t_last: float | None = None
+    states: list[list[Any]] = field(default_factory=list)  # [state, t_start, t_end]
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    end: dict[str, Any] | None = None
+    stats: dict[str, Any] | None = None
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    late: Histogram = field(default_factory=Histogram)
+    age: Histogram = field(default_factory=Histogram)
+    over_budget: int = 0
+    missed: int = 0
+    saturated_s: float = 0.0
+    i_clamped_s: float = 0.0
+    max_tilt_deg: float = 0.0
+    max_angle_deg: float = 0.0
+    non_finite: int = 0
+    non_monotonic: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    series: Decimated = field(default_factory=Decimated)
+    step_series: list[list[tuple[float, float]]] = field(default_factory=list)
+
+
+class Summarizer:
+    """Feed it ``(topic, log_time, data)`` in file order; read ``summary`` at the end."""
+
+    def __init__(self, report: ScanReport) -> None:
+        self.s = Summary(report)
+        self._recent: deque[dict[str, Any]] = deque(maxlen=10)
+        self._step: StepTracker | None = None
+        self._period = 0.005
+        self._i_limit = math.inf
+        self._prev_t: float | None = None
+        self._handlers: dict[str, Callable[[dict[str, Any]], None]] = {
+            "/rigd/cycle": self._cycle, "/rigd/event": self._event, "/rigd/stats": self._stats,
+        }
+
+    def configure(self, metadata: dict[str, dict[str, str]]) -> None:
+        self.s.rigd = metadata.get("rigd", {})
+        cfg_json = metadata.get("config", {}).get("json")
+        if cfg_json:
+            self.s.config = RigConfig.model_validate_json(cfg_json)
+            self._period = 1.0 / self.s.config.loop.rate_hz
+            self._i_limit = self.s.config.control.i_limit
+
+    def feed(self, messages: Iterable[tuple[str, int, bytes]]) -> Summary:
+        counts = self.s.counts
+        configured = False
+        for topic, _, data in messages:
+            if not configured:
+                self.configure(self.s.report.metadata)  # metadata precedes the chunks
+                configured = True
+            counts[topic] = counts.get(topic, 0) + 1
+            handler = self._handlers.get(topic)
+            if handler is not None:
+                handler(orjson.loads(data))
+        self._close_step()
+        self._close_state()
+        return self.s
+
+    # -- per message ------------------------------------------------------------
+    def _cycle(self, c: dict[str, Any]) -> None:
+        s = self.s
+        t, state = c["t"], c["state"]
+        s.cycles += 1
+        if s.t_first is None:
+            s.t_first = t
+        prev = self._prev_t
+        dt = 0.0 if prev is None else t - prev
+        if prev is not None and t <= prev:
+            s.non_monotonic += 1
+        self._prev_t = t
+        s.t_last = t
+        if not s.states or s.states[-1][0] != state:
+            self._close_state()
+            s.states.append([state, t, t])
+        late = c["late"]
+        s.late.add(late)
+        if late > self._period:
+            s.missed += int(late / self._period)
+        if late > 0.5 * self._period:
+            s.over_budget += 1
+        theta, tilt = c["theta"], c["tilt"]
+        if c["frame_seq"] >= 0:
+            s.age.add(c["frame_age"])
+        flying = state in ("RUN", "LANDING")
+        if flying:
+            if theta is None:
+                s.non_finite += 1
+            u = c["u"]
+            if u <= 0.0 or u >= 1.0:
+                s.saturated_s += dt
+            i = c["i"]
+            if i is not None and abs(i) >= self._i_limit - 1e-12:
+                s.i_clamped_s += dt
+        if theta is not None:
+            s.max_angle_deg = max(s.max_angle_deg, abs(math.degrees(theta)))
+            if tilt is not None:
+                s.max_tilt_deg = max(s.max_tilt_deg, abs(math.degrees(tilt)))
+        self._recent.append(c)
+        if self._step is not None:
+            if flying and theta is not None:
+                self._add_to_step(t, theta)
+            else:
+                self._close_step()
+        s.series.add((t, theta, c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"],
+                      c["frame_age"], late, state))
+
+    def _start_step(self, ev: dict[str, Any]) -> None:
+        """A new target: the step starts at the record of the cycle that set it."""
+        self._close_step()
+        last = self._recent[-1] if self._recent else None
+        if last is None or last["theta"] is None:
+            return
+        if abs(ev["target"] - last["theta"]) < MIN_STEP_RAD:
+            return
+        self._step = StepTracker(last["t"], last["theta"], ev["target"])
+        self.s.step_series.append([])
+        self._add_to_step(last["t"], last["theta"])
+
+    def _add_to_step(self, t: float, theta: float) -> None:
+        step = self._step
+        assert step is not None
+        step.add(t, theta)
+        series = self.s.step_series[-1]
+        if len(series) < 5000:
+            series.append((t - step.t0, theta))
+
+    def _close_step(self) -> None:
+        if self._step is not None:
+            self.s.steps.append(self._step.metrics())
+            self._step = None
+
+    def _close_state(self) -> None:
+        if self.s.states and self.s.t_last is not None:
+            self.s.states[-1][2] = self.s.t_last
+
+    def _event(self, e: dict[str, Any]) -> None:
+        kind = e.get("kind")
+        if kind == "fault":
+            self.s.faults.append(dict(e, last_cycles=list(self._recent)))
+        elif kind == "setpoint":
+            # The event follows the record of the cycle it happened in.
+            self._start_step(e)
+        elif kind == "end":
+            self.s.end = e
+
+    def _stats(self, st: dict[str, Any]) -> None:
+        self.s.stats = st

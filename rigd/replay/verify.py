@@ -1,0 +1,123 @@
+"""Re-execute a run from its log: the recorded bytes, with their recorded arrival
+times, through the same cycle code and config.
+
+``verify`` compares every command and state with the log ("reproduced N cycles
+exactly", or the first cycle that differs). ``what_if`` runs the same frames
+through another config and returns the commands it would have sent: open loop,
+since the rig reacted to the original commands, not to these.
+"""
+
+from __future__ import annotations
+
+import base64
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import orjson
+
+from ..config import RigConfig
+from ..cycle import ControlCycle, CycleInput
+from ..estimator import NS
+from .mcapscan import McapScan
+
+TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/rx", "/rigd/tx")
+
+
+@dataclass
+class ReplayedCycle:
+    index: int
+    recorded: dict[str, Any]
+    recorded_tx: bytes | None
+    replayed: dict[str, Any]
+    replayed_tx: bytes
+
+
+@dataclass
+class VerifyResult:
+    cycles: int = 0
+    first_divergence: dict[str, Any] | None = None
+    end: str = ""
+    config_source: str = "recorded"
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def exact(self) -> bool:
+        return self.first_divergence is None and self.cycles > 0
+
+
+def recorded_config(path: Path) -> tuple[RigConfig, dict[str, dict[str, str]]]:
+    scan = McapScan(path, topics=())
+    for _ in scan:
+        pass
+    meta = scan.report.metadata
+    if "config" not in meta:
+        raise ValueError(f"{path}: no config metadata: not a rigd log")
+    return RigConfig.model_validate_json(meta["config"]["json"]), meta
+
+
+def replay_cycles(
+    path: Path, cfg: RigConfig, progress: Callable[[int], None] | None = None
+) -> Iterator[ReplayedCycle]:
+    """Feed the log through a fresh ControlCycle; yield each cycle, both sides."""
+    scan = McapScan(path, topics=TOPICS)
+    cycle = ControlCycle(cfg)
+    wall0: int | None = None
+    rx: list[tuple[int, bytes]] = []
+    tx: bytes | None = None
+    inputs: dict[str, Any] = {"stop": 0, "link_up": True, "link_error": ""}
+    index = 0
+    for topic, log_time, data in scan:
+        if wall0 is None:
+            start = scan.report.metadata.get("rigd", {}).get("start_wall_ns")
+            wall0 = int(start) if start else None
+        msg = orjson.loads(data)
+        if topic == "/rigd/rx":
+            rx.append((log_time - (wall0 or 0), base64.b64decode(msg["data"])))
+        elif topic == "/rigd/tx":
+            tx = base64.b64decode(msg["data"])
+        elif topic == "/rigd/event" and msg.get("kind") == "input":
+            inputs = {k: msg[k] for k in ("stop", "link_up", "link_error")}
+        elif topic == "/rigd/cycle":
+            t_ns = log_time - wall0 if wall0 is not None else round(msg["t"] * NS)
+            inp = CycleInput(t_ns, round(msg["late"] * NS), rx, inputs["link_up"],
+                             inputs["stop"], inputs["link_error"])
+            out = cycle.step(inp)
+            yield ReplayedCycle(index, msg, tx, out.record, out.tx)
+            rx, tx = [], None
+            index += 1
+            if progress is not None and index % 5000 == 0:
+                progress(5000)
+
+
+def verify(path: Path, cfg: RigConfig | None = None,
+           progress: Callable[[int], None] | None = None) -> VerifyResult:
+    """Compare every replayed command and state with the recorded ones."""
+    recorded, _ = recorded_config(path)
+    result = VerifyResult(config_source="recorded" if cfg is None else "override")
+    for rc in replay_cycles(path, cfg or recorded, progress):
+        result.cycles += 1
+        same_tx = rc.recorded_tx is None or rc.recorded_tx == rc.replayed_tx
+        if same_tx and rc.recorded == rc.replayed:
+            continue
+        diff = {k: {"recorded": rc.recorded.get(k), "replayed": rc.replayed.get(k)}
+                for k in rc.replayed if rc.recorded.get(k) != rc.replayed.get(k)}
+        if not same_tx:
+            diff["command"] = {"recorded": _hex(rc.recorded_tx), "replayed": _hex(rc.replayed_tx)}
+        result.first_divergence = {"cycle": rc.index, "t": rc.recorded["t"], "differs": diff}
+        break
+    if result.cycles == 0:
+        result.notes.append("no cycles in the log")
+    return result
+
+
+def _hex(data: bytes | None) -> str | None:
+    return None if data is None else data.hex(" ")
+
+
+def what_if(path: Path, other: RigConfig,
+            progress: Callable[[int], None] | None = None) -> list[tuple[float, float, float, str]]:
+    """(t, recorded u, what-if u, what-if state) per cycle: open loop."""
+    return [(rc.recorded["t"], rc.recorded["u"], rc.replayed["u"], rc.replayed["state"])
+            for rc in replay_cycles(path, other, progress)]
