@@ -20,6 +20,7 @@ from typing import IO, Any
 from mcap.writer import CompressionType, Writer
 
 from . import __version__
+from .config import RigConfig
 from .errors import LogError
 
 CYCLE_SCHEMA: dict[str, Any] = {
@@ -77,6 +78,24 @@ def _finite(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_finite(v) for v in value]
     return value
+
+
+def run_metadata(
+    cfg: RigConfig, port: str, wall0_ns: int, duration_s: float | None
+) -> dict[str, dict[str, str]]:
+    """The MCAP metadata of a run: who wrote it, when, on what, with which config."""
+    return {
+        "rigd": {
+            "version": __version__,
+            "start_wall_ns": str(wall0_ns),
+            "start_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(wall0_ns / 1e9)),
+            "port": port,
+            "frame_type": cfg.serial.frame_type,
+            "rate_hz": str(cfg.loop.rate_hz),
+            "duration_s": "" if duration_s is None else str(duration_s),
+        },
+        "config": {"json": cfg.model_dump_json()},
+    }
 
 
 def log_path(log_dir: str | Path, wall_start_s: float) -> Path:

@@ -100,6 +100,23 @@ class Runner:
         self.last_events = out.events
         return out.tx
 
+    def finish(self, t_ns: int) -> None:
+        """The last stats and the "end" event: how the run ended, for replay."""
+        fault = self.cycle.fault
+        self.sink.stats(t_ns, self.counters(t_ns))
+        self.sink.event(
+            t_ns,
+            {
+                "t": t_ns / NS,
+                "kind": "end",
+                "state": self.state.value,
+                "exit_code": self.exit_code,
+                "stop_reason": self.stop_reason,
+                "cycles": self.cycle.cycles,
+                "fault": None if fault is None else fault.code.value,
+            },
+        )
+
     def counters(self, t_ns: int) -> dict[str, Any]:
         c = self.cycle
         dec = asdict(c.decoder.stats)

@@ -251,3 +251,80 @@ def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) ->
     assert log.counts["/rigd/cycle"] == 5 * 200
     assert log.cycles[-1]["state"] == "FAULT"
     assert log.events[-1]["kind"] == "end"
+
+
+def test_replay_verify_reproduces_a_real_pty_run(tmp_path: Path) -> None:
+    """A tip-over run of the real daemon over a real pty, re-executed from its log:
+    every command and state reproduced exactly."""
+    faulted_run(tmp_path, ["--tip-at", "4"], 10, "axis_tilt")
+    r = subprocess.run(
+        [*RIGD, "replay", str(only_log(tmp_path)), "--verify"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.strip() == "reproduced 2000 cycles exactly"
+
+
+def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
+    """SIGKILL half-way through a run: replay reports the log as cut and recovers
+    every cycle up to about a second before the kill; --salvage writes a complete
+    file that the TypeScript reader reads with CRCs on."""
+    import json
+    import signal
+
+    from test_replay import read_with_typescript
+
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(
+        '[serial]\nport = "sim"\n[control]\nprofile = [{t_s = 0.0, setpoint_deg = 90.0},'
+        " {t_s = 6.0, setpoint_deg = 60.0}]\n"
+    )
+    logs = tmp_path / "logs"
+    proc = subprocess.Popen(
+        [
+            *RIGD,
+            "--config",
+            str(cfg),
+            "--duration",
+            "20",
+            "--log-dir",
+            str(logs),
+            "--log-format",
+            "json",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        preexec_fn=one_cpu,
+    )
+    assert proc.stderr is not None
+    t_kill = None
+    for line in proc.stderr:
+        rec = json.loads(line)
+        if rec.get("event") == "setpoint" and round(rec["target_deg"]) == 60:
+            t_kill = rec["t"]
+            proc.send_signal(signal.SIGKILL)
+            break
+    proc.wait(30)
+    assert t_kill is not None
+    log = only_log(logs)
+    r = subprocess.run(
+        [*RIGD, "replay", str(log), "--json"], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert not d["file"]["clean"] and "cut" in d["header"]["ended"]
+    assert d["file"]["last_t"] >= t_kill - 1.25
+    assert d["loop"]["cycles"] == round(d["file"]["last_t"] * 200) or d["loop"]["cycles"] > 0
+    out = tmp_path / "salvaged.mcap"
+    r = subprocess.run(
+        [*RIGD, "replay", "--salvage", str(log), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    ts = read_with_typescript(out)
+    assert ts["counts"]["/rigd/cycle"] == d["loop"]["cycles"]

@@ -5,9 +5,13 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from . import run, sim
+from . import replay, run, sim
 
-VERBS: dict[str, Callable[[Sequence[str]], int]] = {"run": run.main, "sim": sim.main}
+VERBS: dict[str, Callable[[Sequence[str]], int]] = {
+    "run": run.main,
+    "sim": sim.main,
+    "replay": replay.main,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -5,20 +5,18 @@ from __future__ import annotations
 import argparse
 import asyncio
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import structlog
 
-from .. import __version__
 from ..config import SIM_PORT, RigConfig, load, validate
 from ..daemon import serve, wall_and_clock
 from ..errors import ConfigError, LinkError, LogError
 from ..link import check_port
 from ..logsetup import configure
-from ..mcaplog import McapSink, log_path
+from ..mcaplog import McapSink, log_path, run_metadata
 from ..runner import EXIT_USAGE, Runner
 from .embedded import EmbeddedSim
 
@@ -68,21 +66,6 @@ def main(argv: Sequence[str]) -> int:
     return asyncio.run(_run(cfg, args))
 
 
-def _metadata(cfg: RigConfig, port: str, wall0_ns: int, duration: float | None) -> dict[str, Any]:
-    return {
-        "rigd": {
-            "version": __version__,
-            "start_wall_ns": str(wall0_ns),
-            "start_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(wall0_ns / 1e9)),
-            "port": port,
-            "frame_type": cfg.serial.frame_type,
-            "rate_hz": str(cfg.loop.rate_hz),
-            "duration_s": "" if duration is None else str(duration),
-        },
-        "config": {"json": cfg.model_dump_json()},
-    }
-
-
 async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
     where = args.config or "<built-in defaults>"
     embedded: EmbeddedSim | None = None
@@ -100,7 +83,7 @@ async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
     try:
         sink = McapSink(
             log_path(cfg.log.dir, wall0 / 1e9),
-            _metadata(cfg, port, wall0, args.duration),
+            run_metadata(cfg, port, wall0, args.duration),
             wall0,
             cfg.log.chunk_kib,
             cfg.log.flush_s,
@@ -133,18 +116,7 @@ async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
 
 def _finish(sink: McapSink, runner: Runner | None, t_ns: int) -> None:
     if runner is not None:
-        fault = runner.cycle.fault
-        end: dict[str, Any] = {
-            "t": t_ns / 1e9,
-            "kind": "end",
-            "state": runner.state.value,
-            "exit_code": runner.exit_code,
-            "stop_reason": runner.stop_reason,
-            "cycles": runner.cycle.cycles,
-            "fault": None if fault is None else fault.code.value,
-        }
-        sink.stats(t_ns, runner.counters(t_ns))
-        sink.event(t_ns, end)
+        runner.finish(t_ns)
     try:
         sink.close()
     except LogError as exc:

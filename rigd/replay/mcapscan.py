@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -66,13 +66,19 @@ def _string_map(buf: bytes | memoryview, pos: int) -> dict[str, str]:
 class McapScan:
     """Iterate ``(topic, log_time_ns, data)`` of the chosen topics, in file order."""
 
-    def __init__(self, path: str | Path, topics: Iterable[str] | None = None,
-                 validate_crcs: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        topics: Iterable[str] | None = None,
+        validate_crcs: bool = True,
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
         self.path = Path(path)
         self.want = None if topics is None else frozenset(topics)
         self.validate_crcs = validate_crcs
         self.report = ScanReport()
         self._zstd = zstandard.ZstdDecompressor()
+        self.progress = progress  # called with the bytes of each record read
 
     def __iter__(self) -> Iterator[tuple[str, int, bytes]]:
         with self.path.open("rb") as fh:
@@ -93,6 +99,8 @@ class McapScan:
             if len(body) < length:
                 rep.end = "cut inside a record"
                 return
+            if self.progress is not None:
+                self.progress(9 + length)
             if op == OP_CHUNK:
                 yield from self._chunk(body)
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
@@ -136,8 +144,9 @@ class McapScan:
             yield from self._inner(mv, op, p + 9, length)
             p += 9 + length
 
-    def _inner(self, buf: bytes | memoryview, op: int, pos: int,
-               length: int) -> Iterator[tuple[str, int, bytes]]:
+    def _inner(
+        self, buf: bytes | memoryview, op: int, pos: int, length: int
+    ) -> Iterator[tuple[str, int, bytes]]:
         rep = self.report
         if op == OP_MESSAGE:
             channel, _, log_time, _ = _MSG.unpack_from(buf, pos)

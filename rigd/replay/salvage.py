@@ -13,11 +13,19 @@ from .mcapscan import McapScan, ScanReport
 def salvage(src: Path, dst: Path, metadata: dict[str, dict[str, str]] | None = None) -> ScanReport:
     """Copy every message of every intact chunk of ``src`` into ``dst``, with its
     schemas, channels and metadata (``metadata`` replaces entries by name)."""
+    first = McapScan(src, topics=())
+    for _ in first:  # a pass for the metadata, which readers want before the messages
+        pass
+    meta = dict(first.report.metadata)
+    meta.update(metadata or {})
     scan = McapScan(src)
     with dst.open("wb") as fh:
-        writer = Writer(fh, chunk_size=1024 * 1024, compression=CompressionType.ZSTD,
-                        enable_data_crcs=True)
+        writer = Writer(
+            fh, chunk_size=1024 * 1024, compression=CompressionType.ZSTD, enable_data_crcs=True
+        )
         writer.start(profile="", library=f"rigd {__version__} salvage")
+        for name, values in meta.items():
+            writer.add_metadata(name, values)
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
         by_topic: dict[str, int] = {}
@@ -30,16 +38,17 @@ def salvage(src: Path, dst: Path, metadata: dict[str, dict[str, str]] | None = N
             n = seq.get(cid, 0)
             seq[cid] = n + 1
             writer.add_message(cid, log_time, data, log_time, sequence=n)
-        meta = dict(scan.report.metadata)
-        meta.update(metadata or {})
-        for name, values in meta.items():
-            writer.add_metadata(name, values)
         writer.finish()
     return scan.report
 
 
-def _register(writer: Writer, rep: ScanReport, topic: str, schema_ids: dict[int, int],
-              channel_ids: dict[int, int]) -> int:
+def _register(
+    writer: Writer,
+    rep: ScanReport,
+    topic: str,
+    schema_ids: dict[int, int],
+    channel_ids: dict[int, int],
+) -> int:
     old = next(k for k, v in rep.topics.items() if v == topic)
     sid_old, _, encoding = rep.channels[old]
     sid = 0

@@ -25,6 +25,7 @@ class StepTracker:
     t0: float
     theta0: float
     target: float
+    landing: bool = False  # the ramp to rest on a stop, not a setpoint step
     tail_s: float = 0.5  # the steady-state error is the mean error over the last tail_s
     n: int = 0
     _t_lo: float | None = None
@@ -66,8 +67,9 @@ class StepTracker:
 
     def metrics(self) -> dict[str, Any]:
         yf = self.y_final
-        rise = (self._t_hi - self._t_lo) if self._t_lo is not None and self._t_hi is not None \
-            else None
+        rise = (
+            (self._t_hi - self._t_lo) if self._t_lo is not None and self._t_hi is not None else None
+        )
         overshoot = 0.0
         if abs(self._max_signed) > abs(yf) and yf:
             overshoot = abs(100.0 * (abs(self._max_signed) - abs(yf)) / yf)
@@ -77,6 +79,7 @@ class StepTracker:
         sse = sum(e for _, e in self._tail) / len(self._tail) if self._tail else None
         return {
             "t_start": self.t0,
+            "landing": self.landing,
             "from_deg": math.degrees(self.theta0),
             "target_deg": math.degrees(self.target),
             "duration_s": self._last_t,

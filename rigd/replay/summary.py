@@ -52,8 +52,8 @@ class Decimated:
     """At most ``cap`` rows: when full, keep every other row and double the stride."""
 
     def __init__(self, cap: int = 20_000) -> None:
-        self.cap, self.stride, self.rows, self._k = cap, 1, [], 0
-        self.rows: list[tuple[Any, ...]]
+        self.cap, self.stride, self._k = cap, 1, 0
+        self.rows: list[tuple[Any, ...]] = []
 
     def add(self, row: tuple[Any, ...]) -> None:
         self._k += 1
@@ -76,6 +76,7 @@ class Summary:
     t_last: float | None = None
     states: list[list[Any]] = field(default_factory=list)  # [state, t_start, t_end]
     faults: list[dict[str, Any]] = field(default_factory=list)
+    transitions: list[dict[str, Any]] = field(default_factory=list)
     end: dict[str, Any] | None = None
     stats: dict[str, Any] | None = None
     steps: list[dict[str, Any]] = field(default_factory=list)
@@ -105,7 +106,9 @@ class Summarizer:
         self._i_limit = math.inf
         self._prev_t: float | None = None
         self._handlers: dict[str, Callable[[dict[str, Any]], None]] = {
-            "/rigd/cycle": self._cycle, "/rigd/event": self._event, "/rigd/stats": self._stats,
+            "/rigd/cycle": self._cycle,
+            "/rigd/event": self._event,
+            "/rigd/stats": self._stats,
         }
 
     def configure(self, metadata: dict[str, dict[str, str]]) -> None:
@@ -176,8 +179,21 @@ class Summarizer:
                 self._add_to_step(t, theta)
             else:
                 self._close_step()
-        s.series.add((t, theta, c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"],
-                      c["frame_age"], late, state))
+        s.series.add(
+            (
+                t,
+                theta,
+                c["setpoint"],
+                c["u"],
+                c["p"],
+                c["i"],
+                c["d"],
+                c["ff"],
+                c["frame_age"],
+                late,
+                state,
+            )
+        )
 
     def _start_step(self, ev: dict[str, Any]) -> None:
         """A new target: the step starts at the record of the cycle that set it."""
@@ -187,7 +203,9 @@ class Summarizer:
             return
         if abs(ev["target"] - last["theta"]) < MIN_STEP_RAD:
             return
-        self._step = StepTracker(last["t"], last["theta"], ev["target"])
+        self._step = StepTracker(
+            last["t"], last["theta"], ev["target"], landing=last["state"] == "LANDING"
+        )
         self.s.step_series.append([])
         self._add_to_step(last["t"], last["theta"])
 
@@ -210,6 +228,8 @@ class Summarizer:
 
     def _event(self, e: dict[str, Any]) -> None:
         kind = e.get("kind")
+        if kind in ("state", "fault"):
+            self.s.transitions.append(e)
         if kind == "fault":
             self.s.faults.append(dict(e, last_cycles=list(self._recent)))
         elif kind == "setpoint":

@@ -61,17 +61,16 @@ def replay_cycles(
     path: Path, cfg: RigConfig, progress: Callable[[int], None] | None = None
 ) -> Iterator[ReplayedCycle]:
     """Feed the log through a fresh ControlCycle; yield each cycle, both sides."""
+    _, meta = recorded_config(path)  # metadata may sit anywhere in the file
+    start = meta.get("rigd", {}).get("start_wall_ns")
+    wall0 = int(start) if start else None
     scan = McapScan(path, topics=TOPICS)
     cycle = ControlCycle(cfg)
-    wall0: int | None = None
     rx: list[tuple[int, bytes]] = []
     tx: bytes | None = None
     inputs: dict[str, Any] = {"stop": 0, "link_up": True, "link_error": ""}
     index = 0
     for topic, log_time, data in scan:
-        if wall0 is None:
-            start = scan.report.metadata.get("rigd", {}).get("start_wall_ns")
-            wall0 = int(start) if start else None
         msg = orjson.loads(data)
         if topic == "/rigd/rx":
             rx.append((log_time - (wall0 or 0), base64.b64decode(msg["data"])))
@@ -81,8 +80,14 @@ def replay_cycles(
             inputs = {k: msg[k] for k in ("stop", "link_up", "link_error")}
         elif topic == "/rigd/cycle":
             t_ns = log_time - wall0 if wall0 is not None else round(msg["t"] * NS)
-            inp = CycleInput(t_ns, round(msg["late"] * NS), rx, inputs["link_up"],
-                             inputs["stop"], inputs["link_error"])
+            inp = CycleInput(
+                t_ns,
+                round(msg["late"] * NS),
+                rx,
+                inputs["link_up"],
+                inputs["stop"],
+                inputs["link_error"],
+            )
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, out.record, out.tx)
             rx, tx = [], None
@@ -91,8 +96,9 @@ def replay_cycles(
                 progress(5000)
 
 
-def verify(path: Path, cfg: RigConfig | None = None,
-           progress: Callable[[int], None] | None = None) -> VerifyResult:
+def verify(
+    path: Path, cfg: RigConfig | None = None, progress: Callable[[int], None] | None = None
+) -> VerifyResult:
     """Compare every replayed command and state with the recorded ones."""
     recorded, _ = recorded_config(path)
     result = VerifyResult(config_source="recorded" if cfg is None else "override")
@@ -101,8 +107,11 @@ def verify(path: Path, cfg: RigConfig | None = None,
         same_tx = rc.recorded_tx is None or rc.recorded_tx == rc.replayed_tx
         if same_tx and rc.recorded == rc.replayed:
             continue
-        diff = {k: {"recorded": rc.recorded.get(k), "replayed": rc.replayed.get(k)}
-                for k in rc.replayed if rc.recorded.get(k) != rc.replayed.get(k)}
+        diff = {
+            k: {"recorded": rc.recorded.get(k), "replayed": rc.replayed.get(k)}
+            for k in rc.replayed
+            if rc.recorded.get(k) != rc.replayed.get(k)
+        }
         if not same_tx:
             diff["command"] = {"recorded": _hex(rc.recorded_tx), "replayed": _hex(rc.replayed_tx)}
         result.first_divergence = {"cycle": rc.index, "t": rc.recorded["t"], "differs": diff}
@@ -116,8 +125,11 @@ def _hex(data: bytes | None) -> str | None:
     return None if data is None else data.hex(" ")
 
 
-def what_if(path: Path, other: RigConfig,
-            progress: Callable[[int], None] | None = None) -> list[tuple[float, float, float, str]]:
+def what_if(
+    path: Path, other: RigConfig, progress: Callable[[int], None] | None = None
+) -> list[tuple[float, float, float, str]]:
     """(t, recorded u, what-if u, what-if state) per cycle: open loop."""
-    return [(rc.recorded["t"], rc.recorded["u"], rc.replayed["u"], rc.replayed["state"])
-            for rc in replay_cycles(path, other, progress)]
+    return [
+        (rc.recorded["t"], rc.recorded["u"], rc.replayed["u"], rc.replayed["state"])
+        for rc in replay_cycles(path, other, progress)
+    ]

@@ -73,5 +73,6 @@ def run_virtual(
         tx = runner.tick(deadline, 0, link.take_rx(), link.up)
         link.send(tx)
         deadline += runner.period_ns
+    runner.finish(deadline - runner.period_ns)
     runner.sink.close()
     return runner, device

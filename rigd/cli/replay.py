@@ -1,0 +1,149 @@
+"""``rigd replay RUN.mcap``: explain a run, re-execute it, salvage a cut log."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+from ..config import RigConfig, load
+from ..errors import ConfigError
+from ..replay.mcapscan import McapScan
+from ..replay.report import render_text, to_dict
+from ..replay.salvage import salvage
+from ..replay.summary import Summarizer, Summary
+from ..replay.verify import recorded_config, verify, what_if
+from ..runner import EXIT_USAGE
+
+SUMMARY_TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/stats", "/rigd/rx", "/rigd/tx")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rigd replay", description=__doc__)
+    p.add_argument("log", nargs="?", type=Path, help="a run's MCAP file (complete or cut)")
+    p.add_argument("--json", action="store_true", help="the summary as JSON on stdout")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="write the run's figure")
+    p.add_argument("--against", metavar="TOML|MCAP", help="show how another config differs")
+    p.add_argument(
+        "--verify",
+        action="store_true",
+        help="re-execute the recorded bytes and compare every command and state",
+    )
+    p.add_argument(
+        "--what-if",
+        type=Path,
+        metavar="TOML",
+        help="the commands another config would have sent (open loop)",
+    )
+    p.add_argument(
+        "--salvage",
+        nargs=2,
+        type=Path,
+        metavar=("IN", "OUT"),
+        help="rewrite the intact part of IN as a complete, indexed MCAP",
+    )
+    return p
+
+
+@contextmanager
+def progress_bar(total: int, enabled: bool, unit: str = "B") -> Iterator[Callable[[int], None]]:
+    if not enabled:
+        yield lambda n: None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, unit=unit, unit_scale=True, leave=False, file=sys.stderr) as bar:
+        yield bar.update
+
+
+def summarize(path: Path, show_progress: bool = False) -> Summary:
+    with progress_bar(path.stat().st_size, show_progress) as tick:
+        scan = McapScan(path, SUMMARY_TOPICS, progress=tick)
+        return Summarizer(scan.report).feed(scan)
+
+
+def _other_config(spec: str) -> RigConfig:
+    p = Path(spec)
+    return recorded_config(p)[0] if p.suffix == ".mcap" else load(p)
+
+
+def main(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(list(argv))
+    interactive = sys.stderr.isatty() and not args.json
+    try:
+        if args.salvage:
+            src, dst = args.salvage
+            rep = salvage(src, dst)
+            print(
+                f"{src}: {rep.end}; wrote {rep.messages} messages from {rep.chunks} intact "
+                f"chunks to {dst} ({rep.bad_chunks} bad chunks skipped)"
+            )
+            return 0
+        if args.log is None:
+            build_parser().error("a log file is needed")
+        if not args.log.is_file():
+            raise ConfigError(str(args.log), "", "no such file")
+        if args.verify:
+            return _verify(args.log, interactive)
+        if args.what_if:
+            return _what_if(args.log, load(args.what_if), args.json)
+        summary = summarize(args.log, interactive)
+        against = _other_config(args.against) if args.against else None
+        d = to_dict(summary, against)
+        print(json.dumps(d, indent=2) if args.json else render_text(d))
+        if args.plot:
+            from ..replay.plot import plot
+
+            plot(summary, d, args.plot)
+            if not args.json:
+                print(f"plot: {args.plot}")
+        return 0
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"rigd replay: {exc}".splitlines()[0], file=sys.stderr)
+        return EXIT_USAGE
+
+
+def _verify(path: Path, interactive: bool) -> int:
+    with progress_bar(0, interactive, unit=" cycles") as tick:
+        result = verify(path, progress=tick)
+    if result.exact:
+        print(f"reproduced {result.cycles} cycles exactly")
+        return 0
+    div = result.first_divergence
+    if div is None:
+        print("nothing to verify: " + "; ".join(result.notes))
+        return 1
+    print(
+        f"diverged at cycle {div['cycle']} (t = {div['t']:.6f} s), after {result.cycles - 1} "
+        "identical cycles:"
+    )
+    for key, both in div["differs"].items():
+        print(f"  {key}: recorded {both['recorded']!r}, replayed {both['replayed']!r}")
+    return 1
+
+
+def _what_if(path: Path, other: RigConfig, as_json: bool) -> int:
+    rows = what_if(path, other)
+    diffs = [abs(b - a) for _, a, b, _ in rows]
+    report = {
+        "open_loop": True,
+        "note": "the recorded frames replayed through another config; the rig reacted to the "
+        "original commands, so these are the commands it WOULD have sent, not a new run",
+        "cycles": len(rows),
+        "max_abs_du": max(diffs, default=0.0),
+        "mean_abs_du": sum(diffs) / len(diffs) if diffs else 0.0,
+        "final_state": rows[-1][3] if rows else None,
+    }
+    if as_json:
+        print(json.dumps(report, indent=2))
+    else:
+        print("WHAT-IF (open loop: the rig reacted to the original commands, not to these)")
+        print(
+            f"  cycles {report['cycles']}, throttle difference max {report['max_abs_du']:.4f}"
+            f", mean {report['mean_abs_du']:.4f}; what-if state at the end: "
+            f"{report['final_state']}"
+        )
+    return 0

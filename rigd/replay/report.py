@@ -1,0 +1,198 @@
+"""The summary as a plain dict (``--json``) and as text for a terminal."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..config import RigConfig
+from .summary import Histogram, Summary
+
+
+def _q(h: Histogram) -> dict[str, float | None]:
+    return {"p50": h.quantile(0.5), "p99": h.quantile(0.99), "max": h.max if h.n else None}
+
+
+def how_it_ended(s: Summary) -> str:
+    rep = s.report
+    if s.end is None:
+        cut = "" if s.t_last is None else f" after t = {s.t_last:.3f} s"
+        return f"log cut{cut} ({rep.end}): the process did not finish (killed?)"
+    if s.end.get("fault"):
+        f = s.faults[-1] if s.faults else {"code": s.end["fault"], "message": ""}
+        return f"FAULT {f['code']}: {f.get('message', '')}"
+    last = s.transitions[-1] if s.transitions else {}
+    if last.get("event") == "kill":
+        return f"disarmed at once (second signal, {s.end.get('stop_reason')})"
+    reason = s.end.get("stop_reason") or "end of the bounded run"
+    landed = last.get("event") == "landed"
+    return f"clean stop ({reason}){', landed and disarmed' if landed else ', disarmed'}"
+
+
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_diff(ran: RigConfig, other: RigConfig) -> list[dict[str, Any]]:
+    a, b = flatten(ran.model_dump(mode="json")), flatten(other.model_dump(mode="json"))
+    return [
+        {"key": k, "as_run": a.get(k), "other": b.get(k)}
+        for k in sorted(set(a) | set(b))
+        if a.get(k) != b.get(k)
+    ]
+
+
+def to_dict(s: Summary, against: RigConfig | None = None) -> dict[str, Any]:
+    rep, st, rigd = s.report, s.stats or {}, s.rigd
+    dec = st.get("decoder", {})
+    duration = 0.0 if s.t_first is None or s.t_last is None else s.t_last - s.t_first
+    active = {k for k, n in s.counts.items() if n}
+    return {
+        "file": {
+            "end": rep.end,
+            "clean": rep.clean,
+            "chunks": rep.chunks,
+            "bad_chunks": rep.bad_chunks,
+            "messages": rep.messages,
+            "last_t": s.t_last,
+        },
+        "header": {
+            "rigd_version": rigd.get("version"),
+            "start_utc": rigd.get("start_utc"),
+            "duration_s": duration,
+            "port": rigd.get("port"),
+            "frame_type": rigd.get("frame_type"),
+            "rate_hz": rigd.get("rate_hz"),
+            "ended": how_it_ended(s),
+        },
+        "config": None if s.config is None else s.config.model_dump(mode="json"),
+        "config_diff": None
+        if against is None or s.config is None
+        else config_diff(s.config, against),
+        "states": [{"state": n, "t_start": a, "duration_s": b - a} for n, a, b in s.states],
+        "faults": s.faults,
+        "frames": {
+            "rate_hz": (st.get("valid_frames", 0) / duration) if duration else None,
+            "valid": st.get("valid_frames"),
+            "invalid_matrices": st.get("invalid_frames"),
+            "seq_gaps": dec.get("seq_gaps"),
+            "crc_errors": dec.get("crc_errors"),
+            "unknown_type": dec.get("unknown_type"),
+            "skipped_bytes": dec.get("skipped_bytes"),
+            "by_type": dec.get("by_type"),
+            "age_s": _q(s.age),
+        },
+        "loop": {
+            "cycles": s.cycles,
+            "lateness_s": _q(s.late),
+            "missed_deadlines": s.missed,
+            "over_budget_share": (s.over_budget / s.cycles) if s.cycles else None,
+            "log_dropped": st.get("log_dropped"),
+        },
+        "control": {
+            "steps": s.steps,
+            "saturated_s": s.saturated_s,
+            "i_clamped_s": s.i_clamped_s,
+            "max_tilt_deg": s.max_tilt_deg,
+            "max_angle_deg": s.max_angle_deg,
+        },
+        "sanity": {
+            "non_finite": s.non_finite,
+            "non_monotonic_time": s.non_monotonic,
+            "empty_channels": sorted(set(rep.topics.values()) - active),
+        },
+    }
+
+
+def _ms(x: float | None) -> str:
+    return "—" if x is None else f"{x * 1e3:.3f} ms"
+
+
+def _num(x: float | None, fmt: str = ".3f", unit: str = "") -> str:
+    return (
+        "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:{fmt}}{unit}"
+    )
+
+
+def render_text(d: dict[str, Any]) -> str:
+    h, f, lp, c, fr = d["header"], d["file"], d["loop"], d["control"], d["frames"]
+    cut = "" if f["clean"] else f" (intact up to t = {_num(f['last_t'])} s)"
+    lines = [
+        f"rigd {h['rigd_version']}  started {h['start_utc']}  port {h['port']}  "
+        f"{h['frame_type']}  {h['rate_hz']} Hz",
+        f"duration {h['duration_s']:.3f} s, {lp['cycles']} cycles; file {f['end']}{cut}",
+        f"ended: {h['ended']}",
+        "",
+        "states:",
+    ]
+    lines += [
+        f"  {s['state']:<10} from {s['t_start']:9.3f} s  for {s['duration_s']:9.3f} s"
+        for s in d["states"]
+    ]
+    for fault in d["faults"]:
+        lines += [
+            "",
+            f"FAULT {fault['code']} at t = {fault['t']:.4f} s: {fault['message']}",
+            f"  values: {fault['values']}",
+            "  last cycles:",
+        ]
+        lines += [
+            f"    t={x['t']:.4f} {x['state']:<8} θ={_deg(x['theta'])} "
+            f"tilt={_deg(x['tilt'])} u={x['u']:.4f} arm={x['arm']}"
+            for x in fault["last_cycles"][-5:]
+        ]
+    age = fr["age_s"]
+    lines += [
+        "",
+        f"frames: {_num(fr['rate_hz'], '.1f')} Hz valid, "
+        f"{fr['invalid_matrices']} invalid matrices, {fr['seq_gaps']} sequence gaps, "
+        f"{fr['crc_errors']} CRC errors, {fr['unknown_type']} unknown types, "
+        f"{fr['skipped_bytes']} bytes skipped",
+        f"  age p50 {_ms(age['p50'])}  p99 {_ms(age['p99'])}  max {_ms(age['max'])}",
+    ]
+    late = lp["lateness_s"]
+    lines += [
+        f"loop: lateness p50 {_ms(late['p50'])}  p99 {_ms(late['p99'])}  "
+        f"max {_ms(late['max'])}; {lp['missed_deadlines']} missed deadlines; "
+        f"{_num(100 * (lp['over_budget_share'] or 0), '.2f')} % of cycles over budget "
+        "(> half a period late)"
+    ]
+    lines += [
+        "",
+        f"control: saturated {c['saturated_s']:.3f} s, integrator clamped "
+        f"{c['i_clamped_s']:.3f} s, max tilt {c['max_tilt_deg']:.2f}°, "
+        f"max angle {c['max_angle_deg']:.2f}°",
+    ]
+    for k, st in enumerate(c["steps"], 1):
+        lines.append(
+            f"  {'landing' if st['landing'] else 'step'} {k}: {st['from_deg']:.1f}° → "
+            f"{st['target_deg']:.1f}° at "
+            f"{st['t_start']:.3f} s: rise {_num(st['rise_time_s'])} s, settle "
+            f"{_num(st['settling_time_s'])} s, overshoot {st['overshoot_pct']:.2f} %, "
+            f"steady-state error {_num(st['steady_state_error_deg'])}°, peak "
+            f"{st['peak_deg']:.2f}° (offset-corrected)"
+        )
+    sanity = d["sanity"]
+    lines += [
+        "",
+        f"sanity: {sanity['non_finite']} non-finite angles while flying, "
+        f"{sanity['non_monotonic_time']} non-monotonic times, empty channels: "
+        f"{', '.join(sanity['empty_channels']) or 'none'}",
+    ]
+    if d.get("config_diff") is not None:
+        lines += ["", "config differences (as run → other):"]
+        lines += [f"  {x['key']}: {x['as_run']} → {x['other']}" for x in d["config_diff"]] or [
+            "  none"
+        ]
+    return "\n".join(lines)
+
+
+def _deg(x: float | None) -> str:
+    return "—" if x is None else f"{math.degrees(x):7.2f}°"
