@@ -35,7 +35,9 @@ def generate(path: Path, duration_s: float) -> None:
     profile = [p for p in PROFILE if p["t_s"] < duration_s]
     cfg = RigConfig.model_validate({"loop": {"rate_hz": 500.0}, "control": {"profile": profile}})
     wall0 = 1_765_500_000 * 10**9
-    sink = McapSink(path, run_metadata(cfg, "virtual", wall0, duration_s), wall0)
+    sink = McapSink(
+        path, run_metadata(cfg, "virtual", wall0, duration_s), wall0, block_when_full=True
+    )
     run_virtual(cfg, duration_s, None, sink)
 
 
@@ -67,6 +69,9 @@ def main() -> None:
             generate(path, seconds)
             print(f"generated {path.name} in {time.perf_counter() - t:.0f} s", flush=True)
         runs = [timed_summary(path) for _ in range(args.repeats)]
+        expected = round(seconds * 500)
+        if runs[0]["cycles"] != expected:
+            raise SystemExit(f"{path.name}: {runs[0]['cycles']} cycles, expected {expected}")
         results[label] = {
             "log_s": seconds,
             "file_mb": path.stat().st_size / 2**20,

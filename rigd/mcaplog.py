@@ -115,6 +115,7 @@ class McapSink:
         chunk_kib: int = 128,
         flush_s: float = 1.0,
         max_queue: int = 200_000,
+        block_when_full: bool = False,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -140,13 +141,16 @@ class McapSink:
         self._seq = dict.fromkeys(self._channels, 0)
         self._queue: queue.Queue[Any] = queue.Queue(max_queue)
         self._flush_s = flush_s
+        self._block = block_when_full
         self._thread = threading.Thread(target=self._run, name="rigd-mcap", daemon=True)
         self._thread.start()
 
     # -- control path: never blocks -------------------------------------------
     def _put(self, item: tuple[str, int, Any]) -> None:
         try:
-            self._queue.put_nowait(item)
+            # The daemon never waits on the log; offline writers (the simulated clock
+            # runs far faster than real time) may ask to.
+            self._queue.put(item, block=self._block)
         except queue.Full:
             self.dropped += 1
 

@@ -40,7 +40,9 @@ def simulated_log(
 ) -> Path:
     """A run of the daemon's runner on the simulated clock, logged to MCAP."""
     cfg = RigConfig.model_validate(sections)
-    sink = McapSink(path, run_metadata(cfg, "virtual", WALL0, duration_s), WALL0)
+    sink = McapSink(
+        path, run_metadata(cfg, "virtual", WALL0, duration_s), WALL0, block_when_full=True
+    )
     run_virtual(cfg, duration_s, faults, sink)
     return path
 

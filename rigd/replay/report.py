@@ -129,6 +129,7 @@ def render_text(d: dict[str, Any]) -> str:
         f"{h['frame_type']}  {h['rate_hz']} Hz",
         f"duration {h['duration_s']:.3f} s, {lp['cycles']} cycles; file {f['end']}{cut}",
         f"ended: {h['ended']}",
+        _config_line(d.get("config")),
         "",
         "states:",
     ]
@@ -192,6 +193,19 @@ def render_text(d: dict[str, Any]) -> str:
             "  none"
         ]
     return "\n".join(lines)
+
+
+def _config_line(cfg: dict[str, Any] | None) -> str:
+    if cfg is None:
+        return "config: not recorded"
+    c = cfg["control"]
+    steps = len(c["profile"])
+    target = f"profile of {steps} steps" if steps else f"{c['setpoint_deg']}°"
+    return (
+        f"config as run: setpoint {target}; kp {c['kp']} ki {c['ki']} kd {c['kd']} "
+        f"ks {c['ks']}, D filter {c['d_filter_hz']} Hz, i_limit {c['i_limit']}"
+        f"{'; model feed-forward' if cfg.get('model') else ''} (--json for all of it)"
+    )
 
 
 def _deg(x: float | None) -> str:

@@ -22,6 +22,8 @@ from .steps import StepTracker
 BIN_S = 10e-6
 N_BINS = 100_000  # 10 µs bins up to 1 s; the last bin takes everything above
 MIN_STEP_RAD = math.radians(0.5)
+MAX_PLOTTED_STEPS = 12  # steps whose samples are kept for the step panel (all get metrics)
+SAMPLES_PER_PLOTTED_STEP = 5000
 
 
 class Histogram:
@@ -102,6 +104,7 @@ class Summarizer:
         self.s = Summary(report)
         self._recent: deque[dict[str, Any]] = deque(maxlen=10)
         self._step: StepTracker | None = None
+        self._series: list[tuple[float, float]] | None = None
         self._period = 0.005
         self._i_limit = math.inf
         self._prev_t: float | None = None
@@ -206,15 +209,18 @@ class Summarizer:
         self._step = StepTracker(
             last["t"], last["theta"], ev["target"], landing=last["state"] == "LANDING"
         )
-        self.s.step_series.append([])
+        self._series = None
+        if len(self.s.step_series) < MAX_PLOTTED_STEPS:  # bounded memory on long logs
+            self._series = []
+            self.s.step_series.append(self._series)
         self._add_to_step(last["t"], last["theta"])
 
     def _add_to_step(self, t: float, theta: float) -> None:
         step = self._step
         assert step is not None
         step.add(t, theta)
-        series = self.s.step_series[-1]
-        if len(series) < 5000:
+        series = self._series
+        if series is not None and len(series) < SAMPLES_PER_PLOTTED_STEP:
             series.append((t - step.t0, theta))
 
     def _close_step(self) -> None:
