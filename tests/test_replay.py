@@ -232,8 +232,13 @@ def test_cli_text_json_plot_and_what_if(
     assert "reproduced 4000 cycles exactly" in capsys.readouterr().out
     other = tmp_path / "other.toml"
     other.write_text("[control]\nkp = 0.6\n")
-    assert main(["replay", str(tip_log), "--what-if", str(other)]) == 0
+    whatif_png = tmp_path / "what_if.png"
+    assert main(["replay", str(tip_log), "--what-if", str(other), "--plot", str(whatif_png)]) == 0
     assert "open loop" in capsys.readouterr().out
+    assert whatif_png.stat().st_size > 10_000
+    assert main(["replay", str(tip_log), "--what-if", str(other), "--json"]) == 0
+    w = json.loads(capsys.readouterr().out)
+    assert w["open_loop"] and w["max_abs_du"] > 0 and w["commands"]
     assert main(["replay", str(tip_log), "--against", str(other)]) == 0
     assert "control.kp: 0.3 → 0.6" in capsys.readouterr().out
 

@@ -89,7 +89,7 @@ def main(argv: Sequence[str]) -> int:
         if args.verify:
             return _verify(args.log, interactive)
         if args.what_if:
-            return _what_if(args.log, load(args.what_if), args.json)
+            return _what_if(args.log, load(args.what_if), args.json, args.plot)
         summary = summarize(args.log, interactive)
         against = _other_config(args.against) if args.against else None
         d = to_dict(summary, against)
@@ -125,8 +125,12 @@ def _verify(path: Path, interactive: bool) -> int:
     return 1
 
 
-def _what_if(path: Path, other: RigConfig, as_json: bool) -> int:
+def _what_if(path: Path, other: RigConfig, as_json: bool, png: Path | None) -> int:
     rows = what_if(path, other)
+    if png is not None:
+        from ..replay.plot import plot_what_if
+
+        plot_what_if(rows, png)
     diffs = [abs(b - a) for _, a, b, _ in rows]
     report = {
         "open_loop": True,
@@ -136,6 +140,10 @@ def _what_if(path: Path, other: RigConfig, as_json: bool) -> int:
         "max_abs_du": max(diffs, default=0.0),
         "mean_abs_du": sum(diffs) / len(diffs) if diffs else 0.0,
         "final_state": rows[-1][3] if rows else None,
+        "commands": [
+            {"t": t, "u_recorded": a, "u_what_if": b, "state": st}
+            for t, a, b, st in rows[:: max(1, len(rows) // 2000)]
+        ],
     }
     if as_json:
         print(json.dumps(report, indent=2))

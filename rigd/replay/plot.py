@@ -150,3 +150,40 @@ def _step_panel(ax: Any, s: Summary) -> None:
 
 def _fmt(x: float | None) -> str:
     return "—" if x is None else f"{x:.3f}"
+
+
+def plot_what_if(rows: list[tuple[float, float, float, str]], out: Path) -> None:
+    """Recorded throttle against what another config would have commanded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    step = max(1, len(rows) // 20_000)
+    fig, ax = plt.subplots(figsize=(12, 4.5), layout="constrained")
+    ax.plot(
+        [r[0] for r in rows[::step]],
+        [r[1] for r in rows[::step]],
+        label="recorded u",
+        color="black",
+        lw=1,
+    )
+    ax.plot(
+        [r[0] for r in rows[::step]],
+        [r[2] for r in rows[::step]],
+        label="what-if u",
+        color="#d62728",
+        lw=1,
+    )
+    ax.set_title(
+        "WHAT-IF, open loop: the commands the other config would have sent for the "
+        "same frames (the rig reacted to the recorded ones)",
+        fontsize=10,
+        loc="left",
+    )
+    ax.set_xlabel("time since start (s)")
+    ax.set_ylabel("throttle (0…1)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
