@@ -80,6 +80,7 @@ class ControlConfig(_Section):
     d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
     rate_window_frames: int = Field(4, ge=2, le=100, description="frames in the rate fit")
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
+    i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="integrate only within")
 
     @model_validator(mode="after")
     def _profile_sorted(self) -> ControlConfig:
@@ -103,6 +104,11 @@ class ModelConfig(_Section):
     l_t_m: float = Field(gt=0.0, le=10.0, description="axis to propeller")
     f_max_n: float = Field(gt=0.0, le=10_000.0)
     g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
+    # The dynamics, as identified; `rigd tune` needs them.
+    j_kgm2: float | None = Field(None, gt=0.0, le=100.0, description="inertia about the axis")
+    k_v: float | None = Field(None, ge=0.0, le=10.0, description="viscous drag, N·m·s")
+    k_a: float | None = Field(None, ge=0.0, le=10.0, description="air drag, N·m·s²")
+    motor_tau_s: float | None = Field(None, ge=0.0, le=5.0, description="motor lag")
 
 
 class PlantConfig(_Section):

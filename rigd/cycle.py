@@ -54,7 +54,9 @@ class ControlCycle:
         self.decoder = Decoder()
         self.tracker = FrameTracker(cfg.safety, c.rate_window_frames)
         self.calibrator = Calibrator(cfg.calibration)
-        self.pid = Pid(PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit))
+        self.pid = Pid(
+            PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit, i_band=math.radians(c.i_band_deg))
+        )
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)
         self.ramp = Ramp(math.radians(c.setpoint_rate_deg_s))
         self.state = State.WAIT

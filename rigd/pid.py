@@ -21,6 +21,7 @@ class PidGains:
     i_limit: float
     u_min: float = 0.0
     u_max: float = 1.0
+    i_band: float = math.inf  # integrate only while |error| is below this (rad)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,11 +72,12 @@ class Pid:
         error = setpoint - measurement
         p = g.kp * error
         d = -g.kd * self.rate_filtered
-        # Conditional integration: do not integrate further into a saturated output.
+        # Conditional integration: not further into a saturated output, and not
+        # while far from the setpoint (a fast step would wind it up and overshoot).
         unclamped = p + self.i_term + d + ff
         pushing_high = unclamped >= g.u_max and error > 0
         pushing_low = unclamped <= g.u_min and error < 0
-        if not (pushing_high or pushing_low):
+        if not (pushing_high or pushing_low) and abs(error) < g.i_band:
             self.i_term += g.ki * error * dt_s
         i_clamped = abs(self.i_term) >= g.i_limit
         self.i_term = _clamp(self.i_term, -g.i_limit, g.i_limit)

@@ -1,0 +1,162 @@
+"""``rigd tune``: choose the PID gains on the model by batched closed-loop simulation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..config import RigConfig, load
+from ..errors import ConfigError
+from ..runner import EXIT_USAGE
+from ..tune.batch import LoopSpec
+from ..tune.tuner import PARAMS, Plant, step_metrics, tune
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rigd tune", description=__doc__)
+    p.add_argument("--config", required=True, type=Path, help="rig.toml with a complete [model]")
+    p.add_argument(
+        "--model-from-sim",
+        action="store_true",
+        help="tune on the simulated rig's [sim.plant] instead of [model]",
+    )
+    p.add_argument("--target-deg", type=float, default=90.0)
+    p.add_argument("--plot", type=Path, metavar="PNG", help="predicted steps, current vs tuned")
+    p.add_argument("--write", action="store_true", help="write the gains into --config")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--maxiter", type=int, default=60)
+    return p
+
+
+def plant_of(cfg: RigConfig, from_sim: bool, where: str) -> Plant:
+    if from_sim:
+        sp = cfg.sim.plant
+        return Plant(
+            sp.j_kgm2,
+            sp.mass_kg * sp.g_m_s2 * sp.l_m_m,
+            sp.f_max_n * sp.l_t_m,
+            sp.k_v,
+            sp.k_a,
+            sp.motor_tau_s,
+        )
+    m = cfg.model
+    if m is None or None in (m.j_kgm2, m.k_v, m.k_a, m.motor_tau_s):
+        raise ConfigError(
+            where,
+            "model",
+            "rigd tune needs j_kgm2, k_v, k_a and motor_tau_s "
+            "(from rigd identify), or --model-from-sim",
+        )
+    assert m.j_kgm2 is not None and m.k_v is not None and m.k_a is not None
+    assert m.motor_tau_s is not None
+    return Plant(
+        m.j_kgm2, m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m, m.k_v, m.k_a, m.motor_tau_s
+    )
+
+
+def loop_of(cfg: RigConfig) -> LoopSpec:
+    quant = 1 / 127 if cfg.serial.frame_type == "orient8" else 1 / 16384
+    return LoopSpec(
+        rate_hz=cfg.loop.rate_hz,
+        frame_rate_hz=cfg.sim.frame_rate_hz,
+        quant_rad=quant,
+        noise_rad=cfg.sim.noise,
+        rate_window=cfg.control.rate_window_frames,
+    )
+
+
+def main(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(list(argv))
+    try:
+        cfg = load(args.config)
+        plant = plant_of(cfg, args.model_from_sim, str(args.config))
+    except ConfigError as exc:
+        print(f"rigd tune: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    loop = loop_of(cfg)
+    c = cfg.control
+    current = {p: float(getattr(c, p)) for p in PARAMS}
+    from tqdm import tqdm
+
+    with tqdm(
+        total=args.maxiter,
+        unit="gen",
+        leave=False,
+        file=sys.stderr,
+        disable=not sys.stderr.isatty(),
+    ) as bar:
+        chosen = tune(
+            plant, loop, seed=args.seed, maxiter=args.maxiter, on_generation=lambda: bar.update(1)
+        )
+    before = step_metrics(current, plant, loop, args.target_deg)
+    after = step_metrics(chosen, plant, loop, args.target_deg)
+    print(
+        f"model: hover gain {plant.hover_gain:.4f}, motor lag {plant.motor_tau_s * 1e3:.0f} ms,"
+        f" {loop.rate_hz:.0f} Hz loop, {loop.frame_rate_hz:.0f} Hz frames"
+    )
+    print(f"{'':>22}{'current':>12}{'tuned':>12}")
+    for p in PARAMS:
+        print(f"{p:>22}{current[p]:12.4f}{chosen[p]:12.4f}")
+    for key, label in (
+        ("rise_time_s", "rise time (s)"),
+        ("settling_time_s", "settling 2 % (s)"),
+        ("overshoot_pct", "overshoot (%)"),
+    ):
+        print(f"{label:>22}{_fmt(before[key]):>12}{_fmt(after[key]):>12}")
+    print(
+        f"(predicted 0→{args.target_deg:.0f}° step from rest on the nominal model; the tuned "
+        "gains also settle with every model parameter ±20 %)"
+    )
+    if args.plot:
+        _plot(before, after, args.plot, args.target_deg)
+    if args.write:
+        _write(args.config, chosen, plant.hover_gain)
+        print(f"wrote [control] in {args.config}")
+    return 0
+
+
+def _fmt(x: Any) -> str:
+    return "—" if x is None else f"{x:.3f}"
+
+
+def _write(path: Path, gains: dict[str, float], hover_gain: float) -> None:
+    import tomlkit
+
+    doc = tomlkit.parse(path.read_text())
+    control = doc.setdefault("control", tomlkit.table())
+    for key, value in gains.items():
+        control[key] = round(value, 5)
+    control["ks"] = round(hover_gain, 5)
+    path.write_text(tomlkit.dumps(doc))
+
+
+def _plot(before: dict[str, Any], after: dict[str, Any], out: Path, target_deg: float) -> None:
+    import math
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax_u) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, layout="constrained")
+    for m, label in ((before, "current"), (after, "tuned")):
+        t, th, u = m["trace"]
+        ax.plot(
+            t,
+            [math.degrees(x) for x in th],
+            label=f"{label}: OS {m['overshoot_pct']:.1f} %, settle {_fmt(m['settling_time_s'])} s",
+        )
+        ax_u.plot(t, u, label=label)
+    ax.axhspan(target_deg * 0.98, target_deg * 1.02, color="#e3f5dd")
+    ax.set_ylabel("angle (°)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    ax_u.set_ylabel("throttle")
+    ax_u.set_xlabel("time (s)")
+    ax_u.grid(alpha=0.3)
+    ax.set_title("predicted step from rest (simulation on the model)", loc="left", fontsize=10)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

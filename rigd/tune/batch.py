@@ -1,0 +1,166 @@
+"""Closed-loop simulation of many gain sets at once, vectorised with numpy.
+
+Every array has one entry per simulated loop (a candidate gain set, or a
+candidate on a perturbed model), so one Python step advances them all. The
+loop reproduces what the daemon does (``rigd.pid`` and ``rigd.estimator``):
+frames at the frame rate, quantised and noisy, used one frame late; the rate a
+least-squares slope over the last frames; derivative on measurement through a
+first-order filter; conditional integration and an integrator limit; the
+output clamped to [0, 1]; the setpoint ramped. The plant is the seed's beam
+with a first-order motor, RK4 at 1 kHz.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+Arr = npt.NDArray[np.float64]
+
+
+@dataclass
+class BeamModel:
+    """Per-loop plant parameters (arrays broadcast against each other)."""
+
+    j_kgm2: Arr
+    mgl_nm: Arr  # m·g·l_m
+    thrust_nm: Arr  # F_max·l_T
+    k_v: Arr
+    k_a: Arr
+    motor_tau_s: Arr
+
+
+@dataclass
+class Gains:
+    kp: Arr
+    ki: Arr
+    kd: Arr
+    ks: Arr  # feed-forward on sin(setpoint)
+    d_filter_hz: Arr
+    i_limit: Arr
+    i_band_rad: Arr | float = np.inf
+
+
+@dataclass
+class LoopSpec:
+    rate_hz: float = 200.0
+    frame_rate_hz: float = 200.0
+    quant_rad: float = 1.0 / 127.0  # ORIENT8: one step of a matrix element
+    noise_rad: float = 0.002
+    rate_window: int = 4
+    delay_frames: int = 1  # frames between sampling and use (transport, cycle phase)
+    setpoint_rate_rad_s: float = np.radians(120.0)
+    substeps: int = 5  # plant steps per loop period (1 kHz at 200 Hz)
+    seed: int = 0
+
+
+@dataclass
+class Trace:
+    t: Arr  # (T,)
+    theta: Arr  # (T, N)
+    u: Arr  # (T, N)
+    setpoint: Arr  # (T, N)
+    extra: dict[str, Arr] = field(default_factory=dict)
+
+
+def _deriv(m: BeamModel, theta: Arr, omega: Arr, u_m: Arr) -> Arr:
+    torque = (
+        m.thrust_nm * u_m - m.mgl_nm * np.sin(theta) - m.k_v * omega - m.k_a * omega * np.abs(omega)
+    )
+    return np.asarray(torque / m.j_kgm2, dtype=np.float64)
+
+
+def _rk4(m: BeamModel, theta: Arr, omega: Arr, u_m: Arr, dt: float) -> tuple[Arr, Arr]:
+    a1 = _deriv(m, theta, omega, u_m)
+    a2 = _deriv(m, theta + 0.5 * dt * omega, omega + 0.5 * dt * a1, u_m)
+    o2 = omega + 0.5 * dt * a1
+    a3 = _deriv(m, theta + 0.5 * dt * o2, omega + 0.5 * dt * a2, u_m)
+    o3 = omega + 0.5 * dt * a2
+    a4 = _deriv(m, theta + dt * o3, omega + dt * a3, u_m)
+    o4 = omega + dt * a3
+    theta_next = theta + dt / 6.0 * (omega + 2 * o2 + 2 * o3 + o4)
+    omega_next = omega + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return theta_next, omega_next
+
+
+def simulate(
+    model: BeamModel,
+    gains: Gains,
+    loop: LoopSpec,
+    targets: Arr,
+    step_times: Arr,
+    duration_s: float,
+    theta0: float = 0.0,
+    setpoint_rate: Arr | None = None,
+    i_term0: float = 0.0,
+) -> Trace:
+    """Run every loop for ``duration_s``; the target switches to ``targets[k]`` at
+    ``step_times[k]`` (seconds, ascending; ``step_times[0]`` = 0). ``setpoint_rate``
+    (rad/s, per loop) overrides the loop's ramp rate."""
+    n = np.broadcast(model.j_kgm2, gains.kp).shape or (1,)
+    dt_loop = 1.0 / loop.rate_hz
+    dt = dt_loop / loop.substeps
+    steps = round(duration_s * loop.rate_hz)
+    rng = np.random.default_rng(loop.seed)
+    theta, omega, u_m = np.full(n, theta0), np.zeros(n), np.zeros(n)
+    i_term, rate_f, u = np.full(n, i_term0), np.zeros(n), np.zeros(n)
+    sp = np.full(n, theta0)
+    ramp = (
+        np.full(n, loop.setpoint_rate_rad_s)
+        if setpoint_rate is None
+        else np.broadcast_to(setpoint_rate, n)
+    ) * dt_loop
+    w = loop.rate_window
+    tk = np.arange(w) - (w - 1) / 2.0
+    slope_w = tk / (np.sum(tk**2) * (1.0 / loop.frame_rate_hz))  # LS slope weights
+    # The last w + delay frames; the controller sees the ones `delay` frames old.
+    delay = loop.delay_frames
+    window = np.full((w + delay, *n), theta0)
+    frames_per_loop = loop.frame_rate_hz / loop.rate_hz
+    frame_clock = 0.0
+    alpha = dt_loop / (dt_loop + 1.0 / (2 * np.pi * gains.d_filter_hz))
+    out_t, out_th, out_u, out_sp = (
+        np.empty(steps),
+        np.empty((steps, *n)),
+        np.empty((steps, *n)),
+        np.empty((steps, *n)),
+    )
+    for k in range(steps):
+        t = k * dt_loop
+        target = targets[np.searchsorted(step_times, t, side="right") - 1]
+        seen = window[:w] if delay == 0 else window[-w - delay : -delay]
+        meas = seen[-1]
+        rate = np.asarray(seen.T @ slope_w if w > 1 else np.zeros(n), dtype=np.float64).reshape(n)
+        sp = sp + np.clip(target - sp, -ramp, ramp)
+        rate_f = rate_f + alpha * (rate - rate_f)
+        err = sp - meas
+        p, d, ff = gains.kp * err, -gains.kd * rate_f, gains.ks * np.sin(sp)
+        unclamped = p + i_term + d + ff
+        frozen = (
+            ((unclamped >= 1.0) & (err > 0))
+            | ((unclamped <= 0.0) & (err < 0))
+            | (np.abs(err) >= gains.i_band_rad)
+        )
+        i_term = np.clip(
+            np.where(frozen, i_term, i_term + gains.ki * err * dt_loop),
+            -gains.i_limit,
+            gains.i_limit,
+        )
+        u = np.clip(p + i_term + d + ff, 0.0, 1.0)
+        out_t[k], out_th[k], out_u[k], out_sp[k] = t, theta, u, sp
+        decay = np.exp(-dt / np.maximum(model.motor_tau_s, 1e-9))
+        for _ in range(loop.substeps):
+            u_next = u + (u_m - u) * decay
+            theta, omega = _rk4(model, theta, omega, 0.5 * (u_m + u_next), dt)
+            u_m = u_next
+        frame_clock += frames_per_loop
+        if frame_clock >= 1.0 - 1e-9:  # a new frame this period
+            frame_clock -= 1.0
+            noisy = theta + rng.normal(scale=loop.noise_rad, size=n) if loop.noise_rad else theta
+            window = np.roll(window, -1, axis=0)
+            window[-1] = (
+                np.round(noisy / loop.quant_rad) * loop.quant_rad if loop.quant_rad else noisy
+            )
+    return Trace(out_t, out_th, out_u, out_sp)
