@@ -26,18 +26,26 @@ def test_batch_predicts_the_daemons_step() -> None:
     cfg = RigConfig.model_validate({"control": {"profile": profile}})
     runner, _ = run_virtual(cfg, 10.0)
     cycles = runner.sink.cycles  # type: ignore[attr-defined]
-    ev = next(e for e in runner.sink.events  # type: ignore[attr-defined]
-              if e["kind"] == "setpoint" and e["target"] > 1)
+    ev = next(
+        e
+        for e in runner.sink.events  # type: ignore[attr-defined]
+        if e["kind"] == "setpoint" and e["target"] > 1
+    )
     daemon = StepTracker(cycles[ev["cycle"]]["t"], cycles[ev["cycle"]]["theta"], ev["target"])
-    for c in cycles[ev["cycle"]:]:
+    for c in cycles[ev["cycle"] :]:
         if c["state"] != "RUN":
             break
         daemon.add(c["t"], c["theta"])
     p, c = cfg.sim.plant, cfg.control
-    model = BeamModel(one(p.j_kgm2), one(p.mass_kg * p.g_m_s2 * p.l_m_m),
-                      one(p.f_max_n * p.l_t_m), one(p.k_v), one(p.k_a), one(p.motor_tau_s))
-    gains = Gains(one(c.kp), one(c.ki), one(c.kd), one(c.ks), one(c.d_filter_hz),
-                  one(c.i_limit))
+    model = BeamModel(
+        one(p.j_kgm2),
+        one(p.mass_kg * p.g_m_s2 * p.l_m_m),
+        one(p.f_max_n * p.l_t_m),
+        one(p.k_v),
+        one(p.k_a),
+        one(p.motor_tau_s),
+    )
+    gains = Gains(one(c.kp), one(c.ki), one(c.kd), one(c.ks), one(c.d_filter_hz), one(c.i_limit))
     loop = LoopSpec(setpoint_rate_rad_s=math.radians(c.setpoint_rate_deg_s))
     trace = simulate(model, gains, loop, np.array([math.pi / 2]), np.array([0.0]), 7.0)
     batch = StepTracker(0.0, 0.0, math.pi / 2)
@@ -52,12 +60,11 @@ def test_batch_pid_matches_the_daemons_pid_term_by_term() -> None:
     """Fed the same measurements, the vectorised PID and rigd.pid.Pid agree."""
     gains = PidGains(0.4, 0.6, 0.05, 30.0, 0.5, i_band=math.radians(5))
     pid = Pid(gains)
-    model = BeamModel(one(5.5e-3), one(0.2465), one(2.54), one(1.85e-4), one(1.06e-4),
-                      one(0.03))
-    g = Gains(one(0.4), one(0.6), one(0.05), one(0.0), one(30.0), one(0.5),
-              math.radians(5))
-    loop = LoopSpec(noise_rad=0.0, quant_rad=0.0, rate_window=2, delay_frames=0,
-                    setpoint_rate_rad_s=1e9)
+    model = BeamModel(one(5.5e-3), one(0.2465), one(2.54), one(1.85e-4), one(1.06e-4), one(0.03))
+    g = Gains(one(0.4), one(0.6), one(0.05), one(0.0), one(30.0), one(0.5), math.radians(5))
+    loop = LoopSpec(
+        noise_rad=0.0, quant_rad=0.0, rate_window=2, delay_frames=0, setpoint_rate_rad_s=1e9
+    )
     trace = simulate(model, g, loop, np.array([0.6]), np.array([0.0]), 1.0)
     # Re-run rigd.pid on the angles the batch controller saw and compare throttles.
     th = trace.theta[:, 0]
