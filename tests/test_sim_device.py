@@ -58,18 +58,6 @@ def test_watchdog_cuts_the_motor_after_100_ms_without_commands() -> None:
     assert statuses(out)[-1].watchdog
 
 
-def test_own_pause_is_credited_to_the_watchdog() -> None:
-    """When the simulator itself was paused, that time does not trip the watchdog;
-    the same silence without a pause does."""
-    dev = device()
-    drive(dev, 20, 0, True)
-    dev.credit_pause(250 * MS)
-    dev.advance(20 * MS + 300 * MS)
-    assert dev.armed
-    dev.advance(20 * MS + 400 * MS)
-    assert not dev.armed
-
-
 def test_disarm_command_stops_the_motor() -> None:
     """ARM clear turns the motor off at once."""
     dev = device()
@@ -111,3 +99,29 @@ def test_mounting_and_noise_are_seeded() -> None:
     a = SimDevice(SimConfig(), FrameType.ORIENT8).advance(300 * MS)
     b = SimDevice(SimConfig(), FrameType.ORIENT8).advance(300 * MS)
     assert a == b
+
+
+class SteppingClock:
+    """Advances 1 ms per reading, and once jumps 300 ms: the simulator itself paused."""
+
+    def __init__(self) -> None:
+        self.t, self.reads = 0, 0
+
+    def now_ns(self) -> int:
+        self.reads += 1
+        self.t += MS + (300 * MS if self.reads == 20 else 0)
+        return self.t
+
+
+def test_pty_rig_takes_its_own_pause_out_of_device_time() -> None:
+    """A 300 ms gap in the simulator's own wake-ups is not lived by the device: its
+    clock (so its beam and its watchdog) skips it. End to end, with SIGSTOP, in
+    test_e2e_pty.py::test_whole_machine_stall_is_not_a_fault."""
+    from rigd.sim.pty import PtyRig
+
+    clock = SteppingClock()
+    rig = PtyRig(device(), clock)
+    iterations = iter(range(40))
+    rig.serve(lambda: next(iterations, None) is None)
+    assert 299 * MS <= rig.paused_ns < 310 * MS
+    assert rig.device.t_ns <= clock.t - 299 * MS

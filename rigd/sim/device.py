@@ -54,7 +54,6 @@ class DeviceCounters:
     frames_sent: int = 0
     frames_dropped: int = 0
     bytes_corrupted: int = 0
-    paused_ns: int = 0  # the simulator's own stalls credited to its watchdog
 
 
 class SimDevice:
@@ -103,11 +102,6 @@ class SimDevice:
                 self.counters.ignored_throttle += 1
             return
         self.throttle = cmd.throttle
-
-    def credit_pause(self, paused_ns: int) -> None:
-        """The simulator itself was not running: that time is not the host's fault."""
-        self.last_cmd_ns += paused_ns
-        self.counters.paused_ns += paused_ns
 
     # -- device → host --------------------------------------------------------
     def next_event_ns(self) -> int:

@@ -2,8 +2,9 @@
 
 The device speaks the exact wire bytes on the pty's master side; the daemon
 opens the slave side like any USB-CDC port. The simulator detects its own
-pauses (the whole virtual machine stalling) and credits them to the device's
-watchdog, so only a stall of the host alone trips it.
+pauses (the whole virtual machine stalling) and takes them out of the device's
+time, so its watchdog does not trip and its beam does not jump; a stall of the
+host alone still trips the watchdog.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ class PtyRig:
         os.set_blocking(self.master, False)
         self.path = os.ttyname(self._slave)
         self.write_drops = 0
+        self.paused_ns = 0  # the simulator's own stalls, taken out of the device's time
         self.closed = False
 
     def _write(self, frames: list[tuple[int, bytes]]) -> None:
@@ -55,7 +57,12 @@ class PtyRig:
             os.close(self._slave)
 
     def serve(self, should_stop: Callable[[], bool], lifeline_fd: int | None = None) -> None:
-        """Play the device until ``should_stop()``, the lifeline closes or the device unplugs."""
+        """Play the device until ``should_stop()``, the lifeline closes or the device unplugs.
+
+        The device runs on its own time: host time less the simulator's own pauses.
+        A pause of the simulator is the virtual machine stopping, not an event of the
+        simulated world, so neither the beam nor the MCU's watchdog lives through it.
+        """
         dev, clock = self.device, self.clock
         last, asked = clock.now_ns(), 0
         watch = [self.master] + ([lifeline_fd] if lifeline_fd is not None else [])
@@ -63,13 +70,14 @@ class PtyRig:
             now = clock.now_ns()
             overslept = now - last - asked
             if overslept > PAUSE_NS:
-                dev.credit_pause(overslept)
-            self._write(dev.advance(now))
+                self.paused_ns += overslept
+            t_dev = now - self.paused_ns
+            self._write(dev.advance(t_dev))
             if dev.closed:
                 break
-            self._read(now)
+            self._read(t_dev)
             last = now
-            asked = max(0, min(MAX_WAIT_NS, dev.next_event_ns() + 1 - now))
+            asked = max(0, min(MAX_WAIT_NS, dev.next_event_ns() + 1 - t_dev))
             ready, _, _ = select.select(watch, [], [], asked / 1e9)
             if lifeline_fd is not None and lifeline_fd in ready and not os.read(lifeline_fd, 64):
                 break
