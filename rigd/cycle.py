@@ -32,6 +32,7 @@ class CycleInput:
     link_up: bool = True
     stop: int = STOP_NONE
     link_error: str = ""  # why the link went down, when it did
+    release: bool = False  # an experiment asks to cut the motor while holding
 
 
 @dataclass(slots=True)
@@ -140,6 +141,8 @@ class ControlCycle:
             return Event.KILL
         if inp.stop >= STOP_LAND and self.state is not State.LANDING:
             return Event.STOP
+        if inp.release and self.state is State.RUN:
+            return Event.RELEASE
         if pending is not None:
             return pending
         st, cal = self.state, self.tracker.calibration

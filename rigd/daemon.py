@@ -18,6 +18,7 @@ import structlog
 
 from .clock import MonotonicClock
 from .config import RigConfig
+from .experiments import Experiment
 from .link import SerialLink
 from .runner import Runner
 from .sink import Sink
@@ -96,10 +97,15 @@ async def run_loop(runner: Runner, link: SerialLink, clock: MonotonicClock) -> N
 
 
 async def serve(
-    cfg: RigConfig, port: str, sink: Sink, duration_s: float | None, clock: MonotonicClock
+    cfg: RigConfig,
+    port: str,
+    sink: Sink,
+    duration_s: float | None,
+    clock: MonotonicClock,
+    experiment: Experiment | None = None,
 ) -> Runner:
     """Run one session on an already-resolved port; returns the finished runner."""
-    runner = Runner(cfg, sink, duration_s)
+    runner = Runner(cfg, sink, duration_s, experiment)
     loop = asyncio.get_running_loop()
 
     def on_signal(signum: int) -> None:

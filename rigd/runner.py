@@ -13,6 +13,7 @@ from typing import Any
 from .config import RigConfig
 from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
 from .estimator import NS
+from .experiments import Experiment
 from .safety import State
 from .sink import Sink
 
@@ -22,8 +23,15 @@ EXIT_FAULT = 3
 
 
 class Runner:
-    def __init__(self, cfg: RigConfig, sink: Sink, duration_s: float | None = None) -> None:
+    def __init__(
+        self,
+        cfg: RigConfig,
+        sink: Sink,
+        duration_s: float | None = None,
+        experiment: Experiment | None = None,
+    ) -> None:
         self.cfg = cfg
+        self.experiment = experiment
         self.sink = sink
         self.cycle = ControlCycle(cfg)
         rate = cfg.loop.rate_hz
@@ -36,7 +44,7 @@ class Runner:
         self.stop_reason = ""
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
-        self._last_inputs: tuple[int, bool, str] = (STOP_NONE, True, "")
+        self._last_inputs: tuple[int, bool, str, bool] = (STOP_NONE, True, "", False)
 
     @property
     def state(self) -> State:
@@ -50,6 +58,8 @@ class Runner:
     @property
     def finished(self) -> bool:
         if self.max_cycles is not None and self.cycle.cycles >= self.max_cycles:
+            return True
+        if self.experiment is not None and self.experiment.done:
             return True
         return self.stop_level > STOP_NONE and self.state in (State.DONE, State.FAULT)
 
@@ -69,7 +79,8 @@ class Runner:
         if self._land_at is not None and self.cycle.cycles >= self._land_at:
             stop = max(stop, STOP_LAND)
         index = self.cycle.cycles
-        inputs = (stop, link_up, link_error)
+        release = self.experiment is not None and self.experiment.release
+        inputs = (stop, link_up, link_error, release)
         sink = self.sink
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
@@ -84,9 +95,12 @@ class Runner:
                     "stop": stop,
                     "link_up": link_up,
                     "link_error": link_error,
+                    "release": release,
                 },
             )
-        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop, link_error))
+        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release))
+        if self.experiment is not None:
+            self.experiment.observe(out.record)
         if self.cfg.log.raw:
             for arrival_ns, chunk in rx:
                 sink.rx(arrival_ns, chunk, index)

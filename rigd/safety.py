@@ -42,6 +42,7 @@ class Event(StrEnum):
     STOP = "stop"  # signal or end of a bounded run: land
     LANDED = "landed"
     KILL = "kill"  # second signal: disarm at once
+    RELEASE = "release"  # free-swing experiment: disarm while holding, keep measuring
 
 
 class FaultCode(StrEnum):
@@ -90,6 +91,7 @@ TRANSITIONS: Final[dict[tuple[State, Event], State]] = {
     (State.LIFT, Event.KILL): State.DONE,
     (State.RUN, Event.STOP): State.LANDING,
     (State.RUN, Event.KILL): State.DONE,
+    (State.RUN, Event.RELEASE): State.DONE,
     (State.LANDING, Event.LANDED): State.DONE,
     (State.LANDING, Event.KILL): State.DONE,
 }

@@ -5,13 +5,15 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from . import replay, run, sim, tune
+from . import experiment, identify, replay, run, sim, tune
 
 VERBS: dict[str, Callable[[Sequence[str]], int]] = {
     "run": run.main,
     "sim": sim.main,
     "replay": replay.main,
     "tune": tune.main,
+    "experiment": experiment.main,
+    "identify": identify.main,
 }
 
 

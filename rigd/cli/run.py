@@ -14,6 +14,7 @@ import structlog
 from ..config import SIM_PORT, RigConfig, load, validate
 from ..daemon import serve, wall_and_clock
 from ..errors import ConfigError, LinkError, LogError
+from ..experiments import Experiment
 from ..link import check_port
 from ..logsetup import configure
 from ..mcaplog import McapSink, log_path, run_metadata
@@ -66,7 +67,9 @@ def main(argv: Sequence[str]) -> int:
     return asyncio.run(_run(cfg, args))
 
 
-async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
+async def _run(
+    cfg: RigConfig, args: argparse.Namespace, experiment: Experiment | None = None
+) -> int:
     where = args.config or "<built-in defaults>"
     embedded: EmbeddedSim | None = None
     port = cfg.serial.port
@@ -95,7 +98,7 @@ async def _run(cfg: RigConfig, args: argparse.Namespace) -> int:
         return EXIT_USAGE
     runner: Runner | None = None
     try:
-        runner = await serve(cfg, port, sink, args.duration, clock)
+        runner = await serve(cfg, port, sink, args.duration, clock, experiment)
     except LinkError as exc:
         print(f"rigd: config error: {where}: serial.port: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -68,7 +68,7 @@ def replay_cycles(
     cycle = ControlCycle(cfg)
     rx: list[tuple[int, bytes]] = []
     tx: bytes | None = None
-    inputs: dict[str, Any] = {"stop": 0, "link_up": True, "link_error": ""}
+    inputs: dict[str, Any] = {"stop": 0, "link_up": True, "link_error": "", "release": False}
     index = 0
     for topic, log_time, data in scan:
         msg = orjson.loads(data)
@@ -77,7 +77,7 @@ def replay_cycles(
         elif topic == "/rigd/tx":
             tx = base64.b64decode(msg["data"])
         elif topic == "/rigd/event" and msg.get("kind") == "input":
-            inputs = {k: msg[k] for k in ("stop", "link_up", "link_error")}
+            inputs = {k: msg.get(k, inputs[k]) for k in inputs}
         elif topic == "/rigd/cycle":
             t_ns = log_time - wall0 if wall0 is not None else round(msg["t"] * NS)
             inp = CycleInput(
@@ -87,6 +87,7 @@ def replay_cycles(
                 inputs["link_up"],
                 inputs["stop"],
                 inputs["link_error"],
+                inputs["release"],
             )
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, out.record, out.tx)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from ..clock import SimClock
 from ..config import RigConfig
+from ..experiments import Experiment
 from ..protocol import FrameType
 from ..runner import Runner
 from ..sink import MemorySink, Sink
@@ -57,16 +58,17 @@ def frame_type_of(cfg: RigConfig) -> FrameType:
 
 def run_virtual(
     cfg: RigConfig,
-    duration_s: float,
+    duration_s: float | None,
     faults: FaultPlan | None = None,
     sink: Sink | None = None,
     start_ns: int = 3_000_000,
+    experiment: Experiment | None = None,
 ) -> tuple[Runner, SimDevice]:
     """Run the daemon's runner against the simulated rig for ``duration_s``."""
     clock = SimClock(start_ns)
     device = SimDevice(cfg.sim, frame_type_of(cfg), faults)
     link = VirtualLink(device, clock)
-    runner = Runner(cfg, sink if sink is not None else MemorySink(), duration_s)
+    runner = Runner(cfg, sink if sink is not None else MemorySink(), duration_s, experiment)
     deadline = start_ns
     while not runner.finished:
         clock.t_ns = deadline

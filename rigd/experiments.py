@@ -1,0 +1,79 @@
+"""Experiments the daemon runs under the same safety state machine as any run.
+
+An experiment watches each cycle's record and may ask for one thing the normal
+run never does: to release the beam (cut the motor) while holding. It also
+says when it is done. Everything else (calibration, lift, limits, faults) is
+the ordinary run's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Protocol
+
+
+class Experiment(Protocol):
+    @property
+    def release(self) -> bool: ...
+    @property
+    def done(self) -> bool: ...
+    def observe(self, record: dict[str, Any]) -> None: ...
+
+
+class FreeSwing:
+    """The seed's free swing, automated: hold still at the release angle, cut the
+    motor, record the damped swing until it decays below ``decay_deg`` (over a
+    window of ``decay_window_s``) or ``max_swing_s`` passes."""
+
+    def __init__(
+        self,
+        release_deg: float = 40.0,
+        hold_s: float = 2.0,
+        still_tol_deg: float = 1.0,
+        decay_deg: float = 1.0,
+        decay_window_s: float = 2.0,
+        max_swing_s: float = 60.0,
+    ) -> None:
+        self.release_rad = math.radians(release_deg)
+        self.hold_s = hold_s
+        self.still_tol = math.radians(still_tol_deg)
+        self.decay = math.radians(decay_deg)
+        self.decay_window_s = decay_window_s
+        self.max_swing_s = max_swing_s
+        self.release = False
+        self.done = False
+        self.released_at: float | None = None
+        self._still_since: float | None = None
+        self._recent: deque[tuple[float, float]] = deque()
+
+    def observe(self, record: dict[str, Any]) -> None:
+        t, state, theta = record["t"], record["state"], record["theta"]
+        if state == "FAULT" or theta is None:
+            self.done = self.done or state == "FAULT"
+            return
+        if not self.release:
+            self._watch_hold(t, state, theta)
+        elif state == "DONE":
+            self._watch_swing(t, theta)
+
+    def _watch_hold(self, t: float, state: str, theta: float) -> None:
+        holding = state == "RUN" and abs(theta - self.release_rad) < self.still_tol
+        if not holding:
+            self._still_since = None
+        elif self._still_since is None:
+            self._still_since = t
+        elif t - self._still_since >= self.hold_s:
+            self.release, self.released_at = True, t
+
+    def _watch_swing(self, t: float, theta: float) -> None:
+        recent = self._recent
+        recent.append((t, abs(theta)))
+        while recent and recent[0][0] < t - self.decay_window_s:
+            recent.popleft()
+        assert self.released_at is not None
+        spanned = t - self.released_at > self.decay_window_s
+        if (
+            spanned and max(a for _, a in recent) < self.decay
+        ) or t - self.released_at > self.max_swing_s:
+            self.done = True

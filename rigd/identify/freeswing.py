@@ -1,0 +1,221 @@
+"""Identify the beam from a free swing: the seed's method, and a direct fit.
+
+The swing obeys ``J·θ̈ = −m·g·l_m·sin θ − k_v·θ̇ − k_a·θ̇·|θ̇|`` (motor off).
+
+1. The period gives ``m·g·l_m / J`` (ω0²), after the large-amplitude correction
+   ``T = T0·(1 + θ0²/16 + 11·θ0⁴/3072)``; with ``m`` and ``l_m`` measured, J.
+2. The seed's envelope method: simulate from the first peak, take the simulated
+   peaks, interpolate them with a spline at the measured peak times, minimise
+   the sum of squared differences over (k_v, k_a) with a bounded optimiser
+   starting from zero.
+3. A direct fit of the whole trajectory (phase included, the period from step
+   1): least squares over (k_v, k_a, θ(0), θ̇(0)).
+
+Both are reported with their RMS residual and R², and which fits better.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+Arr = npt.NDArray[np.float64]
+G = 9.81
+
+
+@dataclass
+class Swing:
+    t: Arr  # s, from the first peak
+    theta: Arr  # rad
+
+
+@dataclass
+class FitResult:
+    method: str
+    k_v: float
+    k_a: float
+    k_v_sigma: float
+    k_a_sigma: float
+    rms_rad: float
+    r2: float
+
+
+def simulate(
+    w0sq: float, kv_j: float, ka_j: float, y0: tuple[float, float], t: Arr, h: float = 0.0025
+) -> Arr:
+    """θ at the times ``t`` (from 0): fixed-step RK4 in plain floats, then linear
+    interpolation. A minute of swing takes tens of milliseconds, where scipy's
+    adaptive solvers, calling back into Python, take a good part of a second."""
+    n = math.ceil(float(t[-1]) / h) + 1
+    out = np.empty(n)
+    th, om = y0
+    sin, fabs = math.sin, abs
+
+    def acc(th: float, om: float) -> float:
+        return -w0sq * sin(th) - kv_j * om - ka_j * om * fabs(om)
+
+    for k in range(n):
+        out[k] = th
+        if not -1e3 < om < 1e3:  # diverged (absurd parameters): say so, do not crash
+            out[k:] = math.nan
+            break
+        a1 = acc(th, om)
+        o2 = om + 0.5 * h * a1
+        a2 = acc(th + 0.5 * h * om, o2)
+        o3 = om + 0.5 * h * a2
+        a3 = acc(th + 0.5 * h * o2, o3)
+        o4 = om + h * a3
+        a4 = acc(th + h * o3, o4)
+        th += h / 6.0 * (om + 2 * o2 + 2 * o3 + o4)
+        om += h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    y = np.interp(t, np.arange(n) * h, out)
+    return np.asarray(np.where(np.isfinite(y), y, 10.0), dtype=np.float64)
+
+
+def peaks(t: Arr, theta: Arr) -> tuple[Arr, Arr]:
+    """The swing's maxima, one per period, with sub-sample times and values.
+
+    Quantised frames (ORIENT8 resolves ≈ 0.45°) make many tiny local maxima, so
+    the peaks are looked for at least 0.6 of a rough period apart (the period
+    from the upward zero crossings of a Savitzky–Golay-smoothed signal), and
+    each is refined by a least-squares parabola over ±0.05 s of raw samples."""
+    from scipy.signal import find_peaks, savgol_filter
+
+    dt = float(np.median(np.diff(t)))
+    win = max(5, int(0.1 / dt) | 1)
+    smooth = savgol_filter(theta, win, 3) if len(theta) > win else theta
+    up = np.flatnonzero((smooth[:-1] < 0) & (smooth[1:] >= 0))
+    period = float(np.median(np.diff(t[up]))) if len(up) > 2 else 1.0
+    idx, _ = find_peaks(
+        smooth, distance=max(1, int(0.6 * period / dt)), prominence=math.radians(0.5)
+    )
+    half = max(2, int(0.05 / dt))
+    times, values = [], []
+    for i in idx:
+        lo, hi = max(0, i - half), min(len(t), i + half + 1)
+        if hi - lo < 5:
+            continue
+        c2, c1, c0 = np.polyfit(t[lo:hi] - t[i], theta[lo:hi], 2)
+        if c2 >= 0:
+            continue
+        tv = -c1 / (2 * c2)
+        times.append(t[i] + tv)
+        values.append(c0 - c1 * c1 / (4 * c2))
+    return np.array(times), np.array(values)
+
+
+def natural_frequency(t_pk: Arr, a_pk: Arr) -> tuple[float, float]:
+    """ω0² and its standard error, from the peak-to-peak periods."""
+    periods = np.diff(t_pk)
+    amp = 0.5 * (a_pk[1:] + a_pk[:-1])
+    t0 = periods / (1 + amp**2 / 16 + 11 * amp**4 / 3072)
+    w0 = 2 * math.pi / t0
+    w0sq = w0**2
+    return float(np.mean(w0sq)), float(np.std(w0sq, ddof=1) / math.sqrt(len(w0sq)))
+
+
+def _quality(resid: Arr, data: Arr) -> tuple[float, float]:
+    rms = float(np.sqrt(np.mean(resid**2)))
+    r2 = 1.0 - float(np.sum(resid**2) / np.sum((data - data.mean()) ** 2))
+    return rms, r2
+
+
+def envelope_fit(s: Swing, w0sq: float, j: float) -> FitResult:
+    """The seed's method: peaks → spline → bounded minimisation of the RSS from k = 0."""
+    from scipy.interpolate import CubicSpline
+    from scipy.optimize import minimize
+
+    t_pk, a_pk = peaks(s.t, s.theta)
+    dense = np.arange(0.0, s.t[-1] + 1e-9, 0.0025)
+
+    def residual(k: Arr) -> Arr:
+        sim = simulate(w0sq, k[0] / j, k[1] / j, (float(a_pk[0]), 0.0), dense)
+        ts, as_ = peaks(dense, sim)
+        if len(ts) < 3:
+            return np.full(len(t_pk), 1.0)
+        spline = CubicSpline(ts, as_, extrapolate=True)
+        return np.asarray(spline(t_pk) - a_pk, dtype=np.float64)
+
+    scale = np.array([1e-4, 1e-4])  # the optimiser works on k / 1e-4
+    res = minimize(
+        lambda z: float(np.sum(residual(z * scale) ** 2)),
+        x0=np.zeros(2),
+        method="L-BFGS-B",
+        bounds=[(0.0, 100.0), (0.0, 100.0)],
+    )
+    k = res.x * scale
+    sigma = _sigma(residual, k)
+    sim = simulate(w0sq, k[0] / j, k[1] / j, (float(a_pk[0]), 0.0), s.t)
+    rms, r2 = _quality(sim - s.theta, s.theta)
+    return FitResult("envelope (seed)", float(k[0]), float(k[1]), sigma[0], sigma[1], rms, r2)
+
+
+def direct_fit(s: Swing, w0sq: float, j: float, k0: tuple[float, float]) -> FitResult:
+    """Least squares on the whole trajectory: (k_v, k_a, θ(0), θ̇(0))."""
+    from scipy.optimize import least_squares
+
+    def residual(p: Arr) -> Arr:
+        return simulate(w0sq, p[0] * 1e-4 / j, p[1] * 1e-4 / j, (p[2], p[3]), s.t) - s.theta
+
+    p0 = np.array([k0[0] / 1e-4, k0[1] / 1e-4, s.theta[0], 0.0])
+    res = least_squares(
+        residual,
+        p0,
+        bounds=([0, 0, -3, -2], [50, 50, 3, 2]),
+        x_scale=[1, 1, 0.01, 0.1],
+        diff_step=1e-3,
+    )
+    n, p = len(s.t), len(res.x)
+    cov = np.linalg.pinv(res.jac.T @ res.jac) * float(np.sum(res.fun**2)) / max(1, n - p)
+    sig = np.sqrt(np.abs(np.diag(cov))) * 1e-4
+    rms, r2 = _quality(res.fun, s.theta)
+    return FitResult(
+        "direct trajectory fit",
+        float(res.x[0] * 1e-4),
+        float(res.x[1] * 1e-4),
+        float(sig[0]),
+        float(sig[1]),
+        rms,
+        r2,
+    )
+
+
+def _sigma(residual: Any, k: Arr) -> tuple[float, float]:
+    """Standard errors from a finite-difference Jacobian of the residuals at ``k``."""
+    r0 = residual(k)
+    jac = np.empty((len(r0), 2))
+    for i in range(2):
+        h = max(1e-7, 1e-3 * abs(k[i]))
+        kk = k.copy()
+        kk[i] += h
+        jac[:, i] = (residual(kk) - r0) / h
+    dof = max(1, len(r0) - 2)
+    cov = np.linalg.pinv(jac.T @ jac) * float(np.sum(r0**2)) / dof
+    return float(math.sqrt(abs(cov[0, 0]))), float(math.sqrt(abs(cov[1, 1])))
+
+
+def identify(s: Swing, mass_kg: float, l_m_m: float, g: float = G) -> dict[str, Any]:
+    t_pk, a_pk = peaks(s.t, s.theta)
+    if len(t_pk) < 4:
+        raise ValueError("fewer than four swing peaks: record a longer swing")
+    start = np.searchsorted(s.t, t_pk[0])  # fit from the first peak on
+    swing = Swing(s.t[start:] - s.t[start], s.theta[start:])
+    w0sq, w0sq_se = natural_frequency(t_pk, a_pk)
+    mgl = mass_kg * g * l_m_m
+    j = mgl / w0sq
+    env = envelope_fit(swing, w0sq, j)
+    direct = direct_fit(swing, w0sq, j, (env.k_v, env.k_a))
+    best = min((env, direct), key=lambda f: f.rms_rad)
+    return {
+        "w0_rad_s": math.sqrt(w0sq),
+        "period_s": 2 * math.pi / math.sqrt(w0sq),
+        "j_kgm2": j,
+        "j_sigma": j * w0sq_se / w0sq,
+        "peaks": len(t_pk),
+        "fits": [env, direct],
+        "best": best,
+    }
