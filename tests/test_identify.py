@@ -52,9 +52,29 @@ def test_cli_prints_a_model_block(swing_log: Path, capsys: pytest.CaptureFixture
 def test_cli_refuses_a_log_without_a_swing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A log with no release in it: one line, exit 2."""
+    """A log with neither a swing nor a staircase in it: one line, exit 2."""
     cfg = RigConfig()
     path = tmp_path / "run.mcap"
     run_virtual(cfg, 3.0, None, McapSink(path, run_metadata(cfg, "v", WALL0, 3.0), WALL0))
     assert main(["identify", str(path), "--mass-kg", "0.2", "--l-m-m", "0.1"]) == 2
-    assert "no free swing" in capsys.readouterr().err
+    assert "plateaus" in capsys.readouterr().err
+
+
+def test_staircase_identifies_the_hover_gain(tmp_path: Path) -> None:
+    """`rigd experiment staircase` on the simulated rig: the fitted K of
+    u = u0 + K·sin θ is m·g·l_m/(F_max·l_T) within 3 %, u0 ≈ 0."""
+    from rigd.identify import staircase
+
+    angles = [30.0, 60.0, 90.0, 120.0, 150.0]
+    profile = [{"t_s": 4.0 * k, "setpoint_deg": a} for k, a in enumerate(angles)]
+    cfg = RigConfig.model_validate({"control": {"profile": profile}})
+    path = tmp_path / "stairs.mcap"
+    sink = McapSink(path, run_metadata(cfg, "virtual", WALL0, 26.0), WALL0, block_when_full=True)
+    run_virtual(cfg, 4.0 * len(angles) + 6.0, None, sink)
+    res = staircase.identify(staircase.plateaus(path))
+    p = cfg.sim.plant
+    true_k = p.mass_kg * p.g_m_s2 * p.l_m_m / (p.f_max_n * p.l_t_m)
+    assert res["plateaus"] == len(angles)
+    assert res["hover_gain"] == pytest.approx(true_k, rel=0.03)
+    assert abs(res["u0"]) < 0.005 and res["r2"] > 0.99
+    assert main(["identify", str(path)]) == 0

@@ -1,4 +1,4 @@
-"""``rigd identify LOG.mcap``: the beam's physics from a free-swing log."""
+"""``rigd identify LOG.mcap``: the beam's physics from a free-swing or staircase log."""
 
 from __future__ import annotations
 
@@ -17,16 +17,46 @@ from ..runner import EXIT_USAGE
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rigd identify", description=__doc__)
-    p.add_argument("log", type=Path, help="a `rigd experiment free-swing` log")
+    p.add_argument("log", type=Path, help="a `rigd experiment free-swing` or `staircase` log")
     p.add_argument("--config", type=Path, help="rig.toml whose [model] gives mass and l_m")
     p.add_argument("--mass-kg", type=float, help="beam + motor + sensor mass (scale)")
     p.add_argument("--l-m-m", type=float, help="axis to centre of mass (balance point)")
     return p
 
 
+def _has_release(path: Path) -> bool:
+    import orjson
+
+    from ..replay.mcapscan import McapScan
+
+    for _, _, data in McapScan(path, ["/rigd/event"]):
+        ev = orjson.loads(data)
+        if ev.get("kind") == "state" and ev.get("event") == "release":
+            return True
+    return False
+
+
+def _staircase(path: Path) -> int:
+    from ..identify import staircase
+
+    res = staircase.identify(staircase.plateaus(path))
+    print(
+        f"staircase: {res['plateaus']} plateaus, u = u0 + K·sin θ: K = {res['hover_gain']:.5f}"
+        f" ± {res['hover_gain_sigma']:.1e}, u0 = {res['u0']:.5f} ± {res['u0_sigma']:.1e}, "
+        f"R² {res['r2']:.5f}, RMS {res['rms']:.5f}"
+    )
+    print()
+    print(f"[control]  # from rigd identify {path.name}")
+    print(f"ks = {res['hover_gain']:.5f}  # = m·g·l_m / (F_max·l_T), the feed-forward gain")
+    print("# in [model], choose f_max_n so that mass_kg·g·l_m_m / (f_max_n·l_t_m) equals ks")
+    return 0
+
+
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
+        if not _has_release(args.log):
+            return _staircase(args.log)
         mass, l_m = args.mass_kg, args.l_m_m
         if args.config is not None and (mass is None or l_m is None):
             model = load(args.config).model
