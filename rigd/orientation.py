@@ -19,10 +19,6 @@ Mat3 = npt.NDArray[np.float64]
 Vec3 = npt.NDArray[np.float64]
 
 
-def as_matrix(rows: list[list[float]]) -> Mat3:
-    return np.asarray(rows, dtype=np.float64).reshape(3, 3)
-
-
 def orthonormality_error(m: Mat3) -> float:
     """Largest absolute element of ``MᵀM − I``."""
     return float(np.max(np.abs(m.T @ m - np.eye(3))))
@@ -95,10 +91,6 @@ class AxisCalibration:
     axis_sensor: Vec3  # the same axis in sensor coordinates (fixed to the beam)
     up_rest_sensor: Vec3  # "up" in sensor coordinates at rest (row 3 of M1)
     axis_tilt_rad: float  # angle between the axis and the horizontal plane at calibration
-
-    @property
-    def axis_to_vertical_rad(self) -> float:
-        return math.pi / 2 - self.axis_tilt_rad
 
     # The same two vectors as plain floats, for the per-frame scalar maths.
     axis_sensor_tuple: tuple[float, float, float] = (0.0, 0.0, 0.0)
