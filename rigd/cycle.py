@@ -33,6 +33,7 @@ class CycleInput:
     stop: int = STOP_NONE
     link_error: str = ""  # why the link went down, when it did
     release: bool = False  # an experiment asks to cut the motor while holding
+    target_rad: float | None = None  # an experiment's setpoint, instead of the profile's
 
 
 @dataclass(slots=True)
@@ -215,7 +216,8 @@ class ControlCycle:
             return k * math.sin(setpoint)
         return self.cfg.control.ks * math.sin(setpoint)
 
-    def _throttle(self, t_ns: int, dt_s: float) -> tuple[float, bool]:
+    def _throttle(self, inp: CycleInput, dt_s: float) -> tuple[float, bool]:
+        t_ns = inp.t_ns
         st = self.state
         if st is State.ARMING:
             return 0.0, True
@@ -227,7 +229,9 @@ class ControlCycle:
             return max(0.0, self.u - self.cfg.calibration.lift_ramp_per_s * dt_s), True
         if st in (State.RUN, State.LANDING):
             t_run = (t_ns - self.state_since_ns) / NS
-            target = self.profile.target(t_run) if st is State.RUN else 0.0
+            target = 0.0
+            if st is State.RUN:
+                target = self.profile.target(t_run) if inp.target_rad is None else inp.target_rad
             if target != self.target:
                 # Replay measures each step against the commanded final value.
                 self.target = target
@@ -258,7 +262,7 @@ class ControlCycle:
             event = self._progress(inp)
             if event is not None:
                 self._transition(event, inp.t_ns)
-        self.u, arm = self._throttle(inp.t_ns, dt_s)
+        self.u, arm = self._throttle(inp, dt_s)
         throttle = round(self.u * THROTTLE_FULL)
         tx = encode_command(self.seq, throttle, arm)
         self.seq = (self.seq + 1) & 0xFF

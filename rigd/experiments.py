@@ -15,9 +15,13 @@ from typing import Any, Protocol
 
 class Experiment(Protocol):
     @property
-    def release(self) -> bool: ...
+    def release(self) -> bool: ...  # cut the motor while holding
     @property
-    def done(self) -> bool: ...
+    def target_rad(self) -> float | None: ...  # the setpoint, instead of the profile's
+    @property
+    def land(self) -> bool: ...  # finished: land and disarm, then end the run
+    @property
+    def done(self) -> bool: ...  # end the run now (the motor is already off)
     def observe(self, record: dict[str, Any]) -> None: ...
 
 
@@ -43,6 +47,8 @@ class FreeSwing:
         self.max_swing_s = max_swing_s
         self.release = False
         self.done = False
+        self.land = False
+        self.target_rad: float | None = None
         self.released_at: float | None = None
         self._still_since: float | None = None
         self._recent: deque[tuple[float, float]] = deque()
@@ -77,3 +83,59 @@ class FreeSwing:
             spanned and max(a for _, a in recent) < self.decay
         ) or t - self.released_at > self.max_swing_s:
             self.done = True
+
+
+class StepFromRest:
+    """A setpoint step from real rest, for checking a model and gains.
+
+    After the climb, hold 0° until the beam is still near rest (the swing left by
+    the descent dies slowly: thrust cannot push down), then command ``target``
+    for ``hold_s``, then land. A step from a still-swinging beam would not be the
+    step the gains were designed for."""
+
+    def __init__(
+        self,
+        target_deg: float = 90.0,
+        hold_s: float = 4.0,
+        rest_tol_deg: float = 1.0,
+        rest_rate_rad_s: float = 0.05,
+        rest_s: float = 1.5,
+        max_wait_s: float = 60.0,
+    ) -> None:
+        self.target = math.radians(target_deg)
+        self.hold_s, self.rest_s, self.max_wait_s = hold_s, rest_s, max_wait_s
+        self.rest_tol = math.radians(rest_tol_deg)
+        self.release = False
+        self.done = False
+        self.land = False
+        self.target_rad: float | None = 0.0
+        self.stepped_at: float | None = None
+        self._run_since: float | None = None
+        self._recent: deque[tuple[float, float]] = deque()
+
+    def observe(self, record: dict[str, Any]) -> None:
+        t, state, theta = record["t"], record["state"], record["theta"]
+        if state == "FAULT":
+            self.done = True
+            return
+        if state != "RUN" or theta is None:
+            return
+        if self._run_since is None:
+            self._run_since = t
+        if self.stepped_at is not None:
+            self.land = t - self.stepped_at >= self.hold_s
+            return
+        recent = self._recent
+        recent.append((t, theta))
+        while recent and recent[0][0] < t - self.rest_s:
+            recent.popleft()
+        values = [v for _, v in recent]
+        spanned = recent[-1][0] - recent[0][0] >= 0.95 * self.rest_s
+        at_rest = (
+            spanned
+            and max(values) - min(values) < self.rest_tol
+            and abs(sum(values) / len(values)) < self.rest_tol
+        )
+        waited = t - self._run_since
+        if at_rest or waited > self.max_wait_s:
+            self.target_rad, self.stepped_at = self.target, t

@@ -44,7 +44,13 @@ class Runner:
         self.stop_reason = ""
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
-        self._last_inputs: tuple[int, bool, str, bool] = (STOP_NONE, True, "", False)
+        self._last_inputs: tuple[int, bool, str, bool, float | None] = (
+            STOP_NONE,
+            True,
+            "",
+            False,
+            None,
+        )
 
     @property
     def state(self) -> State:
@@ -61,6 +67,8 @@ class Runner:
             return True
         if self.experiment is not None and self.experiment.done:
             return True
+        if self.experiment is not None and self.experiment.land:
+            return self.state in (State.DONE, State.FAULT)
         return self.stop_level > STOP_NONE and self.state in (State.DONE, State.FAULT)
 
     @property
@@ -79,8 +87,12 @@ class Runner:
         if self._land_at is not None and self.cycle.cycles >= self._land_at:
             stop = max(stop, STOP_LAND)
         index = self.cycle.cycles
-        release = self.experiment is not None and self.experiment.release
-        inputs = (stop, link_up, link_error, release)
+        exp = self.experiment
+        release = exp is not None and exp.release
+        target = None if exp is None else exp.target_rad
+        if exp is not None and exp.land:
+            stop = max(stop, STOP_LAND)
+        inputs = (stop, link_up, link_error, release, target)
         sink = self.sink
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
@@ -96,9 +108,12 @@ class Runner:
                     "link_up": link_up,
                     "link_error": link_error,
                     "release": release,
+                    "target_rad": target,
                 },
             )
-        out = self.cycle.step(CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release))
+        out = self.cycle.step(
+            CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release, target)
+        )
         if self.experiment is not None:
             self.experiment.observe(out.record)
         if self.cfg.log.raw:

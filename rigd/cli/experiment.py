@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..errors import ConfigError
-from ..experiments import Experiment, FreeSwing
+from ..experiments import Experiment, FreeSwing, StepFromRest
 from ..logsetup import configure
 from ..runner import EXIT_USAGE
 from .run import _run, load_config
@@ -29,7 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
         add_help=False,
         conflict_handler="resolve",
     )
-    p.add_argument("kind", choices=("free-swing", "staircase", "steps"))
+    p.add_argument("kind", choices=("free-swing", "staircase", "steps", "step-from-rest"))
+    p.add_argument("--target-deg", type=float, default=90.0, help="step-from-rest: the step")
     p.add_argument("--release-deg", type=float, default=40.0, help="free-swing: release angle")
     p.add_argument("--hold-s", type=float, default=2.0, help="free-swing: still this long first")
     p.add_argument("--max-swing-s", type=float, default=60.0, help="free-swing: record at most")
@@ -47,6 +48,8 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, Any], Experiment | None, f
     if args.kind == "free-swing":
         exp = FreeSwing(args.release_deg, args.hold_s, max_swing_s=args.max_swing_s)
         return {"setpoint_deg": args.release_deg, "profile": []}, exp, None
+    if args.kind == "step-from-rest":
+        return {"profile": []}, StepFromRest(args.target_deg, args.dwell_s), None
     angles = [float(a) for a in args.angles_deg.split(",") if a.strip()]
     if args.kind == "steps":  # up and down: each angle, then back to the first
         angles = [x for a in angles[1:] for x in (a, angles[0])] or angles

@@ -68,7 +68,13 @@ def replay_cycles(
     cycle = ControlCycle(cfg)
     rx: list[tuple[int, bytes]] = []
     tx: bytes | None = None
-    inputs: dict[str, Any] = {"stop": 0, "link_up": True, "link_error": "", "release": False}
+    inputs: dict[str, Any] = {
+        "stop": 0,
+        "link_up": True,
+        "link_error": "",
+        "release": False,
+        "target_rad": None,
+    }
     index = 0
     for topic, log_time, data in scan:
         msg = orjson.loads(data)
@@ -88,6 +94,7 @@ def replay_cycles(
                 inputs["stop"],
                 inputs["link_error"],
                 inputs["release"],
+                inputs["target_rad"],
             )
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, out.record, out.tx)
