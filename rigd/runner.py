@@ -92,6 +92,7 @@ class Runner:
         target = None if exp is None else exp.target_rad
         if exp is not None and exp.land:
             stop = max(stop, STOP_LAND)
+            self.stop_reason = self.stop_reason or "experiment finished"
         inputs = (stop, link_up, link_error, release, target)
         sink = self.sink
         if inputs != self._last_inputs:
