@@ -124,12 +124,12 @@ class ControlCycle:
                 return
             self.tracker.set_calibration(res.calibration)
 
-    def _account_lateness(self, late_ns: int) -> None:
+    def _account_lateness(self, t_ns: int, late_ns: int) -> None:
         if late_ns > self.period_ns:
             self.missed_deadlines += late_ns // self.period_ns
             self.late_streak += 1
             # The host itself was not running: do not count that against the frames.
-            self.tracker.stall_credit_ns += late_ns
+            self.tracker.note_stall(t_ns - late_ns, t_ns)
         else:
             self.late_streak = 0
 
@@ -253,7 +253,7 @@ class ControlCycle:
     def step(self, inp: CycleInput) -> CycleOutput:
         dt_s = 0.0 if self.last_t_ns is None else (inp.t_ns - self.last_t_ns) / NS
         self.last_t_ns = inp.t_ns
-        self._account_lateness(inp.late_ns)
+        self._account_lateness(inp.t_ns, inp.late_ns)
         self._take_frames(inp.rx)
         fault = check_faults(self, inp)
         if fault is not None:

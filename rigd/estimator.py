@@ -118,7 +118,7 @@ class FrameTracker:
         self.tilt_over = False
         self._last_raw: tuple[int, ...] | None = None
         self._raw_since_ns = 0
-        self.stall_credit_ns = 0
+        self.stalls: deque[tuple[int, int]] = deque(maxlen=64)  # host stalls (start, end)
         # Rate from a least-squares line through the last frames, on the MCU's
         # clock: differencing two ORIENT8 frames turns one quantisation step
         # (0.45°) into ±1.6 rad/s of noise at 200 Hz.
@@ -145,7 +145,8 @@ class FrameTracker:
         dt_us = (frame.t_us - est.t_us) & 0xFFFFFFFF
         first = est.matrix is None
         est.seq, est.t_us, est.arrival_ns, est.matrix = frame.seq, frame.t_us, arrival_ns, m
-        self.stall_credit_ns = 0
+        while self.stalls and self.stalls[0][1] <= arrival_ns:
+            self.stalls.popleft()  # stalls before this frame no longer matter
         if self.calibration is not None:
             self._update_angle(m, dt_us, first)
         return m
@@ -180,10 +181,18 @@ class FrameTracker:
             self.est.tilt = axis_tilt(self.est.matrix[2], cal)
 
     def age_ns(self, now_ns: int) -> int:
-        """Frame age, less the time the host itself was stalled since that frame."""
+        """Frame age, less the time the host itself was stalled since that frame
+        arrived (a frame read just before a stall must not look stale after it)."""
         if self.est.matrix is None:
             return 0
-        return max(0, now_ns - self.est.arrival_ns - self.stall_credit_ns)
+        arrival = self.est.arrival_ns
+        stalled = sum(max(0, min(end, now_ns) - max(start, arrival)) for start, end in self.stalls)
+        return max(0, now_ns - arrival - stalled)
+
+    def note_stall(self, start_ns: int, end_ns: int) -> None:
+        """The host did not run from ``start_ns`` to ``end_ns`` (a late cycle). Only
+        the part after the latest frame's arrival is taken off that frame's age."""
+        self.stalls.append((start_ns, end_ns))
 
     def content_frozen_ns(self, now_ns: int) -> int:
         return 0 if self._last_raw is None else now_ns - self._raw_since_ns

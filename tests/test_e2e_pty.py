@@ -167,8 +167,8 @@ def test_sigterm_while_holding_lands_then_exits_0(tmp_path: Path) -> None:
     """SIGTERM in RUN: controlled landing, disarm, exit 0, the log closed."""
     import signal
 
-    code, _ = run_until_state(tmp_path, "RUN", [signal.SIGTERM])
-    assert code == 0
+    code, lines = run_until_state(tmp_path, "RUN", [signal.SIGTERM])
+    assert code == 0, [line for line in lines if '"fault"' in line]
     log = read_log(only_log(tmp_path))
     states = [e["to"] for e in log.events if e["kind"] == "state"]
     assert states[-2:] == ["LANDING", "DONE"]
@@ -181,8 +181,8 @@ def test_two_sigints_disarm_at_once(tmp_path: Path) -> None:
     """A second SIGINT disarms immediately instead of landing."""
     import signal
 
-    code, _ = run_until_state(tmp_path, "RUN", [signal.SIGINT, signal.SIGINT])
-    assert code == 0
+    code, lines = run_until_state(tmp_path, "RUN", [signal.SIGINT, signal.SIGINT])
+    assert code == 0, [line for line in lines if '"fault"' in line]
     log = read_log(only_log(tmp_path))
     last = [e for e in log.events if e["kind"] == "state"][-1]
     assert last["to"] == "DONE" and last["event"] == "kill"

@@ -250,3 +250,16 @@ def test_second_stop_disarms_at_once() -> None:
     assert d.state is State.LANDING
     d.tick(d.pose_frame(d.theta), d.status(STATUS_ARMED), stop=STOP_KILL)
     assert d.state is State.DONE and not d.commands[-1].arm
+
+
+def test_frame_read_just_before_a_stall_is_not_stale_after_it() -> None:
+    """A frame that arrived just before the host stalled 250 ms: the stall is taken
+    off its age, so the first cycle after the stall does not fault."""
+    d = Driver(cfg(safety={"stale_ms": 100.0}))
+    d.tick(d.pose_frame(0.0))
+    arrival = d.t_ns + d.period_ns - 1_000_000  # 1 ms before the stall begins
+    d.tick(
+        d.pose_frame(0.0), dt_ns=d.period_ns + 250_000_000, late_ns=250_000_000, arrival_ns=arrival
+    )
+    assert d.state is not State.FAULT
+    assert d.cycle.tracker.age_ns(d.t_ns) < 5_000_000
