@@ -72,3 +72,48 @@ def test_batch_pid_matches_the_daemons_pid_term_by_term() -> None:
         rate = (th[k] - th[k - 1]) * 200.0 if k > 0 else 0.0
         u = pid.update(0.6, float(th[k]), float(rate), 0.0, 0.005).u
         assert u == pytest.approx(float(trace.u[k, 0]), abs=1e-9), k
+
+
+def test_tune_cli_prints_and_writes(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`rigd tune --model-from-sim --write` (two generations, to keep it short) prints
+    current against tuned gains and predicted metrics, and rewrites [control]
+    keeping the file's comments."""
+    import shutil
+
+    from conftest import ROOT
+    from rigd.cli import main
+    from rigd.config import load
+
+    cfg = tmp_path / "rig.toml"
+    shutil.copy(ROOT / "config" / "sim.toml", cfg)
+    png = tmp_path / "tune.png"
+    code = main(
+        [
+            "tune",
+            "--config",
+            str(cfg),
+            "--model-from-sim",
+            "--maxiter",
+            "2",
+            "--write",
+            "--plot",
+            str(png),
+        ]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "current" in out and "tuned" in out and "overshoot (%)" in out
+    assert "# rigd on the built-in simulated rig" in cfg.read_text()
+    tuned = load(cfg).control
+    assert tuned.ks == pytest.approx(0.097, abs=0.001) and tuned.i_band_deg <= 30
+    assert png.stat().st_size > 10_000
+
+
+def test_tune_needs_a_complete_model(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Without identified dynamics in [model], tune says what is missing: exit 2."""
+    from rigd.cli import main
+
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text("[model]\nmass_kg = 0.2\nl_m_m = 0.1\nl_t_m = 0.25\nf_max_n = 10.0\n")
+    assert main(["tune", "--config", str(cfg)]) == 2
+    assert "j_kgm2" in capsys.readouterr().err
