@@ -42,11 +42,17 @@ def test_free_swing_identifies_j_kv_ka(swing_log: Path) -> None:
     assert {f.method for f in res["fits"]} == {"envelope (seed)", "direct trajectory fit"}
 
 
-def test_cli_prints_a_model_block(swing_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """`rigd identify` prints both fits and a [model] block ready to paste."""
-    assert main(["identify", str(swing_log), "--mass-kg", "0.181", "--l-m-m", "0.13882"]) == 0
+def test_cli_prints_a_model_block(
+    swing_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`rigd identify` prints both fits and a [model] block ready to paste, and
+    plots the swing against the models."""
+    png = tmp_path / "swing.png"
+    args = ["identify", str(swing_log), "--mass-kg", "0.181", "--l-m-m", "0.13882"]
+    assert main([*args, "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "[model]" in out and "j_kgm2 =" in out and "better fit:" in out
+    assert png.stat().st_size > 20_000
 
 
 def test_cli_refuses_a_log_without_a_swing(

@@ -21,6 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="rig.toml whose [model] gives mass and l_m")
     p.add_argument("--mass-kg", type=float, help="beam + motor + sensor mass (scale)")
     p.add_argument("--l-m-m", type=float, help="axis to centre of mass (balance point)")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="the swing against the models")
     return p
 
 
@@ -92,4 +93,9 @@ def main(argv: Sequence[str]) -> int:
     print(f"k_v = {best.k_v:.4e}  # ± {best.k_v_sigma:.1e}, {best.method}")
     print(f"k_a = {best.k_a:.4e}  # ± {best.k_a_sigma:.1e}")
     print("# l_t_m, f_max_n: from a staircase (hover gain); motor_tau_s: from steps")
+    if args.plot is not None:
+        from ..identify.freeswing import plot
+
+        plot(res, args.plot)
+        print(f"plot: {args.plot}")
     return 0

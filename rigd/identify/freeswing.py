@@ -42,6 +42,7 @@ class FitResult:
     k_a_sigma: float
     rms_rad: float
     r2: float
+    y0: tuple[float, float] = (0.0, 0.0)  # θ, θ̇ the simulation starts from
 
 
 def simulate(
@@ -151,7 +152,16 @@ def envelope_fit(s: Swing, w0sq: float, j: float) -> FitResult:
     sigma = _sigma(residual, k)
     sim = simulate(w0sq, k[0] / j, k[1] / j, (float(a_pk[0]), 0.0), s.t)
     rms, r2 = _quality(sim - s.theta, s.theta)
-    return FitResult("envelope (seed)", float(k[0]), float(k[1]), sigma[0], sigma[1], rms, r2)
+    return FitResult(
+        "envelope (seed)",
+        float(k[0]),
+        float(k[1]),
+        sigma[0],
+        sigma[1],
+        rms,
+        r2,
+        (float(a_pk[0]), 0.0),
+    )
 
 
 def direct_fit(s: Swing, w0sq: float, j: float, k0: tuple[float, float]) -> FitResult:
@@ -181,6 +191,7 @@ def direct_fit(s: Swing, w0sq: float, j: float, k0: tuple[float, float]) -> FitR
         float(sig[1]),
         rms,
         r2,
+        (float(res.x[2]), float(res.x[3])),
     )
 
 
@@ -218,4 +229,44 @@ def identify(s: Swing, mass_kg: float, l_m_m: float, g: float = G) -> dict[str, 
         "peaks": len(t_pk),
         "fits": [env, direct],
         "best": best,
+        "swing": swing,
+        "w0sq": w0sq,
     }
+
+
+def plot(res: dict[str, Any], out: Any) -> None:
+    """The recorded swing against both fitted models, and the residuals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s: Swing = res["swing"]
+    fig, (ax, ax_r) = plt.subplots(
+        2,
+        1,
+        figsize=(12, 6.5),
+        sharex=True,
+        layout="constrained",
+        gridspec_kw={"height_ratios": [3, 1]},
+    )
+    ax.plot(s.t, np.degrees(s.theta), color="black", lw=0.8, label="recorded")
+    for f, colour in zip(res["fits"], ("#1f77b4", "#d62728"), strict=True):
+        j = res["j_kgm2"]
+        sim = simulate(res["w0sq"], f.k_v / j, f.k_a / j, f.y0, s.t)
+        label = f"{f.method}: k_v {f.k_v:.3e}, k_a {f.k_a:.3e}, RMS {math.degrees(f.rms_rad):.2f}°"
+        ax.plot(s.t, np.degrees(sim), color=colour, lw=0.8, label=label)
+        ax_r.plot(s.t, np.degrees(s.theta - sim), color=colour, lw=0.6)
+    ax.set_ylabel("angle (°)")
+    ax.set_title(
+        f"free swing: period {res['period_s']:.4f} s, J = {res['j_kgm2']:.4e} kg·m²",
+        loc="left",
+        fontsize=10,
+    )
+    ax.legend(fontsize=8, loc="upper right")
+    ax_r.set_ylabel("data − model (°)")
+    ax_r.set_xlabel("time since the first peak (s)")
+    for a in (ax, ax_r):
+        a.grid(alpha=0.3)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
