@@ -25,7 +25,17 @@ class Experiment(Protocol):
     def observe(self, record: dict[str, Any]) -> None: ...
 
 
-class FreeSwing:
+class _Requests:
+    """What an experiment asks of the run; by default nothing."""
+
+    def __init__(self) -> None:
+        self.release = False
+        self.done = False
+        self.land = False
+        self.target_rad: float | None = None
+
+
+class FreeSwing(_Requests):
     """The seed's free swing, automated: hold still at the release angle, cut the
     motor, record the damped swing until it decays below ``decay_deg`` (over a
     window of ``decay_window_s``) or ``max_swing_s`` passes."""
@@ -45,10 +55,7 @@ class FreeSwing:
         self.decay = math.radians(decay_deg)
         self.decay_window_s = decay_window_s
         self.max_swing_s = max_swing_s
-        self.release = False
-        self.done = False
-        self.land = False
-        self.target_rad: float | None = None
+        super().__init__()
         self.released_at: float | None = None
         self._still_since: float | None = None
         self._recent: deque[tuple[float, float]] = deque()
@@ -85,7 +92,7 @@ class FreeSwing:
             self.done = True
 
 
-class StepFromRest:
+class StepFromRest(_Requests):
     """A setpoint step from real rest, for checking a model and gains.
 
     After the climb, hold 0° until the beam is still near rest (the swing left by
@@ -105,10 +112,8 @@ class StepFromRest:
         self.target = math.radians(target_deg)
         self.hold_s, self.rest_s, self.max_wait_s = hold_s, rest_s, max_wait_s
         self.rest_tol = math.radians(rest_tol_deg)
-        self.release = False
-        self.done = False
-        self.land = False
-        self.target_rad: float | None = 0.0
+        super().__init__()
+        self.target_rad = 0.0  # hold rest until the step
         self.stepped_at: float | None = None
         self._run_since: float | None = None
         self._recent: deque[tuple[float, float]] = deque()

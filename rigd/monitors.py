@@ -132,30 +132,44 @@ def _deadlines(c: ControlCycle, inp: CycleInput) -> Fault | None:
     )
 
 
+_TIMEOUTS: dict[State, tuple[str, str, FaultCode, str]] = {
+    # state: (config section, key, fault, message)
+    State.CALIBRATE: (
+        "calibration",
+        "still_timeout_s",
+        FaultCode.STILL_TIMEOUT,
+        "beam never came to rest",
+    ),
+    State.ARMING: (
+        "safety",
+        "arm_timeout_s",
+        FaultCode.ARM_TIMEOUT,
+        "device did not confirm arming",
+    ),
+    State.LIFT: (
+        "calibration",
+        "lift_timeout_s",
+        FaultCode.LIFT_TIMEOUT,
+        "beam did not reach the lift angle (blocked?)",
+    ),
+}
+
+
 def _timeouts(c: ControlCycle, inp: CycleInput) -> Fault | None:
-    cal, in_state_s = c.cfg.calibration, (inp.t_ns - c.state_since_ns) / NS
-    limits = {
-        State.CALIBRATE: (cal.still_timeout_s, FaultCode.STILL_TIMEOUT, "beam never came to rest"),
-        State.ARMING: (
-            c.cfg.safety.arm_timeout_s,
-            FaultCode.ARM_TIMEOUT,
-            "device did not confirm arming",
-        ),
-        State.LIFT: (
-            cal.lift_timeout_s,
-            FaultCode.LIFT_TIMEOUT,
-            "beam did not reach the lift angle (blocked?)",
-        ),
-    }
-    limit = limits.get(c.state)
-    if limit is None or in_state_s <= limit[0] or inp.stop:
+    entry = _TIMEOUTS.get(c.state)
+    if entry is None or inp.stop:
         return None
-    values: dict[str, float | int | str] = {"seconds": round(in_state_s, 3), "limit_s": limit[0]}
+    section, key, code, message = entry
+    limit_s: float = getattr(getattr(c.cfg, section), key)
+    in_state_s = (inp.t_ns - c.state_since_ns) / NS
+    if in_state_s <= limit_s:
+        return None
+    values: dict[str, float | int | str] = {"seconds": round(in_state_s, 3), "limit_s": limit_s}
     if c.state is State.LIFT:
         m = c.tracker.est.matrix
         lifted = c.calibrator.lift_angle(m) if m is not None else 0.0
         values.update(lift_deg=round(math.degrees(lifted), 3), throttle=round(c.u, 4))
-    return Fault(limit[1], limit[2], values)
+    return Fault(code, message, values)
 
 
 MONITORS: tuple[Monitor, ...] = (

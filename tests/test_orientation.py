@@ -18,17 +18,10 @@ from rigd.orientation import (
     rot,
     rotation_angle,
 )
+from rigd.sim.device import random_rotation
 
 UP = np.array([0.0, 0.0, 1.0])
 seeds = st.integers(0, 2**32 - 1)
-
-
-def random_rotation(seed: int) -> np.ndarray:
-    q, r = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
-    q = q @ np.diag(np.sign(np.diag(r)))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
 
 
 def stand(seed: int, heading_rad: float):  # type: ignore[no-untyped-def]

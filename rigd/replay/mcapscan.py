@@ -102,6 +102,8 @@ class McapScan:
             if self.progress is not None:
                 self.progress(9 + length)
             if op == OP_CHUNK:
+                if self.want is not None and not self.want:
+                    continue  # metadata-only pass: nothing inside a chunk is wanted
                 yield from self._chunk(body)
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 yield from self._inner(body, op, 0, length)

@@ -58,10 +58,14 @@ def recorded_config(path: Path) -> tuple[RigConfig, dict[str, dict[str, str]]]:
 
 
 def replay_cycles(
-    path: Path, cfg: RigConfig, progress: Callable[[int], None] | None = None
+    path: Path,
+    cfg: RigConfig,
+    progress: Callable[[int], None] | None = None,
+    meta: dict[str, dict[str, str]] | None = None,
 ) -> Iterator[ReplayedCycle]:
     """Feed the log through a fresh ControlCycle; yield each cycle, both sides."""
-    _, meta = recorded_config(path)  # metadata may sit anywhere in the file
+    if meta is None:
+        _, meta = recorded_config(path)  # metadata may sit anywhere in the file
     start = meta.get("rigd", {}).get("start_wall_ns")
     wall0 = int(start) if start else None
     scan = McapScan(path, topics=TOPICS)
@@ -108,9 +112,9 @@ def verify(
     path: Path, cfg: RigConfig | None = None, progress: Callable[[int], None] | None = None
 ) -> VerifyResult:
     """Compare every replayed command and state with the recorded ones."""
-    recorded, _ = recorded_config(path)
+    recorded, meta = recorded_config(path)
     result = VerifyResult(config_source="recorded" if cfg is None else "override")
-    for rc in replay_cycles(path, cfg or recorded, progress):
+    for rc in replay_cycles(path, cfg or recorded, progress, meta):
         result.cycles += 1
         same_tx = rc.recorded_tx is None or rc.recorded_tx == rc.replayed_tx
         if same_tx and rc.recorded == rc.replayed:
