@@ -12,6 +12,8 @@ import math
 from collections import deque
 from typing import Any, Protocol
 
+import numpy as np
+
 
 class Experiment(Protocol):
     @property
@@ -95,23 +97,29 @@ class FreeSwing(_Requests):
 class StepFromRest(_Requests):
     """A setpoint step from real rest, for checking a model and gains.
 
-    After the climb, hold 0° until the beam is still near rest (the swing left by
-    the descent dies slowly: thrust cannot push down), then command ``target``
-    for ``hold_s``, then land. A step from a still-swinging beam would not be the
-    step the gains were designed for."""
+    After the climb, descend to 0° at ``descent_deg_s`` (slow enough for thrust
+    to brake the fall: a swing left at the bottom dies only by friction, which
+    takes minutes), hold 0° until the beam is still near rest, then command
+    ``target`` for ``hold_s``, then land. A step from a still-swinging beam would
+    not be the step the gains were designed for."""
 
     def __init__(
         self,
         target_deg: float = 90.0,
         hold_s: float = 4.0,
-        rest_tol_deg: float = 1.0,
-        rest_rate_rad_s: float = 0.05,
+        rest_tol_deg: float = 0.5,
+        near_deg: float = 3.0,
         rest_s: float = 1.5,
+        i_rest: float = 0.0005,
         max_wait_s: float = 60.0,
+        descent_deg_s: float = 20.0,
     ) -> None:
         self.target = math.radians(target_deg)
+        self.descent_rad_s = math.radians(descent_deg_s)
+        self._start_rad = 0.0
         self.hold_s, self.rest_s, self.max_wait_s = hold_s, rest_s, max_wait_s
-        self.rest_tol = math.radians(rest_tol_deg)
+        self.i_rest = i_rest
+        self.rest_tol, self.near_rad = math.radians(rest_tol_deg), math.radians(near_deg)
         super().__init__()
         self.target_rad = 0.0  # hold rest until the step
         self.stepped_at: float | None = None
@@ -123,24 +131,32 @@ class StepFromRest(_Requests):
         if state == "FAULT":
             self.done = True
             return
-        if state != "RUN" or theta is None:
+        if theta is None or state not in ("LIFT", "RUN"):
+            return
+        if state == "LIFT":  # RUN starts by holding where the lift left the beam
+            self.target_rad = max(0.0, theta)
             return
         if self._run_since is None:
-            self._run_since = t
+            self._run_since, self._start_rad = t, max(0.0, theta)
         if self.stepped_at is not None:
             self.land = t - self.stepped_at >= self.hold_s
             return
+        waited = t - self._run_since
+        self.target_rad = max(0.0, self._start_rad - self.descent_rad_s * waited)
         recent = self._recent
         recent.append((t, theta))
         while recent and recent[0][0] < t - self.rest_s:
             recent.popleft()
-        values = [v for _, v in recent]
         spanned = recent[-1][0] - recent[0][0] >= 0.95 * self.rest_s
+        # Still, not exactly at 0°: ORIENT8 steps are 0.45°, and D-term noise that
+        # the throttle clamp rectifies (never below 0) holds the beam 1–2° up.
+        values = np.fromiter((v for _, v in recent), dtype=np.float64)
         at_rest = (
             spanned
-            and max(values) - min(values) < self.rest_tol
-            and abs(sum(values) / len(values)) < self.rest_tol
+            and float(np.std(values)) < self.rest_tol
+            and abs(float(np.mean(values))) < self.near_rad
+            # and the controller at rest too: no trim left from the lift's seed
+            and abs(record["i"] or 0.0) < self.i_rest
         )
-        waited = t - self._run_since
-        if at_rest or waited > self.max_wait_s:
+        if (at_rest and self.target_rad == 0.0) or waited > self.max_wait_s:
             self.target_rad, self.stepped_at = self.target, t

@@ -3,7 +3,8 @@
 ``u = P + I + D + FF`` with ``P = Kp·e``, ``I = ∫Ki·e dt`` (clamped, with
 conditional integration as anti-windup), ``D = −Kd·ω_f`` (derivative on the
 measurement, so a setpoint step does not kick; ω low-pass filtered) and a
-feed-forward supplied by the caller. Output clamped to [u_min, u_max].
+feed-forward supplied by the caller. Output clamped to [u_min, u_max], and the
+integrator to what keeps ``I + FF`` inside that range.
 """
 
 from __future__ import annotations
@@ -53,7 +54,12 @@ class Pid:
         self.rate_filtered = rate if math.isfinite(rate) else 0.0
         p = g.kp * (setpoint - measurement)
         d = -g.kd * self.rate_filtered
-        self.i_term = _clamp(u - p - d - ff, -g.i_limit, g.i_limit)
+        self.i_term = self._clamp_i(u - p - d - ff, ff)
+
+    def _clamp_i(self, i_term: float, ff: float) -> float:
+        g = self.gains
+        i_lo, i_hi = max(-g.i_limit, g.u_min - ff), min(g.i_limit, g.u_max - ff)
+        return _clamp(i_term, i_lo, max(i_lo, i_hi))
 
     def update(
         self, setpoint: float, measurement: float, rate: float, ff: float, dt_s: float
@@ -80,7 +86,11 @@ class Pid:
         if not (pushing_high or pushing_low) and abs(error) < g.i_band:
             self.i_term += g.ki * error * dt_s
         i_clamped = abs(self.i_term) >= g.i_limit
-        self.i_term = _clamp(self.i_term, -g.i_limit, g.i_limit)
+        # The integrator trims the feed-forward; it never asks for more than the
+        # output can give at the setpoint. Holding at rest (ff = 0) it would
+        # otherwise creep below zero on D-term noise while thrust cannot act, and
+        # the next step would start with a deficit.
+        self.i_term = self._clamp_i(self.i_term, ff)
         total = p + self.i_term + d + ff
         u = _clamp(total, g.u_min, g.u_max)
         terms = PidTerms(u, p, self.i_term, d, ff, error, u != total, i_clamped)

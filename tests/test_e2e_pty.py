@@ -6,6 +6,7 @@ of output); nothing sleeps. Durations are the real time the runs take.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -14,9 +15,14 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
+
 from conftest import ROOT
 from logcheck import RunLog, only_log, read_log
+from rigd.cli.tune import loop_of, plant_of
+from rigd.config import load
 from rigd.protocol import PC_TO_MCU, Command, Decoder
+from rigd.tune.tuner import PARAMS, step_metrics
 
 RIGD = [sys.executable, "-m", "rigd"]
 
@@ -328,3 +334,39 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     ts = read_with_typescript(out)
     assert ts["counts"]["/rigd/cycle"] == d["loop"]["cycles"]
+
+
+def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path) -> None:
+    """The gains `rigd tune` chose (config/sim-tuned.toml), run by the daemon as
+    `rigd experiment step-from-rest` over a pty and measured by `rigd replay`:
+    rise and 2 % settling within 20 % of the tuner's prediction; overshoot ≤ 2 %
+    and within one ORIENT8 step (0.5 % of 90°) of it, the finest the sensor
+    resolves."""
+    toml = "config/sim-tuned.toml"
+    r = rigd(
+        "experiment",
+        "step-from-rest",
+        "--config",
+        toml,
+        "--dwell-s",
+        "3",
+        "--log-dir",
+        str(tmp_path),
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = subprocess.run(
+        [*RIGD, "replay", "--json", str(only_log(tmp_path))],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    steps = json.loads(rep.stdout)["control"]["steps"]
+    (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
+    cfg = load(ROOT / toml)
+    gains = {p: getattr(cfg.control, p) for p in PARAMS}
+    pred = step_metrics(gains, plant_of(cfg, True, toml), loop_of(cfg))
+    assert abs(step["from_deg"]) < 3.0
+    for key in ("rise_time_s", "settling_time_s"):
+        assert step[key] == pytest.approx(pred[key], rel=0.20), (key, step[key], pred[key])
+    assert pred["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0
+    assert abs(step["overshoot_pct"] - pred["overshoot_pct"]) <= 0.5, step

@@ -70,15 +70,44 @@ def test_output_clamped_to_zero_one() -> None:
     assert pid.update(5.0, 0.0, 0.0, 0.0, 0.01).u == 1.0
 
 
+@given(
+    st.lists(
+        st.tuples(st.floats(-0.5, 2.0), st.floats(-0.5, 2.0), st.floats(-20, 20), st.floats(0, 1)),
+        min_size=1,
+        max_size=60,
+    )
+)
+def test_integrator_never_asks_beyond_the_output_range(
+    steps: list[tuple[float, float, float, float]],
+) -> None:
+    """After every update u_min ≤ I + FF ≤ u_max: at rest (FF = 0) D-term noise
+    cannot drive I below zero while the clamped thrust cannot act."""
+    pid = Pid(PidGains(kp=0.3, ki=50.0, kd=0.05, d_filter_hz=1e6, i_limit=0.5))
+    for setpoint, theta, rate, ff in steps:
+        t = pid.update(setpoint, theta, rate, ff, 0.005)
+        assert -1e-12 <= t.i + ff <= 1.0 + 1e-12
+
+
+def test_integrator_holds_no_deficit_at_rest() -> None:
+    """Holding 0° (FF = 0) with the beam swinging slightly about the bottom and a
+    noisy rate, I stays ≥ 0 (it used to creep negative and weaken the next step)."""
+    pid = Pid(PidGains(kp=0.38, ki=0.21, kd=0.063, d_filter_hz=45.0, i_limit=0.5))
+    for k in range(2000):
+        theta = 0.01 * math.sin(k * 0.05)
+        rate = 0.5 * math.cos(k * 0.05) + 0.8 * math.sin(k * 1.7)
+        pid.update(0.0, theta, rate, 0.0, 0.005)
+        assert pid.i_term >= 0.0
+
+
 @given(st.floats(0.0, 1.0), st.floats(-3, 3), st.floats(-3, 3), st.floats(-5, 5), st.floats(0, 0.2))
 def test_bumpless_seed(u: float, setpoint: float, theta: float, rate: float, ff: float) -> None:
     """After seeding, the first output equals the lift throttle (when reachable
-    within the integrator limit)."""
+    within the integrator limit and with I + FF inside the output range)."""
     pid = Pid(G)
     pid.seed(u, setpoint, theta, rate, ff)
     t = pid.update(setpoint, theta, rate, ff, 1e-9)
     need = u - G.kp * (setpoint - theta) + G.kd * rate - ff
-    if abs(need) < G.i_limit - 1e-6:
+    if abs(need) < G.i_limit - 1e-6 and 1e-6 < need + ff < 1 - 1e-6:
         assert t.u == pytest.approx(u, abs=1e-6)
 
 

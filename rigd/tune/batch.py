@@ -148,6 +148,8 @@ def simulate(
             -gains.i_limit,
             gains.i_limit,
         )
+        # as rigd.pid: I + FF stays inside the output range
+        i_term = np.clip(i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
         u = np.clip(p + i_term + d + ff, 0.0, 1.0)
         out_t[k], out_th[k], out_u[k], out_sp[k] = t, theta, u, sp
         decay = np.exp(-dt / np.maximum(model.motor_tau_s, 1e-9))
