@@ -34,6 +34,7 @@ class CycleInput:
     link_error: str = ""  # why the link went down, when it did
     release: bool = False  # an experiment asks to cut the motor while holding
     target_rad: float | None = None  # an experiment's setpoint, instead of the profile's
+    target_rate_rad_s: float | None = None  # and how fast to ramp to it (None: the config's)
 
 
 @dataclass(slots=True)
@@ -60,7 +61,8 @@ class ControlCycle:
             PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit, i_band=math.radians(c.i_band_deg))
         )
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)
-        self.ramp = Ramp(math.radians(c.setpoint_rate_deg_s))
+        self._setpoint_rate = math.radians(c.setpoint_rate_deg_s)
+        self.ramp = Ramp(self._setpoint_rate)
         self.state = State.WAIT
         self.state_since_ns = 0
         self.fault: Fault | None = None
@@ -232,6 +234,8 @@ class ControlCycle:
             target = 0.0
             if st is State.RUN:
                 target = self.profile.target(t_run) if inp.target_rad is None else inp.target_rad
+                rate = inp.target_rate_rad_s
+                self.ramp.rate = self._setpoint_rate if rate is None else rate
             if target != self.target:
                 # Replay measures each step against the commanded final value.
                 self.target = target

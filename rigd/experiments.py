@@ -21,6 +21,8 @@ class Experiment(Protocol):
     @property
     def target_rad(self) -> float | None: ...  # the setpoint, instead of the profile's
     @property
+    def target_rate_rad_s(self) -> float | None: ...  # its ramp rate (None: the config's)
+    @property
     def land(self) -> bool: ...  # finished: land and disarm, then end the run
     @property
     def done(self) -> bool: ...  # end the run now (the motor is already off)
@@ -35,6 +37,7 @@ class _Requests:
         self.done = False
         self.land = False
         self.target_rad: float | None = None
+        self.target_rate_rad_s: float | None = None
 
 
 class FreeSwing(_Requests):
@@ -115,13 +118,12 @@ class StepFromRest(_Requests):
         descent_deg_s: float = 20.0,
     ) -> None:
         self.target = math.radians(target_deg)
-        self.descent_rad_s = math.radians(descent_deg_s)
-        self._start_rad = 0.0
         self.hold_s, self.rest_s, self.max_wait_s = hold_s, rest_s, max_wait_s
         self.i_rest = i_rest
         self.rest_tol, self.near_rad = math.radians(rest_tol_deg), math.radians(near_deg)
         super().__init__()
-        self.target_rad = 0.0  # hold rest until the step
+        self.target_rad = 0.0  # down to rest first, slowly
+        self.target_rate_rad_s = math.radians(descent_deg_s)
         self.stepped_at: float | None = None
         self._run_since: float | None = None
         self._recent: deque[tuple[float, float]] = deque()
@@ -131,18 +133,14 @@ class StepFromRest(_Requests):
         if state == "FAULT":
             self.done = True
             return
-        if theta is None or state not in ("LIFT", "RUN"):
-            return
-        if state == "LIFT":  # RUN starts by holding where the lift left the beam
-            self.target_rad = max(0.0, theta)
+        if state != "RUN" or theta is None:
             return
         if self._run_since is None:
-            self._run_since, self._start_rad = t, max(0.0, theta)
+            self._run_since = t
         if self.stepped_at is not None:
             self.land = t - self.stepped_at >= self.hold_s
             return
         waited = t - self._run_since
-        self.target_rad = max(0.0, self._start_rad - self.descent_rad_s * waited)
         recent = self._recent
         recent.append((t, theta))
         while recent and recent[0][0] < t - self.rest_s:
@@ -158,5 +156,6 @@ class StepFromRest(_Requests):
             # and the controller at rest too: no trim left from the lift's seed
             and abs(record["i"] or 0.0) < self.i_rest
         )
-        if (at_rest and self.target_rad == 0.0) or waited > self.max_wait_s:
+        if at_rest or waited > self.max_wait_s:
             self.target_rad, self.stepped_at = self.target, t
+            self.target_rate_rad_s = None  # the step at the config's ramp, as tuned

@@ -81,9 +81,10 @@ def _finite(value: Any) -> Any:
 
 
 def run_metadata(
-    cfg: RigConfig, port: str, wall0_ns: int, duration_s: float | None
+    cfg: RigConfig, port: str, wall0_ns: int, duration_s: float | None, experiment: str = ""
 ) -> dict[str, dict[str, str]]:
-    """The MCAP metadata of a run: who wrote it, when, on what, with which config."""
+    """The MCAP metadata of a run: who wrote it, when, on what, with which config,
+    and which ``rigd experiment`` it was (empty for an ordinary run)."""
     return {
         "rigd": {
             "version": __version__,
@@ -93,6 +94,7 @@ def run_metadata(
             "frame_type": cfg.serial.frame_type,
             "rate_hz": str(cfg.loop.rate_hz),
             "duration_s": "" if duration_s is None else str(duration_s),
+            "experiment": experiment,
         },
         "config": {"json": cfg.model_dump_json()},
     }

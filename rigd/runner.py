@@ -44,11 +44,12 @@ class Runner:
         self.stop_reason = ""
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
-        self._last_inputs: tuple[int, bool, str, bool, float | None] = (
+        self._last_inputs: tuple[int, bool, str, bool, float | None, float | None] = (
             STOP_NONE,
             True,
             "",
             False,
+            None,
             None,
         )
 
@@ -90,10 +91,11 @@ class Runner:
         exp = self.experiment
         release = exp is not None and exp.release
         target = None if exp is None else exp.target_rad
+        target_rate = None if exp is None else exp.target_rate_rad_s
         if exp is not None and exp.land:
             stop = max(stop, STOP_LAND)
             self.stop_reason = self.stop_reason or "experiment finished"
-        inputs = (stop, link_up, link_error, release, target)
+        inputs = (stop, link_up, link_error, release, target, target_rate)
         sink = self.sink
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
@@ -110,10 +112,11 @@ class Runner:
                     "link_error": link_error,
                     "release": release,
                     "target_rad": target,
+                    "target_rate_rad_s": target_rate,
                 },
             )
         out = self.cycle.step(
-            CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release, target)
+            CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release, target, target_rate)
         )
         if self.experiment is not None:
             self.experiment.observe(out.record)

@@ -84,3 +84,106 @@ def test_staircase_identifies_the_hover_gain(tmp_path: Path) -> None:
     assert res["hover_gain"] == pytest.approx(true_k, rel=0.03)
     assert abs(res["u0"]) < 0.005 and res["r2"] > 0.99
     assert main(["identify", str(path)]) == 0
+
+
+def steps_log(path: Path, tau_s: float) -> Path:
+    """`rigd experiment steps` (30° to 60°, 90°, 120° and back, 2.5 s each) on the
+    simulated rig with a motor lag of ``tau_s``, on the simulated clock."""
+    from rigd.cli.experiment import build_parser, plan
+
+    args = build_parser().parse_args(["steps", "--angles-deg", "30,60,90,120", "--dwell-s", "2.5"])
+    control, _, duration = plan(args)
+    cfg = RigConfig.model_validate({"control": control, "sim": {"plant": {"motor_tau_s": tau_s}}})
+    meta = run_metadata(cfg, "virtual", WALL0, duration, "steps")
+    run_virtual(cfg, duration, None, McapSink(path, meta, WALL0, block_when_full=True))
+    return path
+
+
+@pytest.mark.parametrize("tau_s", [0.015, 0.05])
+def test_steps_identify_the_motor_lag(tmp_path: Path, tau_s: float) -> None:
+    """With the beam known, the first-order motor lag fitted to the steps is
+    within 10 % of the simulator's, and the model follows the frames to ~noise."""
+    from rigd.identify import motorlag
+
+    p = RigConfig().sim.plant
+    plant = motorlag.beam(
+        p.j_kgm2, p.mass_kg * p.g_m_s2 * p.l_m_m, p.f_max_n * p.l_t_m, p.k_v, p.k_a
+    )
+    windows, skipped = motorlag.step_windows(steps_log(tmp_path / "steps.mcap", tau_s))
+    res = motorlag.identify(plant, windows)
+    assert res["steps"] >= 5 and skipped == {"not from a hold": 1, "not in RUN": 1}
+    assert res["motor_tau_s"] == pytest.approx(tau_s, rel=0.10)
+    assert math.degrees(res["rms_rad"]) < 0.5 and res["r2"] > 0.999
+
+
+RIG_TOML = """\
+# my stand
+[serial]
+port = "sim"
+
+[model]
+mass_kg = 0.181     # scale
+l_m_m = 0.13882     # balance point
+l_t_m = 0.254       # tape measure
+f_max_n = 8.0       # datasheet guess
+"""
+
+
+def test_identify_write_fills_the_model_step_by_step(
+    swing_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Free swing, staircase, steps, each with `--write rig.toml`: the file keeps
+    its comments, stays valid, and ends with a model `rigd tune` accepts, close
+    to the simulator's beam."""
+    from rigd.config import load
+
+    toml = tmp_path / "rig.toml"
+    toml.write_text(RIG_TOML)
+    angles = [30.0, 60.0, 90.0, 120.0, 150.0]
+    profile = [{"t_s": 4.0 * k, "setpoint_deg": a} for k, a in enumerate(angles)]
+    cfg = RigConfig.model_validate({"control": {"profile": profile}})
+    stairs = tmp_path / "stairs.mcap"
+    meta = run_metadata(cfg, "virtual", WALL0, 26.0, "staircase")
+    run_virtual(cfg, 26.0, None, McapSink(stairs, meta, WALL0, block_when_full=True))
+    steps = steps_log(tmp_path / "steps.mcap", 0.03)
+    for log in (swing_log, stairs, steps):
+        assert main(["identify", str(log), "--write", str(toml)]) == 0, capsys.readouterr().err
+    text = toml.read_text()
+    assert "# my stand" in text and "# tape measure" in text and "rigd identify steps" in text
+    model, true = load(toml).model, RigConfig().sim.plant
+    assert model is not None
+    assert model.j_kgm2 == pytest.approx(true.j_kgm2, rel=0.02)
+    assert model.f_max_n == pytest.approx(true.f_max_n, rel=0.03)
+    assert model.motor_tau_s == pytest.approx(true.motor_tau_s, rel=0.15)
+    assert main(["tune", "--config", str(toml), "--maxiter", "1"]) == 0
+
+
+def test_identify_write_never_leaves_an_invalid_file(
+    swing_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A free swing written into a rig.toml without l_t_m and f_max_n would make
+    [model] incomplete: one line naming the key, exit 2, the file untouched."""
+    toml = tmp_path / "rig.toml"
+    toml.write_text('[serial]\nport = "sim"\n')
+    args = ["identify", str(swing_log), "--mass-kg", "0.181", "--l-m-m", "0.13882"]
+    assert main([*args, "--write", str(toml)]) == 2
+    err = capsys.readouterr().err
+    assert "model.l_t_m" in err and len(err.strip().splitlines()) == 1
+    assert toml.read_text() == '[serial]\nport = "sim"\n'
+
+
+def test_a_step_window_with_a_host_stall_is_left_out() -> None:
+    """A window in which the daemon ran late (the device kept an older command than
+    the log shows) is not fitted; neither is one that does not start from a hold."""
+    from rigd.identify.motorlag import HOLD_CYCLES, _unusable
+
+    def rec(k: int, state: str = "RUN", late: float = 0.0) -> dict[str, object]:
+        return {"t": k * 0.005, "state": state, "late": late, "frame_age": 0.004}
+
+    start, inside = HOLD_CYCLES, 120
+    good = [rec(k) for k in range(start + inside)]
+    assert _unusable(good, start, inside, 0.6) == ""
+    stalled = [*good[:50], rec(50, late=0.15), *good[51:]]
+    assert _unusable(stalled, start, inside, 0.6) == "host stall"
+    lifted = [rec(k, "LIFT") for k in range(start)] + good[start:]
+    assert _unusable(lifted, start, inside, 0.6) == "not from a hold"

@@ -1,8 +1,9 @@
-"""``rigd experiment free-swing|staircase|steps``: identification runs, logged like any run.
+"""``rigd experiment free-swing|staircase|steps|step-from-rest``: identification runs.
 
 Each is an ordinary daemon run (calibration, lift, every safety check) with a
-setpoint plan; free-swing also releases the beam while holding and records the
-damped swing. Their logs are what ``rigd identify`` reads.
+setpoint plan, logged like any run; free-swing also releases the beam while
+holding and records the damped swing. Their logs are what ``rigd identify``
+reads; step-from-rest checks tuned gains against ``rigd tune``'s prediction.
 """
 
 from __future__ import annotations

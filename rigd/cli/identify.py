@@ -1,4 +1,9 @@
-"""``rigd identify LOG.mcap``: the beam's physics from a free-swing or staircase log."""
+"""``rigd identify LOG.mcap``: the beam's physics from an experiment's log.
+
+A free swing gives J, k_v and k_a; a staircase the hover gain (hence f_max_n);
+steps the motor lag. The result is a TOML block to paste, or ``--write`` puts
+it into a rig.toml (validated first, comments kept).
+"""
 
 from __future__ import annotations
 
@@ -6,96 +11,170 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config import load
+from ..config import ModelConfig, load
+from ..configwrite import update_config
 from ..errors import ConfigError
-from ..identify.freeswing import identify
-from ..identify.fromlog import free_swing
 from ..runner import EXIT_USAGE
+
+KINDS = ("free-swing", "staircase", "steps")
+
+
+@dataclass
+class Found:
+    """What one log identified: report lines and the TOML values, by section."""
+
+    lines: list[str]
+    section: str
+    values: dict[str, float]
+    notes: dict[str, str] = field(default_factory=dict)  # key → comment in the block
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rigd identify", description=__doc__)
-    p.add_argument("log", type=Path, help="a `rigd experiment free-swing` or `staircase` log")
-    p.add_argument("--config", type=Path, help="rig.toml whose [model] gives mass and l_m")
+    p.add_argument("log", type=Path, help="a `rigd experiment free-swing|staircase|steps` log")
+    p.add_argument("--kind", choices=("auto", *KINDS), default="auto", help="default: from the log")
+    p.add_argument("--config", type=Path, help="rig.toml whose [model] gives what is known")
     p.add_argument("--mass-kg", type=float, help="beam + motor + sensor mass (scale)")
     p.add_argument("--l-m-m", type=float, help="axis to centre of mass (balance point)")
-    p.add_argument("--plot", type=Path, metavar="PNG", help="the swing against the models")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="the data against the model")
+    p.add_argument("--write", type=Path, metavar="TOML", help="put the result into this rig.toml")
     return p
 
 
-def _has_release(path: Path) -> bool:
+def log_kind(path: Path) -> str:
+    """The experiment that wrote the log (its metadata), else guessed from its events."""
     import orjson
 
     from ..replay.mcapscan import McapScan
 
-    for _, _, data in McapScan(path, ["/rigd/event"]):
+    scan = McapScan(path, ["/rigd/event"])
+    released = False
+    for _, _, data in scan:
         ev = orjson.loads(data)
-        if ev.get("kind") == "state" and ev.get("event") == "release":
-            return True
-    return False
+        released = released or (ev.get("kind") == "state" and ev.get("event") == "release")
+    recorded = scan.report.metadata.get("rigd", {}).get("experiment", "")
+    if recorded == "step-from-rest":
+        return "steps"
+    if recorded in KINDS:
+        return recorded
+    return "free-swing" if released else "staircase"
 
 
-def _staircase(path: Path) -> int:
+def _free_swing(args: argparse.Namespace, model: ModelConfig | None) -> Found:
+    from ..identify.freeswing import identify, plot
+    from ..identify.fromlog import free_swing
+
+    mass = args.mass_kg or (model.mass_kg if model else None)
+    l_m = args.l_m_m or (model.l_m_m if model else None)
+    if mass is None or l_m is None:
+        where = str(args.config or args.write or "command line")
+        raise ConfigError(where, "model", "need mass_kg and l_m_m (--mass-kg, --l-m-m or [model])")
+    res = identify(free_swing(args.log), mass, l_m)
+    best = res["best"]
+    lines = [
+        f"free swing: {res['peaks']} peaks, period {res['period_s']:.4f} s "
+        f"(small-amplitude), ω0 = {res['w0_rad_s']:.4f} rad/s"
+    ]
+    for f in res["fits"]:
+        lines.append(
+            f"  {f.method:<22} k_v = {f.k_v:.4e} ± {f.k_v_sigma:.1e}, k_a = {f.k_a:.4e} ± "
+            f"{f.k_a_sigma:.1e}; RMS {math.degrees(f.rms_rad):.3f}°, R² {f.r2:.5f}"
+        )
+    lines.append(f"  better fit: {best.method}")
+    if args.plot is not None:
+        plot(res, args.plot)
+    values = {
+        "mass_kg": mass,
+        "l_m_m": l_m,
+        "j_kgm2": float(f"{res['j_kgm2']:.6e}"),
+        "k_v": float(f"{best.k_v:.4e}"),
+        "k_a": float(f"{best.k_a:.4e}"),
+    }
+    notes = {
+        "j_kgm2": f"± {res['j_sigma']:.1e}",
+        "k_v": f"± {best.k_v_sigma:.1e}, {best.method}",
+        "k_a": f"± {best.k_a_sigma:.1e}",
+    }
+    return Found(lines, "model", values, notes)
+
+
+def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
     from ..identify import staircase
 
-    res = staircase.identify(staircase.plateaus(path))
-    print(
-        f"staircase: {res['plateaus']} plateaus, u = u0 + K·sin θ: K = {res['hover_gain']:.5f}"
+    points = staircase.plateaus(args.log)
+    res = staircase.identify(points)
+    k = res["hover_gain"]
+    lines = [
+        f"staircase: {res['plateaus']} plateaus, u = u0 + K·sin θ: K = {k:.5f}"
         f" ± {res['hover_gain_sigma']:.1e}, u0 = {res['u0']:.5f} ± {res['u0_sigma']:.1e}, "
         f"R² {res['r2']:.5f}, RMS {res['rms']:.5f}"
+    ]
+    if args.plot is not None:
+        staircase.plot(points, res, args.plot)
+    if model is None:  # without a model the feed-forward gain is all there is to set
+        return Found(lines, "control", {"ks": round(k, 5)}, {"ks": "m·g·l_m / (F_max·l_T)"})
+    f_max = model.mass_kg * model.g_m_s2 * model.l_m_m / (k * model.l_t_m)
+    sigma = f_max * res["hover_gain_sigma"] / k
+    return Found(lines, "model", {"f_max_n": round(f_max, 4)}, {"f_max_n": f"± {sigma:.1e}"})
+
+
+def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
+    from ..identify import motorlag
+
+    if model is None or model.j_kgm2 is None or model.k_v is None or model.k_a is None:
+        where = str(args.config or args.write or "command line")
+        raise ConfigError(where, "model", "steps need j_kgm2, k_v, k_a (a free swing first)")
+    plant = motorlag.beam(
+        model.j_kgm2,
+        model.mass_kg * model.g_m_s2 * model.l_m_m,
+        model.f_max_n * model.l_t_m,
+        model.k_v,
+        model.k_a,
     )
-    print()
-    print(f"[control]  # from rigd identify {path.name}")
-    print(f"ks = {res['hover_gain']:.5f}  # = m·g·l_m / (F_max·l_T), the feed-forward gain")
-    print("# in [model], choose f_max_n so that mass_kg·g·l_m_m / (f_max_n·l_t_m) equals ks")
-    return 0
+    windows, skipped = motorlag.step_windows(args.log)
+    res = motorlag.identify(plant, windows)
+    left_out = ", ".join(f"{n} {why}" for why, n in skipped.items())
+    lines = [
+        f"steps: {res['steps']} steps, {res['samples']} frames, motor lag "
+        f"τ = {res['motor_tau_s'] * 1e3:.1f} ± {res['motor_tau_sigma'] * 1e3:.1f} ms; "
+        f"RMS {math.degrees(res['rms_rad']):.3f}°, R² {res['r2']:.5f}"
+        + (f" (left out: {left_out})" if left_out else "")
+    ]
+    if args.plot is not None:
+        motorlag.plot(plant, windows, res, args.plot)
+    tau = round(res["motor_tau_s"], 4)
+    return Found(lines, "model", {"motor_tau_s": tau}, {"motor_tau_s": "first-order lag"})
+
+
+def _known_model(args: argparse.Namespace) -> ModelConfig | None:
+    source = args.config or (args.write if args.write and args.write.exists() else None)
+    return None if source is None else load(source).model
 
 
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
-        if not _has_release(args.log):
-            return _staircase(args.log)
-        mass, l_m = args.mass_kg, args.l_m_m
-        if args.config is not None and (mass is None or l_m is None):
-            model = load(args.config).model
-            if model is not None:
-                mass, l_m = mass or model.mass_kg, l_m or model.l_m_m
-        if mass is None or l_m is None:
-            raise ConfigError(
-                str(args.config or "command line"),
-                "model",
-                "need mass_kg and l_m_m (--mass-kg, --l-m-m or [model])",
-            )
-        swing = free_swing(args.log)
-        res = identify(swing, mass, l_m)
+        kind = log_kind(args.log) if args.kind == "auto" else args.kind
+        identify = {"free-swing": _free_swing, "staircase": _staircase, "steps": _steps}[kind]
+        found = identify(args, _known_model(args))
+        if args.write is not None:
+            update_config(args.write, {found.section: found.values}, f"rigd identify {kind}")
     except (ConfigError, ValueError, OSError) as exc:
         print(f"rigd identify: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE
-    best = res["best"]
-    print(
-        f"free swing: {res['peaks']} peaks, period {res['period_s']:.4f} s "
-        f"(small-amplitude), ω0 = {res['w0_rad_s']:.4f} rad/s"
-    )
-    for f in res["fits"]:
-        print(
-            f"  {f.method:<22} k_v = {f.k_v:.4e} ± {f.k_v_sigma:.1e}, k_a = {f.k_a:.4e} ± "
-            f"{f.k_a_sigma:.1e}; RMS {math.degrees(f.rms_rad):.3f}°, R² {f.r2:.5f}"
-        )
-    print(f"  better fit: {best.method}")
+    print("\n".join(found.lines))
     print()
-    print("[model]  # from rigd identify " + args.log.name)
-    print(f"mass_kg = {mass}")
-    print(f"l_m_m = {l_m}")
-    print(f"j_kgm2 = {res['j_kgm2']:.6e}  # ± {res['j_sigma']:.1e}")
-    print(f"k_v = {best.k_v:.4e}  # ± {best.k_v_sigma:.1e}, {best.method}")
-    print(f"k_a = {best.k_a:.4e}  # ± {best.k_a_sigma:.1e}")
-    print("# l_t_m, f_max_n: from a staircase (hover gain); motor_tau_s: from steps")
+    print(f"[{found.section}]  # from rigd identify {args.log.name}")
+    for key, value in found.values.items():
+        note = found.notes.get(key)
+        print(f"{key} = {value}" + (f"  # {note}" if note else ""))
+    if found.section == "model" and kind == "free-swing":
+        print("# l_t_m, f_max_n: tape measure and a staircase; motor_tau_s: from steps")
     if args.plot is not None:
-        from ..identify.freeswing import plot
-
-        plot(res, args.plot)
         print(f"plot: {args.plot}")
+    if args.write is not None:
+        print(f"wrote [{found.section}] in {args.write}")
     return 0

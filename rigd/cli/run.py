@@ -86,7 +86,7 @@ async def _run(
     try:
         sink = McapSink(
             log_path(cfg.log.dir, wall0 / 1e9),
-            run_metadata(cfg, port, wall0, args.duration),
+            run_metadata(cfg, port, wall0, args.duration, getattr(args, "kind", "")),
             wall0,
             cfg.log.chunk_kib,
             cfg.log.flush_s,

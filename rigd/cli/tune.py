@@ -9,10 +9,11 @@ from pathlib import Path
 from typing import Any
 
 from ..config import RigConfig, load
+from ..configwrite import update_config
 from ..errors import ConfigError
 from ..runner import EXIT_USAGE
 from ..tune.batch import LoopSpec
-from ..tune.tuner import PARAMS, Plant, step_metrics, tune
+from ..tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics, tune
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,6 +25,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="tune on the simulated rig's [sim.plant] instead of [model]",
     )
     p.add_argument("--target-deg", type=float, default=90.0)
+    p.add_argument(
+        "--max-overshoot-pct",
+        type=float,
+        default=MAX_OVERSHOOT_PCT,
+        help="overshoot bound on the nominal model (lower it for margin against model error)",
+    )
     p.add_argument("--plot", type=Path, metavar="PNG", help="predicted steps, current vs tuned")
     p.add_argument("--write", action="store_true", help="write the gains into --config")
     p.add_argument("--seed", type=int, default=1)
@@ -89,7 +96,12 @@ def main(argv: Sequence[str]) -> int:
         disable=not sys.stderr.isatty(),
     ) as bar:
         chosen = tune(
-            plant, loop, seed=args.seed, maxiter=args.maxiter, on_generation=lambda: bar.update(1)
+            plant,
+            loop,
+            Scenario(max_overshoot_pct=args.max_overshoot_pct),
+            seed=args.seed,
+            maxiter=args.maxiter,
+            on_generation=lambda: bar.update(1),
         )
     before = step_metrics(current, plant, loop, args.target_deg)
     after = step_metrics(chosen, plant, loop, args.target_deg)
@@ -113,7 +125,11 @@ def main(argv: Sequence[str]) -> int:
     if args.plot:
         _plot(before, after, args.plot, args.target_deg)
     if args.write:
-        _write(args.config, chosen, plant.hover_gain)
+        try:
+            _write(args.config, chosen, plant.hover_gain)
+        except ConfigError as exc:
+            print(f"rigd tune: --write: {exc}", file=sys.stderr)
+            return EXIT_USAGE
         print(f"wrote [control] in {args.config}")
     return 0
 
@@ -123,14 +139,9 @@ def _fmt(x: Any) -> str:
 
 
 def _write(path: Path, gains: dict[str, float], hover_gain: float) -> None:
-    import tomlkit
-
-    doc = tomlkit.parse(path.read_text())
-    control = doc.setdefault("control", tomlkit.table())
-    for key, value in gains.items():
-        control[key] = round(value, 5)
-    control["ks"] = round(hover_gain, 5)
-    path.write_text(tomlkit.dumps(doc))
+    values = {key: round(value, 5) for key, value in gains.items()}
+    values["ks"] = round(hover_gain, 5)
+    update_config(path, {"control": values}, "rigd tune")
 
 
 def _plot(before: dict[str, Any], after: dict[str, Any], out: Path, target_deg: float) -> None:

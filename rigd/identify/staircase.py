@@ -57,3 +57,30 @@ def identify(points: list[tuple[float, float, int]]) -> dict[str, Any]:
         "rms": float(np.sqrt(np.mean(resid**2))),
         "plateaus": len(points),
     }
+
+
+def plot(points: list[tuple[float, float, int]], res: dict[str, Any], out: Any) -> None:
+    """The settled throttle of each plateau against sin θ, and the fitted line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = np.array([p[0] for p in points])
+    u = np.array([p[1] for p in points])
+    line = np.linspace(min(0.0, float(s.min())), 1.0, 50)
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    ax.plot(s, u, "o", color="black", label="settled plateaus")
+    ax.plot(
+        line,
+        res["u0"] + res["hover_gain"] * line,
+        color="#d62728",
+        label=f"u0 + K·sin θ: K = {res['hover_gain']:.5f}, u0 = {res['u0']:.4f}",
+    )
+    ax.set_xlabel("sin θ")
+    ax.set_ylabel("mean throttle u")
+    ax.set_title(f"staircase: hover map, R² {res['r2']:.5f}", loc="left", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

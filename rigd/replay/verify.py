@@ -78,6 +78,7 @@ def replay_cycles(
         "link_error": "",
         "release": False,
         "target_rad": None,
+        "target_rate_rad_s": None,
     }
     index = 0
     for topic, log_time, data in scan:
@@ -99,6 +100,7 @@ def replay_cycles(
                 inputs["link_error"],
                 inputs["release"],
                 inputs["target_rad"],
+                inputs["target_rate_rad_s"],
             )
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, out.record, out.tx)

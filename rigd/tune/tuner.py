@@ -48,6 +48,7 @@ class Plant:
 class Scenario:
     targets_deg: tuple[float, ...] = (90.0, 60.0, 120.0)
     segment_s: float = 2.5
+    max_overshoot_pct: float = MAX_OVERSHOOT_PCT  # on the nominal model
 
     @property
     def duration_s(self) -> float:
@@ -124,7 +125,7 @@ def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> Arr:
         )
         total += (
             itae
-            + 50.0 * np.maximum(0.0, over - MAX_OVERSHOOT_PCT)
+            + 50.0 * np.maximum(0.0, over - sc.max_overshoot_pct)
             + 20.0 * unsettled
             + 0.5 * np.maximum(0, chatter - 2)
         )

@@ -1,0 +1,201 @@
+"""Identify the motor's first-order lag from a log of setpoint steps.
+
+With the beam model known (J, k_v, k_a from a free swing; m·g·l_m and
+F_max·l_T from the scale and a staircase), the only unknown between the logged
+throttle command and the logged angle is the motor: ``τ·u̇_m = u − u_m``. Each
+step's first ``window_s`` is simulated from its measured start (angle, rate,
+and the motor at the throttle held before the step) on the logged commands,
+and τ is the least-squares fit over all steps at once. The step windows are
+simulated side by side, one column each, with the tuner's vectorised RK4.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import orjson
+from scipy.optimize import least_squares
+
+from ..replay.mcapscan import McapScan
+from ..tune.batch import Arr, BeamModel, _rk4
+
+H_S = 0.001  # plant step
+HOLD_CYCLES = 20  # a step must follow this many cycles of holding (the motor's start)
+
+
+def beam(j_kgm2: float, mgl_nm: float, thrust_nm: float, k_v: float, k_a: float) -> BeamModel:
+    """The known beam, as the one-column model the vectorised RK4 takes."""
+    cols = (j_kgm2, mgl_nm, thrust_nm, k_v, k_a, 0.0)
+    return BeamModel(*(np.array([x], dtype=np.float64) for x in cols))
+
+
+@dataclass
+class StepWindow:
+    t_cmd: Arr  # command times, s from the step
+    u_cmd: Arr  # throttle commanded from each time on
+    t_meas: Arr  # frame times (arrival), s from the step
+    theta: Arr  # measured angle, rad
+    u_before: float  # the throttle held just before the step (the motor's start)
+
+
+def _unusable(cycles: list[dict[str, Any]], start: int, inside: int, window_s: float) -> str:
+    """Why a step window cannot be fitted: it must start from a hold in RUN and see
+    every command and frame on time (a host stall leaves the device on an old
+    command the log does not show). Empty when it is usable."""
+    if cycles[start]["state"] != "RUN":
+        return "not in RUN"  # the landing's ramp to rest
+    held = cycles[max(0, start - HOLD_CYCLES) : start]
+    if len(held) < HOLD_CYCLES or any(c["state"] != "RUN" for c in held):
+        return "not from a hold"
+    span = cycles[start : start + inside]
+    if not span or span[-1]["t"] - span[0]["t"] < 0.9 * window_s:
+        return "cut short"
+    period = (span[-1]["t"] - span[0]["t"]) / max(1, len(span) - 1)
+    if any(c["late"] > 0.5 * period or c["frame_age"] > 3 * period for c in held + span):
+        return "host stall"
+    return ""
+
+
+def _segment(
+    cycles: list[dict[str, Any]], start: int, stop: int, window_s: float
+) -> StepWindow | str:
+    t0 = cycles[start]["t"]
+    inside = [c for c in cycles[start:stop] if c["t"] - t0 <= window_s and c["state"] == "RUN"]
+    why = _unusable(cycles, start, len(inside), window_s)
+    if why:
+        return why
+    frames: dict[int, tuple[float, float]] = {}
+    for c in cycles[start - 8 : start + len(inside)]:
+        if c["theta"] is not None:
+            frames.setdefault(c["frame_seq"], (c["t"] - c["frame_age"] - t0, c["theta"]))
+    ordered = np.array(sorted(frames.values()), dtype=np.float64).reshape(-1, 2)
+    return StepWindow(
+        np.array([c["t"] - t0 for c in inside]),
+        np.array([c["u"] for c in inside]),
+        ordered[:, 0],
+        ordered[:, 1],
+        float(np.mean([c["u"] for c in cycles[start - HOLD_CYCLES : start]])),
+    )
+
+
+def step_windows(
+    path: Path, window_s: float = 0.6, min_deg: float = 10.0
+) -> tuple[list[StepWindow], dict[str, int]]:
+    """The first ``window_s`` after each setpoint step of at least ``min_deg`` in
+    RUN, and how many steps were left out, by reason."""
+    cycles: list[dict[str, Any]] = []
+    starts: list[int] = []
+    for topic, _, data in McapScan(path, ["/rigd/cycle", "/rigd/event"]):
+        msg = orjson.loads(data)
+        if topic == "/rigd/cycle":
+            cycles.append(msg)
+        elif msg.get("kind") == "setpoint" and abs(msg["target"] - msg["from"]) >= math.radians(
+            min_deg
+        ):
+            starts.append(msg["cycle"])  # every cycle is logged, from cycle 0
+    bounds = [*starts[1:], len(cycles)]
+    windows: list[StepWindow] = []
+    skipped: dict[str, int] = {}
+    for a, b in zip(starts, bounds, strict=True):
+        w = _segment(cycles, a, b, window_s)
+        if isinstance(w, str):
+            skipped[w] = skipped.get(w, 0) + 1
+        else:
+            windows.append(w)
+    if not windows:
+        raise ValueError(f"{path}: no usable setpoint steps in RUN ({skipped or 'none'})")
+    return windows, skipped
+
+
+def _start(w: StepWindow) -> tuple[float, float]:
+    """Angle and rate at the step, from a line through the frames around it."""
+    near = np.abs(w.t_meas) <= 0.02
+    slope, icpt = np.polyfit(w.t_meas[near], w.theta[near], 1)
+    return float(icpt), float(slope)
+
+
+def simulate(plant: BeamModel, windows: list[StepWindow], tau_s: float, y0: Arr) -> list[Arr]:
+    """θ at each window's frame times from its start ``y0[k] = (θ, θ̇)``, every
+    window one column of one integration."""
+    n = len(windows)
+    t_end = max(float(w.t_meas[-1]) for w in windows)
+    steps = math.ceil(t_end / H_S) + 1
+    grid = np.arange(steps) * H_S
+    u_cmd = np.empty((steps, n))
+    for k, w in enumerate(windows):
+        idx = np.clip(np.searchsorted(w.t_cmd, grid, side="right") - 1, 0, None)
+        u_cmd[:, k] = np.where(grid >= w.t_cmd[0], w.u_cmd[idx], w.u_before)
+    theta, omega = y0[:, 0].copy(), y0[:, 1].copy()
+    u_m = np.array([w.u_before for w in windows])
+    out = np.empty((steps, n))
+    decay = math.exp(-H_S / max(tau_s, 1e-6))
+    for k in range(steps):
+        out[k] = theta
+        u_next = u_cmd[k] + (u_m - u_cmd[k]) * decay
+        theta, omega = _rk4(plant, theta, omega, 0.5 * (u_m + u_next), H_S)
+        u_m = u_next
+    return [np.interp(w.t_meas, grid, out[:, k]) for k, w in enumerate(windows)]
+
+
+def identify(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
+    """τ by least squares over every window (each window's start angle and rate
+    fitted with it: a frame is too coarse to give them), its standard error and
+    the fit quality."""
+    frames = [w.t_meas >= 0 for w in windows]
+    used = np.concatenate([w.theta[m] for w, m in zip(windows, frames, strict=True)])
+    y0 = np.array([_start(w) for w in windows])
+
+    def residual(x: Arr) -> Arr:
+        sim = simulate(plant, windows, float(x[0]), x[1:].reshape(-1, 2))
+        return np.concatenate(
+            [(s - w.theta)[m] for s, w, m in zip(sim, windows, frames, strict=True)]
+        )
+
+    span = np.array([0.05, 2.0])  # how far the fit may move each start (rad, rad/s)
+    x0 = np.r_[0.05, y0.ravel()]
+    lo, hi = np.r_[0.001, (y0 - span).ravel()], np.r_[0.5, (y0 + span).ravel()]
+    scale = np.r_[0.05, np.tile([0.01, 0.1], len(windows))]
+    fit = least_squares(residual, x0, bounds=(lo, hi), x_scale=scale)
+    r = fit.fun
+    dof = max(1, len(r) - len(x0))
+    cov = np.linalg.pinv(fit.jac.T @ fit.jac) * float(r @ r) / dof
+    r2 = 1 - float(r @ r) / float(np.sum((used - used.mean()) ** 2))
+    return {
+        "motor_tau_s": float(fit.x[0]),
+        "motor_tau_sigma": float(math.sqrt(abs(cov[0, 0]))),
+        "rms_rad": float(np.sqrt(np.mean(r**2))),
+        "r2": r2,
+        "steps": len(windows),
+        "samples": int(used.size),
+        "y0": fit.x[1:].reshape(-1, 2),
+    }
+
+
+def plot(plant: BeamModel, windows: list[StepWindow], res: dict[str, Any], out: Any) -> None:
+    """Each step's measured angle against the model with the fitted lag."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sim = simulate(plant, windows, res["motor_tau_s"], res["y0"])
+    fig, ax = plt.subplots(figsize=(10, 5), layout="constrained")
+    for k, (w, s) in enumerate(zip(windows, sim, strict=True)):
+        ax.plot(w.t_meas, np.degrees(w.theta), ".", ms=2, color=f"C{k % 10}")
+        ax.plot(w.t_meas, np.degrees(s), lw=1, color=f"C{k % 10}")
+    ax.set_xlim(left=-0.02)
+    ax.set_xlabel("time since the step (s)")
+    ax.set_ylabel("angle (°)")
+    ax.set_title(
+        f"steps: measured (dots) against the model with τ = {res['motor_tau_s'] * 1e3:.1f} ms "
+        f"(lines), RMS {math.degrees(res['rms_rad']):.2f}°",
+        loc="left",
+        fontsize=10,
+    )
+    ax.grid(alpha=0.3)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
