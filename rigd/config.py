@@ -29,6 +29,9 @@ class SerialConfig(_Section):
 
 class LoopConfig(_Section):
     rate_hz: float = Field(200.0, ge=10.0, le=2000.0)
+    pacer: Literal["auto", "timerfd", "call_at"] = Field(
+        "auto", description="how the loop wakes: auto is timerfd on Linux"
+    )
 
 
 class LogConfig(_Section):

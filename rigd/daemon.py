@@ -20,27 +20,12 @@ from .clock import MonotonicClock
 from .config import RigConfig
 from .experiments import Experiment
 from .link import SerialLink
+from .pacing import Pacer, make_pacer
 from .runner import Runner
 from .sink import Sink
+from .timing import CycleObserver, LoopTiming
 
 log = structlog.get_logger("rigd")
-
-
-class DeadlinePacer:
-    """Wakes at absolute deadlines on the event loop's clock (``time.monotonic``)."""
-
-    def __init__(self, clock: MonotonicClock) -> None:
-        self.clock = clock
-
-    async def sleep_until(self, deadline_ns: int) -> None:
-        loop = asyncio.get_running_loop()
-        fut: asyncio.Future[None] = loop.create_future()
-        when = (self.clock.origin_ns + deadline_ns) / 1e9
-        handle = loop.call_at(when, fut.set_result, None)
-        try:
-            await fut
-        finally:
-            handle.cancel()
 
 
 def _log_events(events: list[dict[str, Any]]) -> None:
@@ -70,18 +55,30 @@ def _log_events(events: list[dict[str, Any]]) -> None:
             )
 
 
-async def run_loop(runner: Runner, link: SerialLink, clock: MonotonicClock) -> None:
+async def run_loop(
+    runner: Runner,
+    link: SerialLink,
+    clock: MonotonicClock,
+    pacer: Pacer,
+    observe: CycleObserver | None = None,
+) -> None:
     """read → update → write, once per deadline, until the runner is finished."""
     period = runner.period_ns
-    pacer = DeadlinePacer(clock)
     deadline = clock.now_ns() + period
     next_warning_ns = 0
+    tracker = runner.cycle.tracker
+    last_arrival = -1
     while not runner.finished:
-        await pacer.sleep_until(deadline)
+        # The pacer says what it aimed for: the deadline, for all but a bench baseline.
+        deadline = await pacer.sleep_until(clock.origin_ns + deadline) - clock.origin_ns
         now = clock.now_ns()
         late = max(0, now - deadline)
         tx = runner.tick(now, late, link.take_rx(), link.up, link.lost_reason)
         link.send(tx)
+        if observe is not None:
+            arrival = tracker.est.arrival_ns
+            observe(deadline, now, clock.now_ns(), arrival if arrival != last_arrival else -1)
+            last_arrival = arrival
         if runner.last_events:
             _log_events(runner.last_events)
         if late > period and now >= next_warning_ns:  # at most one line a second
@@ -103,8 +100,12 @@ async def serve(
     duration_s: float | None,
     clock: MonotonicClock,
     experiment: Experiment | None = None,
+    pacer: Pacer | None = None,
+    observe: CycleObserver | None = None,
 ) -> Runner:
-    """Run one session on an already-resolved port; returns the finished runner."""
+    """Run one session on an already-resolved port; returns the finished runner.
+    ``pacer`` and ``observe`` default to the config's pacer and the daemon's own
+    timing tally (logged at the end); benchmarks pass theirs."""
     runner = Runner(cfg, sink, duration_s, experiment)
     loop = asyncio.get_running_loop()
 
@@ -117,21 +118,29 @@ async def serve(
         loop.add_signal_handler(sig, on_signal, sig)
     link = SerialLink(port, cfg.serial.baudrate, clock)
     await link.open()
+    pacer = pacer or make_pacer(cfg.loop.pacer)
+    timing = LoopTiming() if observe is None else None
     log.info(
         "started",
         port=port,
         rate_hz=cfg.loop.rate_hz,
+        pacer=pacer.name,
         frame_type=cfg.serial.frame_type,
         duration_s=duration_s,
     )
     try:
-        await run_loop(runner, link, clock)
+        await run_loop(runner, link, clock, pacer, observe or timing)
         # Belt and braces: the last command on the wire is a disarm.
         link.send(runner.cycle.disarm_frame())
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
         link.close()
+        pacer.close()
+        if timing is not None:
+            summary = timing.summary()
+            log.info("timing", pacer=pacer.name, **summary)
+            sink.event(clock.now_ns(), {"t": clock.now_ns() / 1e9, "kind": "timing", **summary})
     return runner
 
 

@@ -6,7 +6,8 @@ import math
 from typing import Any
 
 from ..config import RigConfig
-from .summary import Histogram, Summary
+from ..timing import Histogram
+from .summary import Summary
 
 
 def _q(h: Histogram) -> dict[str, float | None]:

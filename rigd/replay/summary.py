@@ -16,38 +16,13 @@ from typing import Any
 import orjson
 
 from ..config import RigConfig
+from ..timing import Histogram
 from .mcapscan import ScanReport
 from .steps import StepTracker
 
-BIN_S = 10e-6
-N_BINS = 100_000  # 10 µs bins up to 1 s; the last bin takes everything above
 MIN_STEP_RAD = math.radians(0.5)
 MAX_PLOTTED_STEPS = 12  # steps whose samples are kept for the step panel (all get metrics)
 SAMPLES_PER_PLOTTED_STEP = 5000
-
-
-class Histogram:
-    def __init__(self) -> None:
-        self.counts = [0] * (N_BINS + 1)
-        self.n = 0
-        self.max = 0.0
-
-    def add(self, x: float) -> None:
-        k = int(x / BIN_S)
-        self.counts[k if k < N_BINS else N_BINS] += 1
-        self.n += 1
-        if x > self.max:
-            self.max = x
-
-    def quantile(self, q: float) -> float | None:
-        if not self.n:
-            return None
-        rank, acc = q * self.n, 0
-        for k, c in enumerate(self.counts):
-            acc += c
-            if acc >= rank:
-                return min(self.max, (k + 1) * BIN_S)  # upper edge of the bin
-        return self.max
 
 
 class Decimated:
