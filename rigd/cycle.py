@@ -286,6 +286,7 @@ class ControlCycle:
         return {
             "t": inp.t_ns / NS,
             "frame_seq": est.seq,
+            "frame_us": est.t_us,  # the MCU's clock (uint32 µs): immune to host stalls
             "frame_age": self.tracker.age_ns(inp.t_ns) / NS,
             "theta": _finite(est.theta),
             "omega": _finite(est.omega),

@@ -16,6 +16,7 @@ from typing import Any
 
 import structlog
 
+from . import rt
 from .clock import MonotonicClock
 from .config import RigConfig
 from .experiments import Experiment
@@ -119,6 +120,8 @@ async def serve(
     link = SerialLink(port, cfg.serial.baudrate, clock)
     await link.open()
     pacer = pacer or make_pacer(cfg.loop.pacer)
+    applied, refused = rt.apply(cfg.loop)
+    log.info("realtime", applied=applied, not_applied=refused)
     timing = LoopTiming() if observe is None else None
     log.info(
         "started",

@@ -1,9 +1,12 @@
 """The MCAP log: one file per run, written by a thread off the control path.
 
-The control path only puts a tuple on a bounded queue (never blocks; a full
-queue drops the record and counts it). The writer thread encodes JSON,
-compresses small chunks and flushes about once a second, so a crash loses at
-most about a second of log.
+The control path only appends a tuple to a bounded deque: no lock, no wake-up
+of another thread, never a wait (a full queue drops the record and counts it).
+The writer thread wakes every ``batch_s``, takes what has accumulated, encodes
+it (orjson, cycle values to the precision they have), compresses small zstd
+chunks and flushes about once a second, so a crash loses at most about a
+second of log. Waking in batches matters: each hand-off of the GIL to the writer
+and back is time the control loop may have to wait for.
 """
 
 from __future__ import annotations
@@ -11,12 +14,13 @@ from __future__ import annotations
 import base64
 import json
 import math
-import queue
 import threading
 import time
+from collections import deque
 from pathlib import Path
 from typing import IO, Any
 
+import orjson
 from mcap.writer import CompressionType, Writer
 
 from . import __version__
@@ -29,6 +33,7 @@ CYCLE_SCHEMA: dict[str, Any] = {
     "properties": {
         "t": {"type": "number", "description": "s since start"},
         "frame_seq": {"type": "integer"},
+        "frame_us": {"type": "integer", "description": "MCU time of the frame, µs (uint32)"},
         "frame_age": {"type": "number", "description": "s"},
         "theta": {"type": ["number", "null"], "description": "rad"},
         "omega": {"type": ["number", "null"], "description": "rad/s"},
@@ -66,18 +71,26 @@ CHANNELS = {
     "/rigd/rx": RAW_SCHEMA,
     "/rigd/tx": RAW_SCHEMA,
 }
-_STOP = object()
 
 
-def _finite(value: Any) -> Any:
-    """The same structure with every non-finite float replaced by null."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
+_SECONDS = ("t", "frame_age", "late")  # kept to the microsecond
+_VALUES = ("theta", "omega", "tilt", "setpoint", "error", "p", "i", "d", "ff", "u")
+
+
+def compact_cycle(record: dict[str, Any]) -> dict[str, Any]:
+    """A cycle record as logged: times to 1 µs, values to 6 significant digits
+    (1e-5 rad on the angle, finer than ORIENT16 resolves). The digits below that
+    are noise, and noise does not compress: it was most of the log's size."""
+    out = dict(record)
+    for key in _SECONDS:
+        v = out.get(key)
+        if isinstance(v, float):
+            out[key] = round(v, 6)
+    for key in _VALUES:
+        v = out.get(key)
+        if isinstance(v, float) and math.isfinite(v):
+            out[key] = float(f"{v:.6g}")
+    return out
 
 
 def run_metadata(
@@ -118,6 +131,7 @@ class McapSink:
         flush_s: float = 1.0,
         max_queue: int = 200_000,
         block_when_full: bool = False,
+        batch_s: float = 0.05,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -141,20 +155,27 @@ class McapSink:
         for name, data in metadata.items():
             self._writer.add_metadata(name, data)
         self._seq = dict.fromkeys(self._channels, 0)
-        self._queue: queue.Queue[Any] = queue.Queue(max_queue)
+        # deque.append and len are atomic in CPython: the hand-off needs no lock.
+        self._items: deque[tuple[str, int, Any]] = deque()
+        self._max_queue = max_queue
         self._flush_s = flush_s
+        self._batch_s = batch_s
         self._block = block_when_full
+        self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="rigd-mcap", daemon=True)
         self._thread.start()
 
     # -- control path: never blocks -------------------------------------------
     def _put(self, item: tuple[str, int, Any]) -> None:
-        try:
-            # The daemon never waits on the log; offline writers (the simulated clock
-            # runs far faster than real time) may ask to.
-            self._queue.put(item, block=self._block)
-        except queue.Full:
-            self.dropped += 1
+        if len(self._items) >= self._max_queue:
+            if not self._block:
+                self.dropped += 1
+                return
+            # Offline writers (the simulated clock runs far faster than real time)
+            # wait for room instead; the daemon never does.
+            while len(self._items) >= self._max_queue and self._thread.is_alive():
+                time.sleep(0.001)
+        self._items.append(item)
 
     def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
         self._put(("/rigd/cycle", t_ns, record))
@@ -173,20 +194,20 @@ class McapSink:
 
     def close(self) -> None:
         """Write what is queued, then the summary and footer."""
-        self._queue.put(_STOP)
+        self._stopping.set()
         self._thread.join()
         if self.error is not None:
             raise LogError(f"log {self.path}: {self.error}")
 
     # -- writer thread --------------------------------------------------------
     def _encode(self, topic: str, payload: Any) -> bytes:
-        if topic in ("/rigd/rx", "/rigd/tx"):
+        if topic == "/rigd/cycle":
+            payload = compact_cycle(payload)
+        elif topic in ("/rigd/rx", "/rigd/tx"):
             cycle, data = payload
             payload = {"cycle": cycle, "data": base64.b64encode(data).decode()}
-        try:
-            return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
-        except ValueError:  # a NaN got in somewhere: JSON readers would reject it
-            return json.dumps(_finite(payload), separators=(",", ":")).encode()
+        # orjson writes NaN and infinities as null, which JSON readers accept.
+        return orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY)
 
     def _write(self, item: tuple[str, int, Any]) -> None:
         topic, t_ns, payload = item
@@ -197,22 +218,20 @@ class McapSink:
             self._channels[topic], log_time, self._encode(topic, payload), log_time, sequence=seq
         )
 
+    def _drain(self) -> None:
+        items = self._items
+        while items:
+            self._write(items.popleft())
+
     def _run(self) -> None:
         next_flush = time.monotonic() + self._flush_s
         try:
-            while True:
-                timeout = max(0.0, next_flush - time.monotonic())
-                try:
-                    item = self._queue.get(timeout=timeout)
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
-                    self._write(item)
+            while not self._stopping.wait(self._batch_s):
+                self._drain()
                 if time.monotonic() >= next_flush:
                     self._writer.flush()  # closes the chunk: a crash loses ≤ flush_s
                     next_flush = time.monotonic() + self._flush_s
+            self._drain()
             self._writer.finish()
         except (OSError, ValueError) as exc:
             self.error = exc

@@ -117,3 +117,20 @@ def test_tune_needs_a_complete_model(tmp_path, capsys) -> None:  # type: ignore[
     cfg.write_text("[model]\nmass_kg = 0.2\nl_m_m = 0.1\nl_t_m = 0.25\nf_max_n = 10.0\n")
     assert main(["tune", "--config", str(cfg)]) == 2
     assert "j_kgm2" in capsys.readouterr().err
+
+
+def test_full_tune_meets_the_seed_targets() -> None:
+    """`rigd tune`'s whole search (default settings, about 45 s) on the seed's beam
+    with a 30 ms motor lag, 200 Hz ORIENT8: the chosen gains' predicted 0→90° step
+    overshoots ≤ 2 % and settles within 2 % in ≤ 0.6 s; the seed's own gains do
+    not come close (≈ 12 %, ≈ 2 s)."""
+    from rigd.cli.tune import loop_of, plant_of
+    from rigd.tune.tuner import PARAMS, step_metrics, tune
+
+    cfg = RigConfig()
+    plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
+    chosen = tune(plant, loop)
+    after = step_metrics(chosen, plant, loop)
+    before = step_metrics({p: float(getattr(cfg.control, p)) for p in PARAMS}, plant, loop)
+    assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.6, after
+    assert before["overshoot_pct"] > 10.0 and before["settling_time_s"] > 1.5

@@ -11,12 +11,23 @@ from ..replay.mcapscan import McapScan
 from .freeswing import Swing
 
 
+def _unwrapped_s(mcu_us: int, previous_s: float | None) -> float:
+    """MCU microseconds (uint32, wrapping every 71.6 min) as seconds after ``previous_s``."""
+    if previous_s is None:
+        return mcu_us * 1e-6
+    prev_us = round(previous_s * 1e6)
+    return (prev_us + ((mcu_us - prev_us) & 0xFFFFFFFF)) * 1e-6
+
+
 def free_swing(path: Path) -> Swing:
     """The disarmed swing after a ``release``: one sample per distinct frame, timed
-    at its arrival (cycle time less frame age)."""
+    by the MCU's clock (a host stall delays arrivals, not the sensor), or at its
+    arrival (cycle time less frame age) in logs from before rigd recorded it."""
     scan = McapScan(path, ["/rigd/cycle", "/rigd/event"])
     released = False
-    last_seq, t, th = None, [], []
+    last_seq = None
+    t: list[float] = []
+    th: list[float] = []
     for topic, _, data in scan:
         msg = orjson.loads(data)
         if topic == "/rigd/event":
@@ -27,7 +38,11 @@ def free_swing(path: Path) -> Swing:
         if msg["frame_seq"] == last_seq:
             continue
         last_seq = msg["frame_seq"]
-        t.append(msg["t"] - msg["frame_age"])
+        mcu_us = msg.get("frame_us")
+        if mcu_us is not None:
+            t.append(_unwrapped_s(mcu_us, t[-1] if t else None))
+        else:
+            t.append(msg["t"] - msg["frame_age"])
         th.append(msg["theta"])
     if len(t) < 50:
         raise ValueError(f"{path}: no free swing in this log (run `rigd experiment free-swing`)")

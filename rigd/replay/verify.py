@@ -20,6 +20,7 @@ import orjson
 from ..config import RigConfig
 from ..cycle import ControlCycle, CycleInput
 from ..estimator import NS
+from ..mcaplog import compact_cycle
 from .mcapscan import McapScan
 
 TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/rx", "/rigd/tx")
@@ -103,7 +104,7 @@ def replay_cycles(
                 inputs["target_rate_rad_s"],
             )
             out = cycle.step(inp)
-            yield ReplayedCycle(index, msg, tx, out.record, out.tx)
+            yield ReplayedCycle(index, msg, tx, compact_cycle(out.record), out.tx)
             rx, tx = [], None
             index += 1
             if progress is not None and index % 5000 == 0:

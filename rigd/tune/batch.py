@@ -95,10 +95,13 @@ def simulate(
     theta0: float = 0.0,
     setpoint_rate: Arr | None = None,
     i_term0: float = 0.0,
+    noise_block: int = 1,
 ) -> Trace:
     """Run every loop for ``duration_s``; the target switches to ``targets[k]`` at
     ``step_times[k]`` (seconds, ascending; ``step_times[0]`` = 0). ``setpoint_rate``
-    (rad/s, per loop) overrides the loop's ramp rate."""
+    (rad/s, per loop) overrides the loop's ramp rate. Each run of ``noise_block``
+    consecutive loops sees the same sensor noise (common random numbers: candidates
+    are then compared on their gains, not on their luck with the noise)."""
     n = np.broadcast(model.j_kgm2, gains.kp).shape or (1,)
     dt_loop = 1.0 / loop.rate_hz
     dt = dt_loop / loop.substeps
@@ -160,7 +163,11 @@ def simulate(
         frame_clock += frames_per_loop
         if frame_clock >= 1.0 - 1e-9:  # a new frame this period
             frame_clock -= 1.0
-            noisy = theta + rng.normal(scale=loop.noise_rad, size=n) if loop.noise_rad else theta
+            if loop.noise_rad:
+                draw = rng.normal(scale=loop.noise_rad, size=n[0] // noise_block)
+                noisy = theta + np.repeat(draw, noise_block)
+            else:
+                noisy = theta
             window = np.roll(window, -1, axis=0)
             window[-1] = (
                 np.round(noisy / loop.quant_rad) * loop.quant_rad if loop.quant_rad else noisy

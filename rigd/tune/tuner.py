@@ -1,7 +1,7 @@
 """Choose the PID gains on the identified model by closed-loop simulation.
 
-Objective: integrated time-weighted absolute error (ITAE) over a step from rest
-to the target and steps between angles, subject to overshoot ≤ 2 % on the
+Objective: integrated time-weighted absolute error (ITAE) and the 2 % settling
+time over a step from rest to the target and steps between angles, subject to overshoot ≤ 2 % on the
 nominal model, no throttle chatter once settled, and robustness: the same
 gains must settle on every model with one parameter off by ±20 %. The search is
 scipy's differential evolution with a vectorised objective, so every
@@ -27,6 +27,10 @@ BOUNDS = ((0.05, 4.0), (0.2, 4.0), (0.005, 0.4), (5.0, 60.0), (60.0, 3600.0), (1
 I_SEED = 0.0
 PERTURBED = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
 MAX_OVERSHOOT_PCT = 2.0
+# The overshoot bound must hold for noise the search did not see: it is checked on
+# the nominal model under several noise draws, the worst of them.
+NOMINAL_RUNS = 3
+SETTLE_WEIGHT = 0.1  # per second of 2 % settling, against ITAE's few hundredths per step
 
 
 @dataclass(frozen=True)
@@ -56,8 +60,9 @@ class Scenario:
 
 
 def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
-    """Nominal and each parameter ×0.8 and ×1.2: (model arrays for n candidates, variants)."""
-    variants = [plant]
+    """The nominal model NOMINAL_RUNS times (each with its own sensor noise), then
+    each parameter ×0.8 and ×1.2: (model arrays for n candidates, variants)."""
+    variants = [plant] * NOMINAL_RUNS
     for name in PERTURBED:
         for f in (0.8, 1.2):
             variants.append(replace(plant, **{name: getattr(plant, name) * f}))
@@ -66,15 +71,11 @@ def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
     return BeamModel(**cols), v
 
 
-def run_batch(
-    x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario, robust: bool = True
-) -> tuple[Any, int]:
-    """Simulate candidates ``x`` (shape (S, 6)) on the nominal (and perturbed) models."""
+def run_batch(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[Any, int]:
+    """Simulate candidates ``x`` (shape (S, 6)) on every model variant; a variant's
+    sensor noise is the same for every candidate and every call."""
     s = x.shape[0]
-    model, v = _models(plant, s) if robust else (_models(plant, s)[0], 1)
-    if not robust:
-        model = BeamModel(**{k: getattr(model, k)[:s] for k in PERTURBED})
-    reps = v if robust else 1
+    model, reps = _models(plant, s)
     g = Gains(
         np.tile(x[:, 0], reps),
         np.tile(x[:, 1], reps),
@@ -95,6 +96,7 @@ def run_batch(
         sc.duration_s,
         setpoint_rate=rate,
         i_term0=I_SEED,
+        noise_block=s,
     )
     return trace, reps
 
@@ -115,7 +117,12 @@ def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> Arr:
         tau = t[sl] - t[sl][0]
         err = np.abs(target - th)
         itae = np.sum(tau[:, None] * err[:, 0, :], axis=0) / loop.rate_hz
-        over = np.max(np.sign(span) * (th[:, 0, :] - target), axis=0) / abs(span) * 100
+        nominal = th[:, :NOMINAL_RUNS, :]
+        over = np.max(np.sign(span) * (nominal - target), axis=(0, 1)) / abs(span) * 100
+        # 2 % settling time of the nominal step: ITAE alone lets it drift between runs
+        outside = err[:, 0, :] > 0.02 * abs(span)
+        last_out = seg_n - np.argmax(outside[::-1], axis=0)  # index after the last excursion
+        settle_s = np.where(outside.any(axis=0), last_out, 0) / loop.rate_hz
         # every model must be inside ±2 % of the step over the segment's last 0.5 s
         tail = err[-round(0.5 * loop.rate_hz) :]
         unsettled = np.max(tail, axis=(0, 1)) / abs(span) > 0.02
@@ -125,7 +132,8 @@ def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> Arr:
         )
         total += (
             itae
-            + 50.0 * np.maximum(0.0, over - sc.max_overshoot_pct)
+            + SETTLE_WEIGHT * settle_s
+            + 500.0 * np.maximum(0.0, over - sc.max_overshoot_pct)
             + 20.0 * unsettled
             + 0.5 * np.maximum(0, chatter - 2)
         )
@@ -143,7 +151,8 @@ def step_metrics(
     """The predicted 0→target step of one gain set on the nominal model."""
     x = np.array([[gains[p] for p in PARAMS]])
     sc = Scenario((target_deg,), duration_s)
-    trace, _ = run_batch(x, plant, loop, sc, robust=False)
+    trace, _ = run_batch(x, plant, loop, sc)
+    trace.theta, trace.u = trace.theta[:, :1], trace.u[:, :1]  # the first nominal run
     st = StepTracker(0.0, 0.0, math.radians(target_deg))
     for tt, th in zip(trace.t, trace.theta[:, 0], strict=True):
         st.add(float(tt), float(th))

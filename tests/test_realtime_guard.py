@@ -1,0 +1,71 @@
+"""The control path stays lean: no I/O inside the cycle (regression guards, not timings)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import pytest
+
+from cyclekit import Driver
+from rigd.protocol import STATUS_ARMED
+
+
+class IOInCycle(AssertionError):
+    pass
+
+
+_guard = {"on": False, "seen": []}  # one audit hook for the whole session; off by default
+
+
+def _audit(event: str, args: tuple[Any, ...]) -> None:
+    if _guard["on"] and (
+        event in ("open", "os.system", "subprocess.Popen") or event.startswith("socket.")
+    ):
+        _guard["seen"].append(event)
+
+
+sys.addaudithook(_audit)
+
+
+@contextmanager
+def no_io(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[str]]:
+    """Fail on any file open, socket, subprocess or raw fd read/write. Audit hooks
+    see opens, sockets and subprocesses; os.read and os.write have no audit
+    event, so they are replaced for the duration (stdlib, not our code)."""
+
+    def refuse(*_: Any) -> Any:
+        raise IOInCycle("raw fd I/O inside the cycle")
+
+    monkeypatch.setattr(os, "read", refuse)
+    monkeypatch.setattr(os, "write", refuse)
+    monkeypatch.setattr(socket, "socket", refuse)
+    _guard["seen"], _guard["on"] = [], True
+    try:
+        yield _guard["seen"]  # type: ignore[misc]
+    finally:
+        _guard["on"] = False
+
+
+def test_control_cycle_does_no_io(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Calibration, lift and holding: thousands of ControlCycle.step calls open no
+    file, socket or subprocess and read or write no file descriptor."""
+    d = Driver()
+    with no_io(monkeypatch) as seen:
+        for _ in range(150):  # still: calibrate
+            d.tick(d.pose_frame(0.0))
+        for k in range(400):  # lift, then hold
+            d.tick(d.pose_frame(min(0.6, k * 0.01)), d.status(STATUS_ARMED))
+    assert seen == []
+    assert d.cycle.state.value in ("RUN", "LIFT")
+
+
+def test_the_guard_catches_io(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The guard is able to fail: an open() inside it is seen."""
+    with no_io(monkeypatch) as seen, open(os.devnull, "rb"):
+        pass
+    assert seen == ["open"]
