@@ -9,9 +9,10 @@ For each rate, three loops do exactly the same work (the daemon's run loop:
 ``Runner.tick`` against `rigd sim` on a pty, MCAP logging on) and differ only in
 how they wake: rigd's pacer (timerfd on absolute deadlines), ``loop.call_at`` on
 absolute deadlines, and ``asyncio.sleep(period)``. Each run is its own process,
-so CPU and peak RSS are its own. A canary process sleeps 1 ms at a time beside
-it and records its own wake-up gaps: a gap over 5 ms is a stall of the machine,
-which no code in the daemon can prevent. Every figure is given raw and with the
+so CPU and peak RSS are its own. A canary process on each CPU sleeps 1 ms at a
+time beside it and records its own wake-up gaps: a gap over 3 ms is a stall of
+the machine (this VM stalls one vCPU or all of them), which no code in the
+daemon can prevent. Every figure is given raw and with the
 cycles that overlap a stall left out. Writes bench/results/loop_timing_<rate>.json.
 """
 
@@ -34,7 +35,7 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent
 MODES = ("rigd", "call_at", "sleep")
-STALL_GAP_NS = 5_000_000
+STALL_GAP_NS = 3_000_000  # a canary sleeping 1 ms that wakes 3 ms later was not running
 CANARY = f"""
 import sys, time
 gaps, last, limit = [], time.monotonic_ns(), {STALL_GAP_NS}
@@ -128,7 +129,8 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     embedded = await EmbeddedSim.start(str(toml))
     wall0, clock = wall_and_clock()
     path = work / f"{mode}.mcap"
-    sink = McapSink(path, run_metadata(cfg, embedded.path, wall0, duration_s), wall0)
+    meta = run_metadata(cfg, embedded.path, wall0, duration_s)
+    sink = McapSink(path, meta, wall0, raw=cfg.log.raw)
     period_ns = round(1e9 / rate_hz)
     pacer = {"rigd": lambda: make_pacer("auto"), "call_at": CallAtPacer}.get(
         mode, lambda: SleepPacer(period_ns)
@@ -158,18 +160,30 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     }
 
 
-def one(mode: str, rate_hz: float, duration_s: float) -> dict[str, Any]:
-    """One run in this process, with the canary beside it."""
-    canary = subprocess.Popen(
-        [sys.executable, "-c", CANARY], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+def _canary(cpu: int) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CANARY],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: os.sched_setaffinity(0, {cpu}),
     )
-    assert canary.stdout is not None and canary.stdin is not None
-    canary.stdout.readline()
+    assert proc.stdout is not None
+    proc.stdout.readline()
+    return proc
+
+
+def one(mode: str, rate_hz: float, duration_s: float) -> dict[str, Any]:
+    """One run in this process, with a canary on every CPU beside it."""
+    canaries = [_canary(cpu) for cpu in sorted(os.sched_getaffinity(0))]
     with tempfile.TemporaryDirectory() as tmp:
         run = asyncio.run(_serve(mode, rate_hz, duration_s, Path(tmp)))
-    canary.stdin.close()
-    stalls: list[tuple[int, int]] = eval(canary.stdout.read() or "[]")
-    canary.wait()
+    stalls: list[tuple[int, int]] = []
+    for c in canaries:
+        assert c.stdin is not None and c.stdout is not None
+        c.stdin.close()
+        stalls += eval(c.stdout.read() or "[]")  # the canaries' own repr of their gaps
+        c.wait()
     rec: Recorder = run.pop("rec")
     keep = _outside_stalls(rec, stalls, run.pop("origin_ns"))
     period_ns = run.pop("period_ns")

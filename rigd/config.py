@@ -42,7 +42,8 @@ class LogConfig(_Section):
     dir: str = Field("logs", min_length=1)
     chunk_kib: int = Field(128, ge=16, le=4096, description="MCAP chunk size")
     flush_s: float = Field(1.0, gt=0.0, le=10.0, description="bounds the log lost in a crash")
-    raw: bool = Field(True, description="record the raw bytes received and sent")
+    # Off by default: the bytes cost ≈ 75 B/cycle on disk, more than everything else.
+    raw: bool = Field(False, description="record the raw bytes received and sent")
 
 
 class CalibrationConfig(_Section):

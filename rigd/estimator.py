@@ -23,7 +23,7 @@ from .orientation import (
     axis_tilt,
     beam_angle,
     calibrate_axis,
-    is_rotation,
+    is_rotation_rows,
     project_to_rotation,
 )
 from .protocol import Orientation
@@ -127,11 +127,12 @@ class FrameTracker:
 
     def feed(self, frame: Orientation, arrival_ns: int) -> Mat3 | None:
         """Take one orientation frame; the matrix when it is a valid rotation."""
-        m = np.asarray(frame.matrix(), dtype=np.float64)
-        if not is_rotation(m, self.cfg.rotation_tol):
+        rows = frame.matrix()
+        if not is_rotation_rows(rows, self.cfg.rotation_tol):
             self.invalid_frames += 1
             self.invalid_streak += 1
             return None
+        m = np.asarray(rows, dtype=np.float64)
         self.invalid_streak = 0
         self.valid_frames += 1
         est = self.est
@@ -203,8 +204,14 @@ def _slope(points: deque[tuple[float, float]]) -> float:
     n = len(points)
     if n < 2:
         return 0.0
-    t_mean = sum(t for t, _ in points) / n
-    y_mean = sum(y for _, y in points) / n
-    num = sum((t - t_mean) * (y - y_mean) for t, y in points)
-    den = sum((t - t_mean) ** 2 for t, _ in points)
+    t_sum = y_sum = 0.0
+    for t, y in points:  # plain loops: this runs on every frame
+        t_sum += t
+        y_sum += y
+    t_mean, y_mean = t_sum / n, y_sum / n
+    num = den = 0.0
+    for t, y in points:
+        dt = t - t_mean
+        num += dt * (y - y_mean)
+        den += dt * dt
     return num / den if den > 0 else 0.0

@@ -132,6 +132,7 @@ class McapSink:
         max_queue: int = 200_000,
         block_when_full: bool = False,
         batch_s: float = 0.05,
+        raw: bool = True,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -143,11 +144,15 @@ class McapSink:
         except OSError as exc:
             raise LogError(f"cannot create log {path}: {exc.strerror or exc}") from exc
         self._writer = Writer(
-            self._file, chunk_size=chunk_kib * 1024, compression=CompressionType.ZSTD
+            self._file,
+            chunk_size=chunk_kib * 1024,
+            compression=CompressionType.ZSTD,
         )
         self._writer.start(profile="", library=f"rigd {__version__}")
         self._channels: dict[str, int] = {}
         for topic, schema in CHANNELS.items():
+            if not raw and topic in ("/rigd/rx", "/rigd/tx"):
+                continue  # not recorded: no empty channels to puzzle a reader
             sid = self._writer.register_schema(
                 topic.rsplit("/", 1)[1], "jsonschema", json.dumps(schema).encode()
             )

@@ -10,6 +10,7 @@ estimate about the vertical), which is why the running angle is measured with it
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,26 @@ def is_rotation(m: Mat3, tol: float) -> bool:
     if not np.all(np.isfinite(m)):
         return False
     return orthonormality_error(m) <= tol and float(np.linalg.det(m)) > 0.0
+
+
+def is_rotation_rows(rows: Sequence[Sequence[float]], tol: float) -> bool:
+    """:func:`is_rotation` on a row-major 3×3 of floats, in scalar arithmetic: it
+    runs on every frame, where numpy's per-call overhead costs tens of µs."""
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+    if not math.isfinite(a0 + a1 + a2 + b0 + b1 + b2 + c0 + c1 + c2):
+        return False
+    gram = (  # MᵀM − I, the six distinct entries
+        a0 * a0 + b0 * b0 + c0 * c0 - 1.0,
+        a1 * a1 + b1 * b1 + c1 * c1 - 1.0,
+        a2 * a2 + b2 * b2 + c2 * c2 - 1.0,
+        a0 * a1 + b0 * b1 + c0 * c1,
+        a0 * a2 + b0 * b2 + c0 * c2,
+        a1 * a2 + b1 * b2 + c1 * c2,
+    )
+    if max(abs(g) for g in gram) > tol:
+        return False
+    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
+    return det > 0.0
 
 
 def project_to_rotation(m: Mat3) -> Mat3:

@@ -67,7 +67,8 @@ class Pid:
         """One step. A non-finite input holds the last output and never reaches the
         integrator or the filter."""
         g = self.gains
-        if not all(math.isfinite(x) for x in (setpoint, measurement, rate, ff, dt_s)) or dt_s <= 0:
+        # One sum instead of five checks: any NaN or infinity makes it non-finite.
+        if not math.isfinite(setpoint + measurement + rate + ff + dt_s) or dt_s <= 0:
             last = self._last
             if last is None:
                 return PidTerms(g.u_min, 0.0, self.i_term, 0.0, 0.0, 0.0, False, False)

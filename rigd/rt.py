@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import os
 import sys
 
@@ -31,6 +32,11 @@ def apply(cfg: LoopConfig) -> tuple[list[str], dict[str, str]]:
     applied, refused = [], {}
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     applied.append(f"GIL switch interval {SWITCH_INTERVAL_S * 1e6:.0f} µs")
+    # Everything alive now (modules, config, the link) lives for the whole run: keep
+    # it out of the collector's full passes, which would otherwise walk it all.
+    gc.collect()
+    gc.freeze()
+    applied.append(f"gc: {gc.get_freeze_count()} startup objects frozen")
     if cfg.cpus:
         try:
             os.sched_setaffinity(0, set(cfg.cpus))

@@ -23,6 +23,7 @@ from rigd.sink import MemorySink
 
 
 def run(duration_s: float, faults: FaultPlan | None = None, **sections: dict[str, object]):
+    sections.setdefault("log", {"raw": True})  # the commands sent, for the tests to read
     cfg = RigConfig.model_validate(sections)
     sink = MemorySink()
     runner, dev = run_virtual(cfg, duration_s, faults, sink)

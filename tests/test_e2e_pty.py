@@ -70,7 +70,7 @@ def faulted_run(
 ) -> tuple[RunLog, subprocess.CompletedProcess[str]]:
     """A run against `rigd sim` with ``sim_flags`` that must end in FAULT(``code``)."""
     with device([*RIGD, "sim", "--lifeline", *sim_flags]) as port:
-        r = rigd("--port", port, "--duration", str(duration_s), "--log-dir", str(tmp_path))
+        r = rigd("--port", port, "--duration", str(duration_s), "--log-dir", str(tmp_path), "--raw")
     assert r.returncode == 3, r.stderr[-2000:]
     log = read_log(only_log(tmp_path))
     (fault,) = log.faults()

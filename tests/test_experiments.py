@@ -19,7 +19,7 @@ WALL0 = 1_765_500_000 * 10**9
 def test_free_swing_releases_once_and_never_rearms() -> None:
     """After the release every command has ARM clear and throttle 0; the run ends
     on its own once the swing is recorded."""
-    cfg = RigConfig.model_validate({"control": {"setpoint_deg": 40.0}})
+    cfg = RigConfig.model_validate({"control": {"setpoint_deg": 40.0}, "log": {"raw": True}})
     sink = MemorySink()
     runner, _ = run_virtual(cfg, None, None, sink, experiment=FreeSwing(40.0, 1.0, max_swing_s=5.0))
     (release,) = [e for e in sink.events if e.get("event") == "release"]
@@ -36,7 +36,7 @@ def test_free_swing_releases_once_and_never_rearms() -> None:
 def test_step_from_rest_waits_for_rest_then_steps_and_lands(tmp_path: Path) -> None:
     """The step starts only once the beam is still near 0°, then the run lands and
     ends; its log, with the experiment's setpoints as inputs, re-executes exactly."""
-    cfg = RigConfig()
+    cfg = RigConfig.model_validate({"log": {"raw": True}})
     path = tmp_path / "step.mcap"
     sink = McapSink(path, run_metadata(cfg, "virtual", WALL0, None), WALL0, block_when_full=True)
     exp = StepFromRest(90.0, hold_s=3.0, max_wait_s=40.0)

@@ -14,6 +14,7 @@ from rigd.orientation import (
     beam_angle,
     calibrate_axis,
     is_rotation,
+    is_rotation_rows,
     project_to_rotation,
     rot,
     rotation_angle,
@@ -127,3 +128,26 @@ def test_projection_gives_the_nearest_rotation(seed: int) -> None:
     p = project_to_rotation(noisy)
     assert is_rotation(p, 1e-9)
     assert math.degrees(angle_between(m, p)) < 3
+
+
+@given(
+    st.lists(
+        st.one_of(st.floats(-1.5, 1.5), st.sampled_from([math.nan, math.inf, -math.inf])),
+        min_size=9,
+        max_size=9,
+    ),
+    st.integers(0, 2**31),
+    st.floats(0.0, 0.3),
+)
+def test_scalar_rotation_check_agrees_with_numpy(
+    noise: list[float], seed: int, scale: float
+) -> None:
+    """The per-frame scalar check gives the numpy check's answer, on rotations,
+    perturbed rotations, reflections and non-finite matrices."""
+    base = random_rotation(seed % 1000)
+    if seed % 3 == 0:
+        base = base @ np.diag([1.0, 1.0, -1.0])
+    with np.errstate(invalid="ignore"):  # 0 × inf is NaN, as intended
+        m = base + scale * np.array(noise).reshape(3, 3)
+    rows = m.tolist()
+    assert is_rotation_rows(rows, 0.06) == is_rotation(m, 0.06)

@@ -38,11 +38,12 @@ PROFILE = [
 def simulated_log(
     path: Path, duration_s: float, faults: FaultPlan | None = None, **sections: object
 ) -> Path:
-    """A run of the daemon's runner on the simulated clock, logged to MCAP."""
+    """A run of the daemon's runner on the simulated clock, logged to MCAP with
+    the raw bytes (re-execution needs them)."""
+    sections.setdefault("log", {"raw": True})
     cfg = RigConfig.model_validate(sections)
-    sink = McapSink(
-        path, run_metadata(cfg, "virtual", WALL0, duration_s), WALL0, block_when_full=True
-    )
+    meta = run_metadata(cfg, "virtual", WALL0, duration_s)
+    sink = McapSink(path, meta, WALL0, block_when_full=True, raw=cfg.log.raw)
     run_virtual(cfg, duration_s, faults, sink)
     return path
 
@@ -253,3 +254,15 @@ def test_cli_bad_file_is_one_line_exit_2(
     assert main(["replay", str(junk), "--verify"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2
+
+
+def test_verify_says_why_a_log_without_raw_bytes_cannot_be_re_executed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The default log has no raw bytes: `--verify` says so in one line (exit 2),
+    and the summary lists no empty raw channels."""
+    path = simulated_log(tmp_path / "plain.mcap", 3.0, log={"raw": False})
+    assert main(["replay", str(path), "--verify"]) == 2
+    err = capsys.readouterr().err
+    assert "log.raw = false" in err and len(err.strip().splitlines()) == 1
+    assert summarize(path)["sanity"]["empty_channels"] == []

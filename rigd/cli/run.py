@@ -32,6 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="serial port, overrides serial.port ('sim': built-in rig)")
     p.add_argument("--log-dir", help="overrides log.dir")
     p.add_argument(
+        "--raw",
+        action="store_true",
+        help="also log the raw bytes (log.raw = true), for `rigd replay --verify`",
+    )
+    p.add_argument(
         "--duration",
         type=float,
         metavar="SECONDS",
@@ -47,6 +52,8 @@ def load_config(args: argparse.Namespace) -> RigConfig:
         overrides["serial"] = {"port": args.port}
     if args.log_dir:
         overrides["log"] = {"dir": args.log_dir}
+    if args.raw:
+        overrides.setdefault("log", {})["raw"] = True
     if args.config:
         return load(args.config, overrides)
     overrides.setdefault("serial", {}).setdefault("port", SIM_PORT)
@@ -90,6 +97,7 @@ async def _run(
             wall0,
             cfg.log.chunk_kib,
             cfg.log.flush_s,
+            raw=cfg.log.raw,
         )
     except LogError as exc:
         print(f"rigd: config error: {where}: log.dir: {exc}", file=sys.stderr)

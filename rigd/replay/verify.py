@@ -67,6 +67,11 @@ def replay_cycles(
     """Feed the log through a fresh ControlCycle; yield each cycle, both sides."""
     if meta is None:
         _, meta = recorded_config(path)  # metadata may sit anywhere in the file
+    if not RigConfig.model_validate_json(meta["config"]["json"]).log.raw:
+        raise ValueError(
+            f"{path}: written with log.raw = false; re-execution needs the bytes the "
+            "daemon received: set [log] raw = true for runs you want to replay"
+        )
     start = meta.get("rigd", {}).get("start_wall_ns")
     wall0 = int(start) if start else None
     scan = McapScan(path, topics=TOPICS)
