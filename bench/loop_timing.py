@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-MODES = ("rigd", "call_at", "sleep")
+MODES = ("rigd", "call_at", "sleep", "frame")
 STALL_GAP_NS = 3_000_000  # a canary sleeping 1 ms that wakes 3 ms later was not running
 CANARY = f"""
 import sys, time
@@ -60,7 +60,9 @@ class SleepPacer:
     def __init__(self, period_ns: int) -> None:
         self.period_ns = period_ns
 
-    async def sleep_until(self, monotonic_ns: int) -> int:
+    async def sleep_until(
+        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
+    ) -> int:
         aimed = time.monotonic_ns() + self.period_ns
         await asyncio.sleep(self.period_ns / 1e9)
         return aimed
@@ -124,7 +126,8 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     toml = work / "rig.toml"
     sim = (HERE.parent / "config" / "sim.toml").read_text()
     sim = sim.replace("frame_rate_hz = 200.0", f"frame_rate_hz = {rate_hz}")
-    toml.write_text(sim + f"\n[loop]\nrate_hz = {rate_hz}\n")
+    mode_line = 'mode = "frame"\n' if mode == "frame" else ""
+    toml.write_text(sim + f"\n[loop]\nrate_hz = {rate_hz}\n{mode_line}")
     cfg = load(toml)
     embedded = await EmbeddedSim.start(str(toml))
     wall0, clock = wall_and_clock()
@@ -132,9 +135,8 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     meta = run_metadata(cfg, embedded.path, wall0, duration_s)
     sink = McapSink(path, meta, wall0, raw=cfg.log.raw)
     period_ns = round(1e9 / rate_hz)
-    pacer = {"rigd": lambda: make_pacer("auto"), "call_at": CallAtPacer}.get(
-        mode, lambda: SleepPacer(period_ns)
-    )()
+    pacers = {"rigd": lambda: make_pacer("auto"), "frame": lambda: make_pacer("auto")}
+    pacer = {**pacers, "call_at": CallAtPacer}.get(mode, lambda: SleepPacer(period_ns))()
     rec = Recorder()
     ru0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     try:
@@ -220,6 +222,7 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=60.0)
     p.add_argument("--rates", default="200,500,1000")
     p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--modes", default=",".join(MODES), help="rigd, call_at, sleep, frame")
     p.add_argument("--one", nargs=2, metavar=("MODE", "RATE"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.one:
@@ -228,10 +231,13 @@ def main() -> None:
     machine = f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}, "
     machine += f"Python {platform.python_version()}"
     for rate in (float(r) for r in args.rates.split(",")):
-        out: dict[str, Any] = {"rate_hz": rate, "duration_s": args.duration, "machine": machine}
+        dest = HERE / "results" / f"loop_timing_{rate:g}.json"
+        # Modes run separately (--modes) join the file's others; a full run replaces all.
+        out: dict[str, Any] = json.loads(dest.read_text()) if dest.exists() else {}
+        out.update({"rate_hz": rate, "duration_s": args.duration, "machine": machine})
         out["command"] = f"python bench/loop_timing.py --duration {args.duration:g} --rates "
         out["command"] += f"{rate:g} --repeats {args.repeats}"
-        for mode in MODES:
+        for mode in args.modes.split(","):
             runs = []
             for _ in range(args.repeats):
                 cmd = [sys.executable, __file__, "--one", mode, str(rate)]
@@ -246,7 +252,6 @@ def main() -> None:
                 f"frame→cmd p99 {m['frame_to_command_us']['p99']} µs",
                 flush=True,
             )
-        dest = HERE / "results" / f"loop_timing_{rate:g}.json"
         dest.write_text(json.dumps(out, indent=2) + "\n")
 
 

@@ -32,6 +32,9 @@ class LoopConfig(_Section):
     pacer: Literal["auto", "timerfd", "call_at"] = Field(
         "auto", description="how the loop wakes: auto is timerfd on Linux"
     )
+    mode: Literal["fixed", "frame"] = Field(
+        "fixed", description="frame: a cycle per orientation frame, the deadline as watchdog"
+    )
     # Optional real-time settings for the control thread, each applied when permitted.
     rt_priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority; 0 = off")
     lock_memory: bool = Field(False, description="mlockall: no page faults on the loop")

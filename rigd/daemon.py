@@ -9,14 +9,12 @@ a deadline already passed is skipped and counted as missed.
 from __future__ import annotations
 
 import asyncio
-import math
 import signal
 import time
-from typing import Any
 
 import structlog
 
-from . import rt
+from . import loops, rt
 from .clock import MonotonicClock
 from .config import RigConfig
 from .experiments import Experiment
@@ -27,71 +25,6 @@ from .sink import Sink
 from .timing import CycleObserver, LoopTiming
 
 log = structlog.get_logger("rigd")
-
-
-def _log_events(events: list[dict[str, Any]]) -> None:
-    for ev in events:
-        kind = ev["kind"]
-        if kind == "notice":
-            log.warning("notice", message=ev["message"], t=round(ev["t"], 4))
-        elif kind == "fault":
-            log.error(
-                "fault",
-                code=ev["code"],
-                reason=ev["message"],
-                values=ev["values"],
-                t=round(ev["t"], 4),
-            )
-        elif kind == "state":
-            log.info(
-                "state",
-                state=ev["to"],
-                previous=ev["from"],
-                cause=ev.get("event"),
-                t=round(ev["t"], 4),
-            )
-        elif kind == "setpoint":
-            log.info(
-                "setpoint", target_deg=round(math.degrees(ev["target"]), 3), t=round(ev["t"], 4)
-            )
-
-
-async def run_loop(
-    runner: Runner,
-    link: SerialLink,
-    clock: MonotonicClock,
-    pacer: Pacer,
-    observe: CycleObserver | None = None,
-) -> None:
-    """read → update → write, once per deadline, until the runner is finished."""
-    period = runner.period_ns
-    deadline = clock.now_ns() + period
-    next_warning_ns = 0
-    tracker = runner.cycle.tracker
-    last_arrival = -1
-    while not runner.finished:
-        # The pacer says what it aimed for: the deadline, for all but a bench baseline.
-        deadline = await pacer.sleep_until(clock.origin_ns + deadline) - clock.origin_ns
-        now = clock.now_ns()
-        late = max(0, now - deadline)
-        tx = runner.tick(now, late, link.take_rx(), link.up, link.lost_reason)
-        link.send(tx)
-        if observe is not None:
-            arrival = tracker.est.arrival_ns
-            observe(deadline, now, clock.now_ns(), arrival if arrival != last_arrival else -1)
-            last_arrival = arrival
-        if runner.last_events:
-            _log_events(runner.last_events)
-        if late > period and now >= next_warning_ns:  # at most one line a second
-            next_warning_ns = now + 1_000_000_000
-            log.warning(
-                "missed deadline",
-                late_ms=round(late / 1e6, 3),
-                missed_total=runner.cycle.missed_deadlines,
-            )
-        deadline += period
-        if now >= deadline:  # overran past the next slot: skip to the next future one
-            deadline += ((now - deadline) // period + 1) * period
 
 
 async def serve(
@@ -132,7 +65,8 @@ async def serve(
         duration_s=duration_s,
     )
     try:
-        await run_loop(runner, link, clock, pacer, observe or timing)
+        paced = loops.frame_synchronised if cfg.loop.mode == "frame" else loops.fixed_rate
+        await paced(runner, link, clock, pacer, observe or timing)
         # Belt and braces: the last command on the wire is a disarm.
         link.send(runner.cycle.disarm_frame())
     finally:

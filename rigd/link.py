@@ -8,6 +8,7 @@ the next cycle takes them (read → update → write).
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
 from typing import Any
 
 import serial
@@ -41,6 +42,11 @@ class SerialLink:
         self._rx: list[tuple[int, bytes]] = []
         self._transport: Any = None
         self.rx_event: asyncio.Event | None = None  # set when bytes are waiting
+        self.pending_bytes = 0  # received since the last take_rx
+        self.last_arrival_ns = 0
+        # Frame-synchronised loops: called once pending_bytes reaches ready_bytes.
+        self.on_ready: Callable[[], None] | None = None
+        self.ready_bytes = 0
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -56,8 +62,13 @@ class SerialLink:
         self.up = True
 
     def on_bytes(self, data: bytes) -> None:
-        self._rx.append((self.clock.now_ns(), data))
+        now = self.clock.now_ns()
+        self._rx.append((now, data))
         self.bytes_rx += len(data)
+        self.pending_bytes += len(data)
+        self.last_arrival_ns = now
+        if self.on_ready is not None and self.pending_bytes >= self.ready_bytes:
+            self.on_ready()
         if self.rx_event is not None:
             self.rx_event.set()
 
@@ -69,6 +80,7 @@ class SerialLink:
 
     def take_rx(self) -> list[tuple[int, bytes]]:
         chunks, self._rx = self._rx, []
+        self.pending_bytes = 0
         if self.rx_event is not None:
             self.rx_event.clear()
         return chunks

@@ -39,12 +39,20 @@ class _Itimerspec(ctypes.Structure):
 class Pacer(Protocol):
     name: str
 
-    async def sleep_until(self, monotonic_ns: int) -> int:
-        """Return at ``monotonic_ns`` (``time.monotonic_ns`` time) or just after;
-        returns the time it aimed for (``monotonic_ns`` for a deadline pacer)."""
+    async def sleep_until(
+        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
+    ) -> int:
+        """Return at ``monotonic_ns`` (``time.monotonic_ns`` time) or just after, or
+        as soon as someone else resolves ``waiter``; returns the time it aimed for
+        (``monotonic_ns`` for a deadline pacer)."""
         ...
 
     def close(self) -> None: ...
+
+
+def _resolve(fut: asyncio.Future[None]) -> None:
+    if not fut.done():
+        fut.set_result(None)
 
 
 class CallAtPacer:
@@ -52,10 +60,12 @@ class CallAtPacer:
 
     name = "call_at"
 
-    async def sleep_until(self, monotonic_ns: int) -> int:
+    async def sleep_until(
+        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
+    ) -> int:
         loop = asyncio.get_running_loop()
-        fut: asyncio.Future[None] = loop.create_future()
-        handle = loop.call_at(monotonic_ns / NS, fut.set_result, None)
+        fut = waiter if waiter is not None else loop.create_future()
+        handle = loop.call_at(monotonic_ns / NS, _resolve, fut)
         try:
             await fut
         finally:
@@ -102,7 +112,9 @@ class TimerfdPacer:
         if waiter is not None and not waiter.done():
             waiter.set_result(None)
 
-    async def sleep_until(self, monotonic_ns: int) -> int:
+    async def sleep_until(
+        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
+    ) -> int:
         loop = asyncio.get_running_loop()
         if self._loop is not loop:
             loop.add_reader(self._fd, self._expired)
@@ -111,7 +123,7 @@ class TimerfdPacer:
         value.tv_sec, value.tv_nsec = divmod(max(1, monotonic_ns), NS)
         if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
             raise OSError(ctypes.get_errno(), "timerfd_settime failed")
-        self._waiter = loop.create_future()
+        self._waiter = waiter if waiter is not None else loop.create_future()
         try:
             await self._waiter
         finally:

@@ -13,6 +13,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -370,3 +371,22 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path) -> None:
         assert step[key] == pytest.approx(pred[key], rel=0.20), (key, step[key], pred[key])
     assert pred["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0
     assert abs(step["overshoot_pct"] - pred["overshoot_pct"]) <= 0.5, step
+
+
+def test_frame_synchronised_mode_holds_and_answers_each_frame_at_once(tmp_path: Path) -> None:
+    """`loop.mode = "frame"` against `rigd sim`: a cycle per orientation frame
+    (count within 1 % of the frames), the hold as good as in fixed mode, and each
+    frame's command sent before the next frame arrives."""
+    toml = tmp_path / "frame.toml"
+    text = (ROOT / "config" / "sim.toml").read_text()
+    toml.write_text(text.replace("[log]", '[loop]\nmode = "frame"\n\n[log]'))
+    r = rigd("--config", str(toml), "--duration", "12", "--log-dir", str(tmp_path))
+    assert r.returncode == 0, r.stderr[-2000:]
+    log = read_log(only_log(tmp_path))
+    assert not log.faults()
+    assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0
+    seqs = [c["frame_seq"] for c in log.cycles]
+    new_frame = sum(1 for a, b in pairwise(seqs) if a != b)
+    assert abs(new_frame - len(log.cycles)) <= 0.01 * len(log.cycles)
+    (timing,) = [e for e in log.events if e["kind"] == "timing"]
+    assert timing["frame_to_command_us"]["p50"] < 5000 / 2  # well inside one period

@@ -1,0 +1,151 @@
+"""The two ways the daemon paces read → update → write.
+
+- ``fixed`` (the default): one cycle per absolute deadline. A frame waits for
+  the next deadline, up to one period.
+- ``frame``: frame-synchronised. A cycle runs as soon as an orientation frame's
+  worth of bytes has arrived, so a frame waits only for the wake-up and the
+  cycle's work. The fixed-rate deadline stays as the watchdog: with no frame
+  1.5 periods after the last cycle, a cycle runs anyway, and the monitors see
+  the missing frames as they would in fixed mode. The device should then send
+  its frames at ``loop.rate_hz``.
+
+The frame-size test is only a wake-up hint. The cycle's decoder still does all
+the framing, so a chunk that held a status frame and half an orientation frame
+costs at most that frame's latency, never a wrong decode.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from typing import Any
+
+import structlog
+
+from .clock import MonotonicClock
+from .link import SerialLink
+from .pacing import Pacer
+from .protocol import FrameType, frame_size
+from .runner import Runner
+from .timing import CycleObserver
+
+log = structlog.get_logger("rigd")
+NS = 1_000_000_000
+
+
+def _log_events(events: list[dict[str, Any]]) -> None:
+    for ev in events:
+        kind = ev["kind"]
+        if kind == "notice":
+            log.warning("notice", message=ev["message"], t=round(ev["t"], 4))
+        elif kind == "fault":
+            log.error(
+                "fault",
+                code=ev["code"],
+                reason=ev["message"],
+                values=ev["values"],
+                t=round(ev["t"], 4),
+            )
+        elif kind == "state":
+            log.info(
+                "state",
+                state=ev["to"],
+                previous=ev["from"],
+                cause=ev.get("event"),
+                t=round(ev["t"], 4),
+            )
+        elif kind == "setpoint":
+            log.info(
+                "setpoint", target_deg=round(math.degrees(ev["target"]), 3), t=round(ev["t"], 4)
+            )
+
+
+class _Cycler:
+    """One cycle and what follows it: send, observe, log."""
+
+    def __init__(
+        self, runner: Runner, link: SerialLink, clock: MonotonicClock, observe: CycleObserver | None
+    ) -> None:
+        self.runner, self.link, self.clock, self.observe = runner, link, clock, observe
+        self._last_arrival = -1
+        self._next_warning_ns = 0
+
+    def run(self, deadline_ns: int, now_ns: int, late_ns: int) -> None:
+        runner, link = self.runner, self.link
+        tx = runner.tick(now_ns, late_ns, link.take_rx(), link.up, link.lost_reason)
+        link.send(tx)
+        if self.observe is not None:
+            arrival = runner.cycle.tracker.est.arrival_ns
+            new = arrival if arrival != self._last_arrival else -1
+            self.observe(deadline_ns, now_ns, self.clock.now_ns(), new)
+            self._last_arrival = arrival
+        if runner.last_events:
+            _log_events(runner.last_events)
+        if late_ns > runner.period_ns and now_ns >= self._next_warning_ns:  # ≤ 1 line/s
+            self._next_warning_ns = now_ns + NS
+            log.warning(
+                "missed deadline",
+                late_ms=round(late_ns / 1e6, 3),
+                missed_total=runner.cycle.missed_deadlines,
+            )
+
+
+async def fixed_rate(
+    runner: Runner,
+    link: SerialLink,
+    clock: MonotonicClock,
+    pacer: Pacer,
+    observe: CycleObserver | None = None,
+) -> None:
+    """One cycle per absolute deadline, until the runner is finished."""
+    period = runner.period_ns
+    cycler = _Cycler(runner, link, clock, observe)
+    deadline = clock.now_ns() + period
+    while not runner.finished:
+        # The pacer says what it aimed for: the deadline, for all but a bench baseline.
+        deadline = await pacer.sleep_until(clock.origin_ns + deadline) - clock.origin_ns
+        now = clock.now_ns()
+        cycler.run(deadline, now, max(0, now - deadline))
+        deadline += period
+        if now >= deadline:  # overran past the next slot: skip to the next future one
+            deadline += ((now - deadline) // period + 1) * period
+
+
+async def frame_synchronised(
+    runner: Runner,
+    link: SerialLink,
+    clock: MonotonicClock,
+    pacer: Pacer,
+    observe: CycleObserver | None = None,
+) -> None:
+    """A cycle per orientation frame, with the fixed-rate deadline as the watchdog."""
+    loop = asyncio.get_running_loop()
+    watchdog = runner.period_ns * 3 // 2
+    ft = FrameType.ORIENT8 if runner.cfg.serial.frame_type == "orient8" else FrameType.ORIENT16
+    link.ready_bytes = frame_size(ft)
+    cycler = _Cycler(runner, link, clock, observe)
+    waiter: asyncio.Future[None] | None = None
+
+    def ready() -> None:
+        if waiter is not None and not waiter.done():
+            waiter.set_result(None)
+
+    link.on_ready = ready
+    last = clock.now_ns()
+    try:
+        while not runner.finished:
+            deadline = last + watchdog
+            if link.pending_bytes < link.ready_bytes:
+                waiter = loop.create_future()
+                await pacer.sleep_until(clock.origin_ns + deadline, waiter)
+                waiter = None
+            now = clock.now_ns()
+            by_frame = link.pending_bytes >= link.ready_bytes
+            # Lateness against the watchdog deadline either way: a host stall still
+            # shows (and is credited to the frames' age) as in fixed mode. For the
+            # observer, a frame's arrival is its deadline: lateness is the wake-up.
+            late = max(0, now - deadline)
+            cycler.run(link.last_arrival_ns if by_frame else deadline, now, late)
+            last = now
+    finally:
+        link.on_ready = None
