@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from itertools import pairwise
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -337,13 +338,9 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
     assert ts["counts"]["/rigd/cycle"] == d["loop"]["cycles"]
 
 
-def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path) -> None:
-    """The gains `rigd tune` chose (config/sim-tuned.toml), run by the daemon as
-    `rigd experiment step-from-rest` over a pty and measured by `rigd replay`:
-    rise and 2 % settling within 20 % of the tuner's prediction; overshoot ≤ 2 %
-    and within one ORIENT8 step (0.5 % of 90°) of it, the finest the sensor
-    resolves."""
-    toml = "config/sim-tuned.toml"
+def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
+    """`rigd experiment step-from-rest` over a pty, measured by `rigd replay`: the
+    0→90° step, and the worst stall while it ran (s)."""
     r = rigd(
         "experiment",
         "step-from-rest",
@@ -352,25 +349,48 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path) -> None:
         "--dwell-s",
         "3",
         "--log-dir",
-        str(tmp_path),
+        str(log_dir),
     )
     assert r.returncode == 0, r.stderr[-2000:]
+    log = read_log(only_log(log_dir))
     rep = subprocess.run(
-        [*RIGD, "replay", "--json", str(only_log(tmp_path))],
+        [*RIGD, "replay", "--json", str(only_log(log_dir))],
         capture_output=True,
         text=True,
         cwd=ROOT,
     )
     steps = json.loads(rep.stdout)["control"]["steps"]
     (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
+    t0, t1 = step["t_start"], step["t_start"] + step["duration_s"]
+    during = [c for c in log.cycles if t0 <= c["t"] <= t1]
+    # A stall shows as a late cycle, or (the device's side) as a frame much older
+    # than the 5 ms between frames.
+    worst = max(max(c["late"], c["frame_age"] - 0.005) for c in during)
+    return step, worst
+
+
+def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path) -> None:
+    """The gains `rigd tune` chose (config/sim-tuned.toml), run by the daemon as
+    `rigd experiment step-from-rest` over a pty and measured by `rigd replay`:
+    rise and 2 % settling within 20 % of the tuner's prediction; overshoot ≤ 2 %
+    and within one ORIENT8 step (0.5 % of 90°) of it, the finest the sensor
+    resolves. A step during which the machine stalled (a cycle or a frame more
+    than a period late) measures the VM, not rigd: it is run once more. On the
+    simulated clock, ten noise seeds settle within 0.545–0.560 s."""
+    toml = "config/sim-tuned.toml"
+    step, worst_late_s = tuned_step(tmp_path / "1", toml)
+    if worst_late_s > 0.005:
+        step, worst_late_s = tuned_step(tmp_path / "2", toml)
     cfg = load(ROOT / toml)
     gains = {p: getattr(cfg.control, p) for p in PARAMS}
     pred = step_metrics(gains, plant_of(cfg, True, toml), loop_of(cfg))
+    seen = {k: step[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")}
+    context = (seen, {k: pred[k] for k in seen}, f"worst stall {worst_late_s * 1e3:.2f} ms")
     assert abs(step["from_deg"]) < 3.0
     for key in ("rise_time_s", "settling_time_s"):
-        assert step[key] == pytest.approx(pred[key], rel=0.20), (key, step[key], pred[key])
-    assert pred["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0
-    assert abs(step["overshoot_pct"] - pred["overshoot_pct"]) <= 0.5, step
+        assert step[key] == pytest.approx(pred[key], rel=0.20), context
+    assert pred["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0, context
+    assert abs(step["overshoot_pct"] - pred["overshoot_pct"]) <= 0.5, context
 
 
 def test_frame_synchronised_mode_holds_and_answers_each_frame_at_once(tmp_path: Path) -> None:
