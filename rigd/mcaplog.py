@@ -5,8 +5,10 @@ of another thread, never a wait (a full queue drops the record and counts it).
 The writer thread wakes every ``batch_s``, takes what has accumulated, encodes
 it (orjson, cycle values to the precision they have), compresses small zstd
 chunks and flushes about once a second, so a crash loses at most about a
-second of log. Waking in batches matters: each hand-off of the GIL to the writer
-and back is time the control loop may have to wait for.
+second of log. The batch is short on purpose: the writer holds the GIL while it
+encodes a batch, and the loop may have to wait for the end of it. At 1 kHz,
+batches of 10, 20, 50 and 200 ms gave 10–20, 26, 53 and 82 missed deadlines in
+30 s (bench/loop_timing.py).
 """
 
 from __future__ import annotations
@@ -131,7 +133,7 @@ class McapSink:
         flush_s: float = 1.0,
         max_queue: int = 200_000,
         block_when_full: bool = False,
-        batch_s: float = 0.05,
+        batch_s: float = 0.01,
         raw: bool = True,
     ) -> None:
         self.path = path
