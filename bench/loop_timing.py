@@ -37,7 +37,7 @@ HERE = Path(__file__).resolve().parent
 MODES = ("rigd", "call_at", "sleep", "frame")
 STALL_GAP_NS = 3_000_000  # a canary sleeping 1 ms that wakes 3 ms later was not running
 CANARY = f"""
-import sys, time
+import json, sys, time
 gaps, last, limit = [], time.monotonic_ns(), {STALL_GAP_NS}
 sys.stdout.write("READY\\n"); sys.stdout.flush()
 import select
@@ -46,7 +46,7 @@ while not select.select([sys.stdin], [], [], 0.001)[0]:
     if now - last > limit:
         gaps.append((last, now))
     last = now
-sys.stdout.write(repr(gaps)); sys.stdout.flush()
+sys.stdout.write(json.dumps(gaps)); sys.stdout.flush()
 """
 
 
@@ -184,7 +184,7 @@ def one(mode: str, rate_hz: float, duration_s: float) -> dict[str, Any]:
     for c in canaries:
         assert c.stdin is not None and c.stdout is not None
         c.stdin.close()
-        stalls += eval(c.stdout.read() or "[]")  # the canaries' own repr of their gaps
+        stalls += [(a, b) for a, b in json.loads(c.stdout.read() or "[]")]
         c.wait()
     rec: Recorder = run.pop("rec")
     keep = _outside_stalls(rec, stalls, run.pop("origin_ns"))

@@ -40,6 +40,27 @@ class _Requests:
         self.target_rate_rad_s: float | None = None
 
 
+class _Window:
+    """The (t, value) samples of the last ``span_s`` seconds."""
+
+    def __init__(self, span_s: float) -> None:
+        self.span_s = span_s
+        self._points: deque[tuple[float, float]] = deque()
+
+    def add(self, t: float, value: float) -> None:
+        points = self._points
+        points.append((t, value))
+        while points and points[0][0] < t - self.span_s:
+            points.popleft()
+
+    @property
+    def covered_s(self) -> float:
+        return self._points[-1][0] - self._points[0][0] if self._points else 0.0
+
+    def values(self) -> list[float]:
+        return [v for _, v in self._points]
+
+
 class FreeSwing(_Requests):
     """The seed's free swing, automated: hold still at the release angle, cut the
     motor, record the damped swing until it decays below ``decay_deg`` (over a
@@ -63,7 +84,7 @@ class FreeSwing(_Requests):
         super().__init__()
         self.released_at: float | None = None
         self._still_since: float | None = None
-        self._recent: deque[tuple[float, float]] = deque()
+        self._recent = _Window(decay_window_s)
 
     def observe(self, record: dict[str, Any]) -> None:
         t, state, theta = record["t"], record["state"], record["theta"]
@@ -85,14 +106,11 @@ class FreeSwing(_Requests):
             self.release, self.released_at = True, t
 
     def _watch_swing(self, t: float, theta: float) -> None:
-        recent = self._recent
-        recent.append((t, abs(theta)))
-        while recent and recent[0][0] < t - self.decay_window_s:
-            recent.popleft()
+        self._recent.add(t, abs(theta))
         assert self.released_at is not None
         spanned = t - self.released_at > self.decay_window_s
         if (
-            spanned and max(a for _, a in recent) < self.decay
+            spanned and max(self._recent.values()) < self.decay
         ) or t - self.released_at > self.max_swing_s:
             self.done = True
 
@@ -126,7 +144,7 @@ class StepFromRest(_Requests):
         self.target_rate_rad_s = math.radians(descent_deg_s)
         self.stepped_at: float | None = None
         self._run_since: float | None = None
-        self._recent: deque[tuple[float, float]] = deque()
+        self._recent = _Window(rest_s)
 
     def observe(self, record: dict[str, Any]) -> None:
         t, state, theta = record["t"], record["state"], record["theta"]
@@ -141,14 +159,11 @@ class StepFromRest(_Requests):
             self.land = t - self.stepped_at >= self.hold_s
             return
         waited = t - self._run_since
-        recent = self._recent
-        recent.append((t, theta))
-        while recent and recent[0][0] < t - self.rest_s:
-            recent.popleft()
-        spanned = recent[-1][0] - recent[0][0] >= 0.95 * self.rest_s
+        self._recent.add(t, theta)
+        spanned = self._recent.covered_s >= 0.95 * self.rest_s
         # Still, not exactly at 0°: ORIENT8 steps are 0.45°, and D-term noise that
         # the throttle clamp rectifies (never below 0) holds the beam 1–2° up.
-        values = np.fromiter((v for _, v in recent), dtype=np.float64)
+        values = np.asarray(self._recent.values(), dtype=np.float64)
         at_rest = (
             spanned
             and float(np.std(values)) < self.rest_tol
