@@ -10,7 +10,7 @@ For each rate, three loops do exactly the same work (the daemon's run loop:
 how they wake: rigd's pacer (timerfd on absolute deadlines), ``loop.call_at`` on
 absolute deadlines, and ``asyncio.sleep(period)``. Each run is its own process,
 so CPU and peak RSS are its own. A canary process on each CPU sleeps 1 ms at a
-time beside it and records its own wake-up gaps: a gap over 3 ms is a stall of
+time beside it and records its own wake-up gaps: a gap over 2 ms is a stall of
 the machine (this VM stalls one vCPU or all of them), which no code in the
 daemon can prevent. Every figure is given raw and with the
 cycles that overlap a stall left out. Writes bench/results/loop_timing_<rate>.json.
@@ -35,7 +35,7 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent
 MODES = ("rigd", "call_at", "sleep", "frame")
-STALL_GAP_NS = 3_000_000  # a canary sleeping 1 ms that wakes 3 ms later was not running
+STALL_GAP_NS = 2_000_000  # a canary sleeping 1 ms that wakes 2 ms later was off the CPU ≥ 1 ms
 CANARY = f"""
 import json, sys, time
 gaps, last, limit = [], time.monotonic_ns(), {STALL_GAP_NS}
@@ -118,8 +118,9 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     from rigd.cli.embedded import EmbeddedSim
     from rigd.config import load
     from rigd.daemon import serve, wall_and_clock
+    from rigd.logproc import ProcessMcapSink
     from rigd.logsetup import configure
-    from rigd.mcaplog import McapSink, run_metadata
+    from rigd.mcaplog import run_metadata
     from rigd.pacing import CallAtPacer, make_pacer
 
     configure("json")
@@ -133,7 +134,7 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     wall0, clock = wall_and_clock()
     path = work / f"{mode}.mcap"
     meta = run_metadata(cfg, embedded.path, wall0, duration_s)
-    sink = McapSink(path, meta, wall0, raw=cfg.log.raw)
+    sink = ProcessMcapSink(path, meta, wall0, raw=cfg.log.raw)
     period_ns = round(1e9 / rate_hz)
     pacers = {"rigd": lambda: make_pacer("auto"), "frame": lambda: make_pacer("auto")}
     pacer = {**pacers, "call_at": CallAtPacer}.get(mode, lambda: SleepPacer(period_ns))()
@@ -147,14 +148,19 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
         runner_finish = clock.now_ns()
         await embedded.stop()
     runner.finish(runner_finish)
+    # The log writer is a child process: its CPU is counted when it is reaped.
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     sink.close()
-    cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    writer_s = (kids1.ru_utime - kids0.ru_utime) + (kids1.ru_stime - kids0.ru_stime)
+    cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime) + writer_s
     return {
         "rec": rec,
         "origin_ns": clock.origin_ns,
         "period_ns": period_ns,
         "wall_s": wall_s,
         "cpu_pct_of_one_core": round(100 * cpu_s / wall_s, 2),
+        "writer_cpu_pct_of_one_core": round(100 * writer_s / wall_s, 2),
         "peak_rss_mib": round(ru1.ru_maxrss / 1024, 1),
         "mcap_bytes_per_cycle": round(path.stat().st_size / max(1, runner.cycle.cycles), 1),
         "log_dropped": sink.dropped,

@@ -23,13 +23,34 @@ def _fmt(x: Any, digits: int = 0) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
 
+def _writer(m: dict[str, Any]) -> str:
+    w = m.get("writer_cpu_pct_of_one_core")
+    return "" if w is None else f" ({w:.1f})"
+
+
+def spread(rate: str) -> list[str]:
+    """Each run's p99 lateness, missed deadlines and frame → command p99 (outside stalls)."""
+    d = json.loads((RESULTS / f"loop_timing_{rate}.json").read_text())
+    out = []
+    for key, label in MODES:
+        runs = d.get(key, {}).get("runs", [])
+        if len(runs) < 2:
+            continue
+        f = [r["outside_stalls"] for r in runs]
+        p99 = ", ".join(_fmt(x["lateness_us"]["p99"]) for x in f)
+        missed = ", ".join(str(x["missed_deadlines"]) for x in f)
+        f2c = ", ".join(_fmt(x["frame_to_command_us"]["p99"]) for x in f)
+        out.append(f"- {label}: p99 {p99} µs; missed {missed}; frame→command p99 {f2c} µs")
+    return out
+
+
 def loop_table(rate: str) -> list[str]:
     d = json.loads((RESULTS / f"loop_timing_{rate}.json").read_text())
     lines = [
         f"**{float(d['rate_hz']):.0f} Hz**, {d['duration_s']:.0f} s per run (`{d['command']}`):",
         "",
         "| loop | lateness p50 / p90 / p99 / max (µs) | missed | frame→command p50 / p99 (µs) "
-        "| rate (Hz) | CPU % | RSS (MiB) | MCAP B/cycle | stalls |",
+        "| rate (Hz) | CPU % (writer) | RSS (MiB) | MCAP B/cycle | stalls |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for key, label in MODES:
@@ -44,7 +65,7 @@ def loop_table(rate: str) -> list[str]:
                 f"| {label}{tag} | {_fmt(lat['p50'])} / {_fmt(lat['p90'])} / {_fmt(lat['p99'])}"
                 f" / {_fmt(lat['max'])} | {f['missed_deadlines']} of {f['cycles']} | "
                 f"{_fmt(f2c['p50'])} / {_fmt(f2c['p99'])} | {_fmt(m['achieved_rate_hz'], 1)} | "
-                f"{_fmt(m['cpu_pct_of_one_core'], 1)} | {_fmt(m['peak_rss_mib'], 1)} | "
+                f"{_fmt(m['cpu_pct_of_one_core'], 1)}{_writer(m)} | {_fmt(m['peak_rss_mib'], 1)} | "
                 f"{_fmt(m['mcap_bytes_per_cycle'], 1)} | "
                 + (
                     f"{stalls['count']}, {stalls['total_ms']:.0f} ms, "
@@ -63,6 +84,12 @@ def main() -> None:
         if (RESULTS / f"loop_timing_{rate}.json").exists():
             print("\n".join(loop_table(rate)))
             print()
+            runs = spread(rate)
+            if runs:
+                print("Run by run, outside stalls:")
+                print()
+                print("\n".join(runs))
+                print()
     cost = json.loads((RESULTS / "cycle_cost.json").read_text())["median_of_runs"]
     print(
         f"Cycle work (`python bench/cycle_cost.py`, median of 5 runs of 4000 cycles): "

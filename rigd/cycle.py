@@ -9,12 +9,13 @@ daemon, the in-process simulation and replay all run exactly this code.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from .config import RigConfig
-from .estimator import NS, Calibrator, FrameTracker
+from .estimator import NS, Calibrator, FrameTracker, slope
 from .monitors import check_faults
 from .pid import Pid, PidGains, PidTerms
 from .protocol import THROTTLE_FULL, Decoder, Orientation, Status, encode_command
@@ -56,6 +57,12 @@ class ControlCycle:
         self.period_ns = round(NS / cfg.loop.rate_hz)
         self.decoder = Decoder()
         self.tracker = FrameTracker(cfg.safety, c.rate_window_frames)
+        # The D term's rate: a least-squares slope through the angle as each cycle saw
+        # it, not through the frames. Over frames, a lost frame changes the fit's
+        # weights, and the rate's noise then reaches low frequencies, where the beam
+        # follows it (1 % corrupted bytes made the hold 3× worse). Over cycles the fit
+        # is one fixed filter whose integral is the angle's change, lost frame or not.
+        self._cycle_angles: deque[tuple[float, float]] = deque(maxlen=c.rate_window_frames)
         self.calibrator = Calibrator(cfg.calibration)
         self.pid = Pid(
             PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit, i_band=math.radians(c.i_band_deg))
@@ -250,7 +257,8 @@ class ControlCycle:
                 )
             sp = self.ramp.step(target, dt_s)
             est = self.tracker.est
-            self.terms = self.pid.update(sp, est.theta, est.omega, self._feed_forward(sp), dt_s)
+            rate = slope(self._cycle_angles)
+            self.terms = self.pid.update(sp, est.theta, rate, self._feed_forward(sp), dt_s)
             return self.terms.u, True
         return 0.0, False
 
@@ -259,6 +267,8 @@ class ControlCycle:
         self.last_t_ns = inp.t_ns
         self._account_lateness(inp.t_ns, inp.late_ns)
         self._take_frames(inp.rx)
+        if self.tracker.calibration is not None and math.isfinite(self.tracker.est.theta):
+            self._cycle_angles.append((inp.t_ns / NS, self.tracker.est.theta))
         fault = check_faults(self, inp)
         if fault is not None:
             self._transition(fault, inp.t_ns)

@@ -163,7 +163,7 @@ class FrameTracker:
         else:
             self._mcu_s += dt_us * 1e-6
         self._rate_window.append((self._mcu_s, theta))
-        est.omega = _slope(self._rate_window)
+        est.omega = slope(self._rate_window)
         est.theta = theta
         est.tilt = axis_tilt(up, cal)
         # Debounce: the median of the last few frames must exceed the tolerance,
@@ -199,7 +199,7 @@ class FrameTracker:
         return 0 if self._last_raw is None else now_ns - self._raw_since_ns
 
 
-def _slope(points: deque[tuple[float, float]]) -> float:
+def slope(points: deque[tuple[float, float]]) -> float:
     """Least-squares slope of (t, y) points; 0 with fewer than two."""
     n = len(points)
     if n < 2:

@@ -3,8 +3,8 @@
 - ``fixed`` (the default): one cycle per absolute deadline. A frame waits for
   the next deadline, up to one period.
 - ``frame``: frame-synchronised. A cycle runs as soon as an orientation frame's
-  worth of bytes has arrived, so a frame waits only for the wake-up and the
-  cycle's work. The fixed-rate deadline stays as the watchdog: with no frame
+  worth of bytes has arrived, in the receive callback itself, so a frame waits
+  only for the cycle's work. The fixed-rate deadline stays as the watchdog: with no frame
   1.5 periods after the last cycle, a cycle runs anyway, and the monitors see
   the missing frames as they would in fixed mode. The device should then send
   its frames at ``loop.rate_hz``.
@@ -69,16 +69,22 @@ class _Cycler:
         self.runner, self.link, self.clock, self.observe = runner, link, clock, observe
         self._last_arrival = -1
         self._next_warning_ns = 0
+        self._said_log_failed = False
 
     def run(self, deadline_ns: int, now_ns: int, late_ns: int) -> None:
         runner, link = self.runner, self.link
-        tx = runner.tick(now_ns, late_ns, link.take_rx(), link.up, link.lost_reason)
-        link.send(tx)
+        link.send(runner.command(now_ns, late_ns, link.take_rx(), link.up, link.lost_reason))
         if self.observe is not None:
             arrival = runner.cycle.tracker.est.arrival_ns
             new = arrival if arrival != self._last_arrival else -1
             self.observe(deadline_ns, now_ns, self.clock.now_ns(), new)
             self._last_arrival = arrival
+        # After the command: the log's bookkeeping and its pipe never delay it.
+        runner.record()
+        runner.sink.pump()
+        if runner.log_failed and not self._said_log_failed:
+            self._said_log_failed = True
+            log.error("log failed", error=runner.sink.error, action="landing")
         if runner.last_events:
             _log_events(runner.last_events)
         if late_ns > runner.period_ns and now_ns >= self._next_warning_ns:  # ≤ 1 line/s
@@ -118,34 +124,50 @@ async def frame_synchronised(
     pacer: Pacer,
     observe: CycleObserver | None = None,
 ) -> None:
-    """A cycle per orientation frame, with the fixed-rate deadline as the watchdog."""
+    """A cycle per orientation frame, with the fixed-rate deadline as the watchdog.
+
+    The cycle runs inside the link's receive callback, the moment the frame's
+    last byte is in: no second wake-up of this task before the command goes out.
+    The task only keeps the watchdog: it re-arms after each cycle, and when it
+    expires first, it runs the cycle itself.
+    """
     loop = asyncio.get_running_loop()
     watchdog = runner.period_ns * 3 // 2
     ft = FrameType.ORIENT8 if runner.cfg.serial.frame_type == "orient8" else FrameType.ORIENT16
     link.ready_bytes = frame_size(ft)
     cycler = _Cycler(runner, link, clock, observe)
     waiter: asyncio.Future[None] | None = None
-
-    def ready() -> None:
-        if waiter is not None and not waiter.done():
-            waiter.set_result(None)
-
-    link.on_ready = ready
     last = clock.now_ns()
+
+    def cycle(by_frame: bool) -> None:
+        nonlocal last
+        deadline = last + watchdog
+        now = clock.now_ns()
+        # Lateness against the watchdog deadline either way: a host stall still
+        # shows (and is credited to the frames' age) as in fixed mode. For the
+        # observer, a frame's arrival is its deadline: lateness is the wake-up.
+        cycler.run(link.last_arrival_ns if by_frame else deadline, now, max(0, now - deadline))
+        last = now
+
+    def frame_ready() -> None:
+        if runner.finished or waiter is None or waiter.done():
+            return  # between two watchdog arms: the task's own cycle will take it
+        try:
+            cycle(by_frame=True)
+        except BaseException as exc:  # not the transport's to handle: fail the loop
+            waiter.set_exception(exc)
+            return
+        waiter.set_result(None)
+
+    link.on_ready = frame_ready
     try:
         while not runner.finished:
-            deadline = last + watchdog
+            before = last
             if link.pending_bytes < link.ready_bytes:
                 waiter = loop.create_future()
-                await pacer.sleep_until(clock.origin_ns + deadline, waiter)
+                await pacer.sleep_until(clock.origin_ns + last + watchdog, waiter)
                 waiter = None
-            now = clock.now_ns()
-            by_frame = link.pending_bytes >= link.ready_bytes
-            # Lateness against the watchdog deadline either way: a host stall still
-            # shows (and is credited to the frames' age) as in fixed mode. For the
-            # observer, a frame's arrival is its deadline: lateness is the wake-up.
-            late = max(0, now - deadline)
-            cycler.run(link.last_arrival_ns if by_frame else deadline, now, late)
-            last = now
+            if last == before and not runner.finished:  # no frame-driven cycle ran
+                cycle(by_frame=link.pending_bytes >= link.ready_bytes)
     finally:
         link.on_ready = None

@@ -1,14 +1,15 @@
-"""The MCAP log: one file per run, written by a thread off the control path.
+"""The MCAP log: one file per run, written off the control path.
 
-The control path only appends a tuple to a bounded deque: no lock, no wake-up
-of another thread, never a wait (a full queue drops the record and counts it).
-The writer thread wakes every ``batch_s``, takes what has accumulated, encodes
-it (orjson, cycle values to the precision they have), compresses small zstd
-chunks and flushes about once a second, so a crash loses at most about a
-second of log. The batch is short on purpose: the writer holds the GIL while it
-encodes a batch, and the loop may have to wait for the end of it. At 1 kHz,
-batches of 10, 20, 50 and 200 ms gave 10–20, 26, 53 and 82 missed deadlines in
-30 s (bench/loop_timing.py).
+:class:`McapFile` is the file: channels, metadata, encoding (orjson, cycle
+values to the precision they have), zstd chunks, one flush about once a second
+so that a crash loses at most about a second of log. Two sinks own one:
+
+- :class:`McapSink`, a writer thread in this process, for offline runs. The
+  control path only appends to a bounded deque (no lock, no wake-up, never a
+  wait: a full queue drops the record and counts it).
+- :class:`rigd.logproc.ProcessMcapSink`, a writer *process*, for the daemon. A
+  thread shares the GIL: whenever the loop released it (each syscall), the
+  writer took it, and the loop waited up to a switch interval to get it back.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from collections import deque
 from pathlib import Path
 from typing import IO, Any
 
+import mcap.writer
 import orjson
+import zstandard
 from mcap.writer import CompressionType, Writer
 
 from . import __version__
@@ -121,8 +124,27 @@ def log_path(log_dir: str | Path, wall_start_s: float) -> Path:
     return Path(log_dir) / f"rigd-{stamp}.{millis:03d}Z.mcap"
 
 
-class McapSink:
-    """A Sink that writes MCAP from its own thread."""
+class _LevelledZstd:
+    """Stands in for the ``zstandard`` module inside ``mcap.writer``, which calls
+    ``zstandard.compress(data)`` at zstd's default level and has no option for it.
+    The level is the one of the last file opened: one per process in practice."""
+
+    level = 15
+
+    @classmethod
+    def compress(cls, data: bytes) -> bytes:
+        return zstandard.ZstdCompressor(level=cls.level).compress(data)
+
+
+def _set_zstd_level(level: int) -> None:
+    _LevelledZstd.level = level
+    if getattr(mcap.writer, "zstandard", None) is not _LevelledZstd:
+        mcap.writer.zstandard = _LevelledZstd  # type: ignore[attr-defined,assignment]
+
+
+class McapFile:
+    """The log file itself: channels, metadata, encoding, chunks. One owner at a
+    time (the writer thread, or the writer process of :mod:`rigd.logproc`)."""
 
     def __init__(
         self,
@@ -130,19 +152,15 @@ class McapSink:
         metadata: dict[str, dict[str, str]],
         wall_start_ns: int,
         chunk_kib: int = 128,
-        flush_s: float = 1.0,
-        max_queue: int = 200_000,
-        block_when_full: bool = False,
-        batch_s: float = 0.01,
         raw: bool = True,
+        zstd_level: int = 15,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
-        self.dropped = 0
-        self.error: BaseException | None = None
+        _set_zstd_level(zstd_level)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed by the thread
+            self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed by finish/abandon
         except OSError as exc:
             raise LogError(f"cannot create log {path}: {exc.strerror or exc}") from exc
         self._writer = Writer(
@@ -162,6 +180,67 @@ class McapSink:
         for name, data in metadata.items():
             self._writer.add_metadata(name, data)
         self._seq = dict.fromkeys(self._channels, 0)
+
+    @staticmethod
+    def encode(topic: str, payload: Any) -> bytes:
+        if topic == "/rigd/cycle":
+            payload = compact_cycle(payload)
+        elif topic in ("/rigd/rx", "/rigd/tx"):
+            cycle, data = payload
+            payload = {"cycle": cycle, "data": base64.b64encode(data).decode()}
+        # orjson writes NaN and infinities as null, which JSON readers accept.
+        return orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY)
+
+    def write(self, item: tuple[str, int, Any]) -> None:
+        topic, t_ns, payload = item
+        log_time = self.wall_start_ns + t_ns
+        seq = self._seq[topic]
+        self._seq[topic] = seq + 1
+        self._writer.add_message(
+            self._channels[topic], log_time, self.encode(topic, payload), log_time, sequence=seq
+        )
+
+    def flush(self) -> None:
+        """Close the chunk: what is written so far survives a crash."""
+        self._writer.flush()
+
+    def finish(self) -> None:
+        """The summary and footer, then close."""
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+    def abandon(self) -> None:
+        self._file.close()
+
+
+class McapSink:
+    """A Sink that writes MCAP from a thread of this process.
+
+    For offline runs (the simulated clock, replay tools, tests). The daemon uses
+    :class:`rigd.logproc.ProcessMcapSink`, which keeps even the encoding out of
+    the control process.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        metadata: dict[str, dict[str, str]],
+        wall_start_ns: int,
+        chunk_kib: int = 128,
+        flush_s: float = 1.0,
+        max_queue: int = 200_000,
+        block_when_full: bool = False,
+        batch_s: float = 0.01,
+        raw: bool = True,
+        zstd_level: int = 15,
+    ) -> None:
+        self.path = path
+        self.wall_start_ns = wall_start_ns
+        self.dropped = 0
+        self.error: str | None = None
+        self._file = McapFile(path, metadata, wall_start_ns, chunk_kib, raw, zstd_level)
         # deque.append and len are atomic in CPython: the hand-off needs no lock.
         self._items: deque[tuple[str, int, Any]] = deque()
         self._max_queue = max_queue
@@ -199,6 +278,9 @@ class McapSink:
     def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
         self._put(("/rigd/tx", t_ns, (cycle, data)))
 
+    def pump(self) -> None:
+        """Nothing to do: the thread takes what is queued on its own."""
+
     def close(self) -> None:
         """Write what is queued, then the summary and footer."""
         self._stopping.set()
@@ -207,28 +289,10 @@ class McapSink:
             raise LogError(f"log {self.path}: {self.error}")
 
     # -- writer thread --------------------------------------------------------
-    def _encode(self, topic: str, payload: Any) -> bytes:
-        if topic == "/rigd/cycle":
-            payload = compact_cycle(payload)
-        elif topic in ("/rigd/rx", "/rigd/tx"):
-            cycle, data = payload
-            payload = {"cycle": cycle, "data": base64.b64encode(data).decode()}
-        # orjson writes NaN and infinities as null, which JSON readers accept.
-        return orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY)
-
-    def _write(self, item: tuple[str, int, Any]) -> None:
-        topic, t_ns, payload = item
-        log_time = self.wall_start_ns + t_ns
-        seq = self._seq[topic]
-        self._seq[topic] = seq + 1
-        self._writer.add_message(
-            self._channels[topic], log_time, self._encode(topic, payload), log_time, sequence=seq
-        )
-
     def _drain(self) -> None:
-        items = self._items
+        items, write = self._items, self._file.write
         while items:
-            self._write(items.popleft())
+            write(items.popleft())
 
     def _run(self) -> None:
         next_flush = time.monotonic() + self._flush_s
@@ -236,11 +300,10 @@ class McapSink:
             while not self._stopping.wait(self._batch_s):
                 self._drain()
                 if time.monotonic() >= next_flush:
-                    self._writer.flush()  # closes the chunk: a crash loses ≤ flush_s
+                    self._file.flush()  # closes the chunk: a crash loses ≤ flush_s
                     next_flush = time.monotonic() + self._flush_s
             self._drain()
-            self._writer.finish()
+            self._file.finish()
         except (OSError, ValueError) as exc:
-            self.error = exc
-        finally:
-            self._file.close()
+            self.error = f"cannot write log: {getattr(exc, 'strerror', None) or exc}"
+            self._file.abandon()

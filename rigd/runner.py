@@ -11,7 +11,7 @@ from dataclasses import asdict
 from typing import Any
 
 from .config import RigConfig
-from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
+from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput, CycleOutput
 from .estimator import NS
 from .experiments import Experiment
 from .safety import State
@@ -20,6 +20,7 @@ from .sink import Sink
 EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_FAULT = 3
+EXIT_LOG = 4  # landed because the log could not be written
 
 
 class Runner:
@@ -42,8 +43,11 @@ class Runner:
         self._land_at = None if self.max_cycles is None else max(0, self.max_cycles - land_cycles)
         self.stop_level = STOP_NONE
         self.stop_reason = ""
+        self.log_failed = False
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
+        self._out: CycleOutput | None = None
+        self._pending: tuple[int, Sequence[tuple[int, bytes]], int] | None = None
         self._last_inputs: tuple[int, bool, str, bool, float | None, float | None] = (
             STOP_NONE,
             True,
@@ -74,7 +78,9 @@ class Runner:
 
     @property
     def exit_code(self) -> int:
-        return EXIT_FAULT if self.state is State.FAULT else EXIT_OK
+        if self.state is State.FAULT:
+            return EXIT_FAULT
+        return EXIT_LOG if self.log_failed else EXIT_OK
 
     def tick(
         self,
@@ -84,10 +90,29 @@ class Runner:
         link_up: bool,
         link_error: str = "",
     ) -> bytes:
+        """One cycle: the command to send, with everything handed to the log."""
+        tx = self.command(t_ns, late_ns, rx, link_up, link_error)
+        self.record()
+        return tx
+
+    def command(
+        self,
+        t_ns: int,
+        late_ns: int,
+        rx: Sequence[tuple[int, bytes]],
+        link_up: bool,
+        link_error: str = "",
+    ) -> bytes:
+        """The cycle up to its command. The daemon sends it, then calls :meth:`record`,
+        so the log's bookkeeping never delays the command."""
+        if self.sink.error is not None and not self.log_failed:
+            # A run that cannot be recorded cannot be accounted for: land, as on a
+            # stop request (a second request, e.g. SIGINT, still disarms at once).
+            self.log_failed = True
+            self.request_stop(f"log failed: {self.sink.error}")
         stop = self.stop_level
         if self._land_at is not None and self.cycle.cycles >= self._land_at:
             stop = max(stop, STOP_LAND)
-        index = self.cycle.cycles
         exp = self.experiment
         release = exp is not None and exp.release
         target = None if exp is None else exp.target_rad
@@ -96,17 +121,16 @@ class Runner:
             stop = max(stop, STOP_LAND)
             self.stop_reason = self.stop_reason or "experiment finished"
         inputs = (stop, link_up, link_error, release, target, target_rate)
-        sink = self.sink
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
             # feed the cycle exactly what it saw.
             self._last_inputs = inputs
-            sink.event(
+            self.sink.event(
                 t_ns,
                 {
                     "t": t_ns / NS,
                     "kind": "input",
-                    "cycle": index,
+                    "cycle": self.cycle.cycles,
                     "stop": stop,
                     "link_up": link_up,
                     "link_error": link_error,
@@ -115,9 +139,22 @@ class Runner:
                     "target_rate_rad_s": target_rate,
                 },
             )
+        self._pending = (t_ns, rx, self.cycle.cycles)
         out = self.cycle.step(
             CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release, target, target_rate)
         )
+        self._out = out
+        self.last_events = out.events
+        return out.tx
+
+    def record(self) -> None:
+        """Hand the last cycle to the experiment and the log."""
+        out, pending = self._out, self._pending
+        if out is None or pending is None:
+            return
+        self._out = self._pending = None
+        t_ns, rx, index = pending
+        sink = self.sink
         if self.experiment is not None:
             self.experiment.observe(out.record)
         if self.cfg.log.raw:
@@ -130,11 +167,10 @@ class Runner:
         if t_ns >= self._next_stats_ns:
             self._next_stats_ns = t_ns + NS
             sink.stats(t_ns, self.counters(t_ns))
-        self.last_events = out.events
-        return out.tx
 
     def finish(self, t_ns: int) -> None:
         """The last stats and the "end" event: how the run ended, for replay."""
+        self.record()
         fault = self.cycle.fault
         self.sink.stats(t_ns, self.counters(t_ns))
         self.sink.event(

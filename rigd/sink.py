@@ -2,7 +2,8 @@
 
 The hand-off never blocks the control path. :class:`MemorySink` keeps
 everything in lists (an in-process backend for tests and tools); the MCAP
-backend lives in :mod:`rigd.mcaplog`.
+backends live in :mod:`rigd.mcaplog` (a writer thread) and :mod:`rigd.logproc`
+(a writer process, the daemon's).
 """
 
 from __future__ import annotations
@@ -12,11 +13,19 @@ from typing import Any, Protocol
 
 
 class Sink(Protocol):
+    #: Set (once) when the backend can no longer write; the runner then lands.
+    error: str | None
+
     def cycle(self, t_ns: int, record: dict[str, Any]) -> None: ...
     def event(self, t_ns: int, event: dict[str, Any]) -> None: ...
     def stats(self, t_ns: int, stats: dict[str, Any]) -> None: ...
     def rx(self, t_ns: int, data: bytes, cycle: int) -> None: ...
     def tx(self, t_ns: int, data: bytes, cycle: int) -> None: ...
+    def pump(self) -> None:
+        """Called by the loop after each cycle's command is sent: the moment for
+        a backend to move its buffer on (it must not block)."""
+        ...
+
     def close(self) -> None: ...
 
 
@@ -28,6 +37,7 @@ class MemorySink:
     rx_chunks: list[tuple[int, bytes, int]] = field(default_factory=list)
     tx_frames: list[tuple[int, bytes, int]] = field(default_factory=list)
     closed: bool = False
+    error: str | None = None
 
     def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
         self.cycles.append(record)
@@ -43,6 +53,9 @@ class MemorySink:
 
     def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
         self.tx_frames.append((t_ns, data, cycle))
+
+    def pump(self) -> None:
+        pass
 
     def close(self) -> None:
         self.closed = True

@@ -16,6 +16,8 @@ class RunLog:
     cycles: list[dict[str, Any]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     tx: list[dict[str, Any]] = field(default_factory=list)
+    rx: list[dict[str, Any]] = field(default_factory=list)
+    stats: list[dict[str, Any]] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
 
@@ -48,6 +50,10 @@ def read_log(path: Path) -> RunLog:
                 out.events.append(body)
             elif channel.topic == "/rigd/tx":
                 out.tx.append(body)
+            elif channel.topic == "/rigd/rx":
+                out.rx.append(body)
+            elif channel.topic == "/rigd/stats":
+                out.stats.append(body)
         for md in reader.iter_metadata():
             out.metadata[md.name] = dict(md.metadata)
     return out

@@ -222,3 +222,35 @@ def test_frame_type_other_than_configured_is_a_notice() -> None:
     notices = [e for e in sink.events if e["kind"] == "notice"]
     assert len(notices) == 1 and "ORIENT16" in notices[0]["message"]
     assert runner.cycle.fault is None and runner.state is State.DONE
+
+
+def _true_hold_deg(plan: FaultPlan, seed: int, duration_s: float = 62.0) -> float:
+    """Largest |true beam angle − 90°| from 3 s into RUN to its end (the simulator's
+    angle at each frame, matched to the cycles through the MCU clock)."""
+    cfg = RigConfig.model_validate({"sim": {"seed": seed}})
+    clock = SimClock(3_000_000)
+    dev = SimDevice(cfg.sim, FrameType.ORIENT8, plan)
+    dev.trace = []
+    link = VirtualLink(dev, clock)
+    sink = MemorySink()
+    runner = Runner(cfg, sink, duration_s)
+    while not runner.finished:
+        link.send(runner.tick(clock.t_ns, 0, link.take_rx(), link.up))
+        clock.advance(runner.period_ns)
+    run_ = [c for c in sink.cycles if c["state"] == "RUN"]
+    held = [c for c in run_ if c["t"] - run_[0]["t"] >= 3.0]
+    lo, hi = held[0]["frame_us"], held[-1]["frame_us"]
+    return max(abs(deg - 90.0) for t_us, deg in dev.trace if lo <= t_us <= hi)
+
+
+def test_clean_link_holds_the_true_angle_within_half_a_degree() -> None:
+    """On a clean link the beam's true angle stays within ±0.5° of 90° for a minute."""
+    assert max(_true_hold_deg(FaultPlan(), seed) for seed in (1, 2, 3)) < 0.5
+
+
+def test_lossy_link_holds_the_true_angle_within_1_deg() -> None:
+    """1 % of bytes corrupted (about 18 % of frames lost) for a minute: the beam's
+    true angle stays within ±1° of 90°, over three noise seeds. (With the D term's
+    rate fitted through the frames, a lost frame let the rate's noise reach low
+    frequencies and the beam wandered 1.0–1.5°.)"""
+    assert max(_true_hold_deg(FaultPlan(corrupt_rate=0.01), seed) for seed in (1, 2, 3)) < 1.0

@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import copy
+import string
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
+import tomlkit
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from conftest import ROOT
 from rigd.cli import main
@@ -115,3 +121,96 @@ def test_python_dash_m_rigd_reports_config_errors(tmp_path: Path) -> None:
     )
     assert r.returncode == 2
     assert "loop.rate" in r.stderr and "unknown key" in r.stderr
+
+
+# -- any mistake, at random -----------------------------------------------------------
+
+
+FUZZ = settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+BASE = tomllib.loads((ROOT / "config" / "rig.toml").read_text())
+
+
+def _leaves(table: dict[str, object], prefix: str = "") -> list[str]:
+    out = []
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        out += _leaves(value, path + ".") if isinstance(value, dict) else [path]
+    return out
+
+
+LEAVES = _leaves(BASE)
+TABLES = [p for p in {leaf.rsplit(".", 1)[0] for leaf in LEAVES}]
+WRONG = st.one_of(
+    st.text(max_size=6),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.lists(st.integers(-5, 5), max_size=3),
+    st.fixed_dictionaries({"x": st.integers(0, 3)}),
+)
+MUTATION = st.one_of(
+    st.tuples(st.just("set"), st.sampled_from(LEAVES), WRONG),
+    st.tuples(
+        st.just("add"),
+        st.sampled_from(TABLES),
+        st.text(string.ascii_lowercase + "_", min_size=1, max_size=10),
+    ),
+)
+
+
+def _apply(doc: dict[str, object], kind: str, where: str, value: object) -> str:
+    """Apply one mutation to ``doc``; the dotted key it touched."""
+    *tables, leaf = where.split(".") if kind == "set" else [*where.split("."), str(value)]
+    node = doc
+    for t in tables:
+        node = node[t]  # type: ignore[assignment,index]
+    node[leaf] = value if kind == "set" else 1  # type: ignore[index]
+    return f"{'.'.join(tables)}.{leaf}"
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(MUTATION)
+def test_any_mutation_is_valid_or_one_line_naming_file_and_key(
+    tmp_path: Path, mutation: tuple[str, str, object]
+) -> None:
+    """A valid rig.toml with one value replaced by anything, or one unknown key
+    added, either still validates or fails with exactly one ConfigError line that
+    names the file and the key (or its table, for a rule across keys)."""
+    doc = copy.deepcopy(BASE)
+    key = _apply(doc, *mutation)
+    p = tmp_path / "rig.toml"
+    p.write_text(tomlkit.dumps(doc))
+    try:
+        load(p)
+    except ConfigError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and msg.startswith(str(p))
+        table = key.rsplit(".", 1)[0]
+        assert exc.key.startswith(key) or exc.key == table, (exc.key, key)
+    else:
+        assert mutation[0] == "set", "an unknown key was accepted"
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(st.data())
+def test_any_damage_to_the_text_is_valid_or_a_config_error(
+    tmp_path: Path, data: st.DataObject
+) -> None:
+    """rig.toml with a random span deleted or random characters inserted: it loads,
+    or it fails with one ConfigError line naming the file — never another exception."""
+    text = (ROOT / "config" / "rig.toml").read_text()
+    at = data.draw(st.integers(0, len(text)))
+    cut = data.draw(st.integers(0, 40))
+    junk = data.draw(st.text(alphabet="[]=\"'#.\n ab1", max_size=8))
+    p = tmp_path / "rig.toml"
+    p.write_text(text[:at] + junk + text[at + cut :])
+    try:
+        load(p)
+    except ConfigError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(str(p))

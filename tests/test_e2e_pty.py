@@ -7,77 +7,21 @@ of output); nothing sleeps. Durations are the real time the runs take.
 from __future__ import annotations
 
 import json
-import math
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
 import pytest
+from ptykit import RIGD, device, faulted_run, one_cpu, rigd
 
 from conftest import ROOT
-from logcheck import RunLog, only_log, read_log
+from logcheck import only_log, read_log
 from rigd.cli.tune import loop_of, plant_of
 from rigd.config import load
-from rigd.protocol import PC_TO_MCU, Command, Decoder
 from rigd.tune.tuner import PARAMS, step_metrics
-
-RIGD = [sys.executable, "-m", "rigd"]
-
-
-def one_cpu() -> None:
-    """Run the daemon and its device on the same CPU. The build machines stall
-    one CPU at a time too; a stall that hits only the daemon rightly trips the
-    device watchdog, which would fail these runs by chance. On one CPU a stall
-    hits both, and the device credits its own pauses (tested below with
-    SIGSTOP, which stops one process whatever its CPU)."""
-    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-
-
-@contextmanager
-def device(args: list[str]) -> Iterator[str]:
-    """A device process that prints `PORT <path>` and serves until stdin closes."""
-    proc = subprocess.Popen(
-        args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, preexec_fn=one_cpu
-    )
-    try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        assert line.startswith("PORT "), line
-        yield line.split()[1]
-    finally:
-        assert proc.stdin is not None
-        proc.stdin.close()
-        proc.terminate()
-        proc.wait(10)
-
-
-def rigd(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*RIGD, *args, "--log-format", "json"],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-        preexec_fn=one_cpu,
-    )
-
-
-def faulted_run(
-    tmp_path: Path, sim_flags: list[str], duration_s: int, code: str
-) -> tuple[RunLog, subprocess.CompletedProcess[str]]:
-    """A run against `rigd sim` with ``sim_flags`` that must end in FAULT(``code``)."""
-    with device([*RIGD, "sim", "--lifeline", *sim_flags]) as port:
-        r = rigd("--port", port, "--duration", str(duration_s), "--log-dir", str(tmp_path), "--raw")
-    assert r.returncode == 3, r.stderr[-2000:]
-    log = read_log(only_log(tmp_path))
-    (fault,) = log.faults()
-    assert fault["code"] == code
-    return log, r
 
 
 def test_built_in_sim_run_holds_90_and_logs_every_cycle(tmp_path: Path) -> None:
@@ -101,12 +45,12 @@ def test_independent_device_over_pty(tmp_path: Path) -> None:
     mounting and bearing azimuth, faster heading drift) given with --port: the
     same calibrate, climb and ±1° hold."""
     rig = [sys.executable, str(ROOT / "tests" / "independent_rig.py"), "--seed", "20261212"]
-    with device(rig) as port:
+    with device(rig) as dev:
         r = rigd(
             "--config",
             "config/rig.toml",
             "--port",
-            port,
+            dev.port,
             "--duration",
             "15",
             "--log-dir",
@@ -117,31 +61,7 @@ def test_independent_device_over_pty(tmp_path: Path) -> None:
     assert abs(log.counts["/rigd/cycle"] - 15 * 200) <= 0.01 * 15 * 200
     assert not log.faults()
     assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0
-    assert log.metadata["rigd"]["port"] == port
-
-
-def test_tip_over_over_pty_latches_fault(tmp_path: Path) -> None:
-    """`rigd sim --tip-at 5`: the daemon faults on axis tilt within 3 cycles of the
-    measured tilt passing the tolerance, its next command is throttle 0 with ARM
-    clear, it stays in FAULT until the run ends, and exits with the FAULT status."""
-    log, r = faulted_run(tmp_path, ["--tip-at", "5"], 8, "axis_tilt")
-    tol = 8.0
-    seen = next(
-        k
-        for k, c in enumerate(log.cycles)
-        if c["tilt"] is not None and abs(math.degrees(c["tilt"])) > tol
-    )
-    faulted = next(k for k, c in enumerate(log.cycles) if c["state"] == "FAULT")
-    assert faulted - seen <= 3
-    assert all(c["state"] == "FAULT" for c in log.cycles[faulted:])
-    dec = Decoder(PC_TO_MCU)
-    import base64
-
-    cmds = [dec.feed(base64.b64decode(t["data"]))[0] for t in log.tx]
-    assert all(isinstance(c, Command) for c in cmds)
-    after = [c for t, c in zip(log.tx, cmds, strict=True) if t["cycle"] >= faulted]
-    assert after and all(c.throttle == 0 and not c.arm for c in after)
-    assert '"fault"' in r.stderr and "axis_tilt" in r.stderr
+    assert log.metadata["rigd"]["port"] == dev.port
 
 
 def run_until_state(tmp_path: Path, state: str, signals: list[int]) -> tuple[int, list[str]]:
@@ -169,20 +89,6 @@ def run_until_state(tmp_path: Path, state: str, signals: list[int]) -> tuple[int
             break
     lines += proc.stderr.readlines()
     return proc.wait(30), lines
-
-
-def test_sigterm_while_holding_lands_then_exits_0(tmp_path: Path) -> None:
-    """SIGTERM in RUN: controlled landing, disarm, exit 0, the log closed."""
-    import signal
-
-    code, lines = run_until_state(tmp_path, "RUN", [signal.SIGTERM])
-    assert code == 0, [line for line in lines if '"fault"' in line]
-    log = read_log(only_log(tmp_path))
-    states = [e["to"] for e in log.events if e["kind"] == "state"]
-    assert states[-2:] == ["LANDING", "DONE"]
-    assert log.events[-1]["stop_reason"] == "SIGTERM"
-    landing = [c for c in log.cycles if c["state"] == "LANDING"]
-    assert len(landing) <= 4.0 * 200 + 1  # landing.timeout_s bounds it
 
 
 def test_two_sigints_disarm_at_once(tmp_path: Path) -> None:
@@ -255,7 +161,7 @@ def test_daemon_stall_alone_trips_the_device_watchdog(tmp_path: Path) -> None:
 def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) -> None:
     """The pty closes mid-run: FAULT(link lost), the daemon stays up in FAULT and
     keeps logging to the end of the run, the log is complete, exit status 3."""
-    log, _ = faulted_run(tmp_path, ["--close-at", "3"], 5, "link_lost")
+    log, _, _ = faulted_run(tmp_path, ["--close-at", "3"], 5, "link_lost")
     assert log.counts["/rigd/cycle"] == 5 * 200
     assert log.cycles[-1]["state"] == "FAULT"
     assert log.events[-1]["kind"] == "end"
@@ -275,14 +181,12 @@ def test_replay_verify_reproduces_a_real_pty_run(tmp_path: Path) -> None:
     assert r.stdout.strip() == "reproduced 2000 cycles exactly"
 
 
-def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
-    """SIGKILL half-way through a run: replay reports the log as cut and recovers
-    every cycle up to about a second before the kill; --salvage writes a complete
-    file that the TypeScript reader reads with CRCs on."""
+def _killed_run(tmp_path: Path, whole_group: bool) -> tuple[float, Path]:
+    """Start a 20 s run, SIGKILL it when the second setpoint is commanded (the
+    daemon alone, or its whole process group as systemd and the OOM killer's
+    group kill do); the kill time in run seconds and the log."""
     import json
     import signal
-
-    from test_replay import read_with_typescript
 
     cfg = tmp_path / "rig.toml"
     cfg.write_text(
@@ -290,22 +194,14 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
         " {t_s = 6.0, setpoint_deg = 60.0}]\n"
     )
     logs = tmp_path / "logs"
+    args = [*RIGD, "--config", str(cfg), "--duration", "20", "--log-dir", str(logs)]
     proc = subprocess.Popen(
-        [
-            *RIGD,
-            "--config",
-            str(cfg),
-            "--duration",
-            "20",
-            "--log-dir",
-            str(logs),
-            "--log-format",
-            "json",
-        ],
+        [*args, "--log-format", "json"],
         stderr=subprocess.PIPE,
         text=True,
         cwd=ROOT,
         preexec_fn=one_cpu,
+        start_new_session=True,
     )
     assert proc.stderr is not None
     t_kill = None
@@ -313,19 +209,40 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
         rec = json.loads(line)
         if rec.get("event") == "setpoint" and round(rec["target_deg"]) == 60:
             t_kill = rec["t"]
-            proc.send_signal(signal.SIGKILL)
+            if whole_group:
+                os.killpg(proc.pid, signal.SIGKILL)
+            else:
+                proc.send_signal(signal.SIGKILL)
             break
     proc.wait(30)
+    # The log writer and the device share the daemon's stderr: its end of file
+    # is the moment the last of them has exited (the writer, having finished).
+    proc.stderr.read()
     assert t_kill is not None
-    log = only_log(logs)
+    return t_kill, only_log(logs)
+
+
+def _replay_json(log: Path) -> dict[str, Any]:
+    import json
+
     r = subprocess.run(
         [*RIGD, "replay", str(log), "--json"], capture_output=True, text=True, timeout=120
     )
     assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
+    return json.loads(r.stdout)  # type: ignore[no-any-return]
+
+
+def test_sigkill_of_the_service_loses_at_most_about_a_second(tmp_path: Path) -> None:
+    """SIGKILL of the whole service half-way through a run: replay reports the log
+    as cut and recovers every cycle up to about a second before the kill;
+    --salvage writes a complete file that the TypeScript reader reads with CRCs on."""
+    from test_replay import read_with_typescript
+
+    t_kill, log = _killed_run(tmp_path, whole_group=True)
+    d = _replay_json(log)
     assert not d["file"]["clean"] and "cut" in d["header"]["ended"]
     assert d["file"]["last_t"] >= t_kill - 1.25
-    assert d["loop"]["cycles"] == round(d["file"]["last_t"] * 200) or d["loop"]["cycles"] > 0
+    assert d["loop"]["cycles"] > 0
     out = tmp_path / "salvaged.mcap"
     r = subprocess.run(
         [*RIGD, "replay", "--salvage", str(log), str(out)],
@@ -336,6 +253,17 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     ts = read_with_typescript(out)
     assert ts["counts"]["/rigd/cycle"] == d["loop"]["cycles"]
+
+
+def test_sigkill_of_the_daemon_alone_loses_nothing_written(tmp_path: Path) -> None:
+    """SIGKILL of the daemon process only: its log writer, a separate process,
+    sees the pipe close and finishes the file. The log is complete, not cut, and
+    runs to within a few cycles of the kill."""
+    t_kill, log = _killed_run(tmp_path, whole_group=False)
+    d = _replay_json(log)
+    assert d["file"]["clean"], d["file"]
+    assert t_kill - 0.1 <= d["file"]["last_t"] <= t_kill + 0.1
+    assert d["loop"]["cycles"] >= round(d["header"]["duration_s"] * 200) - 10
 
 
 def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:

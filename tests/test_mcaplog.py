@@ -1,20 +1,31 @@
-"""The MCAP writer: readable files, no NaN, the hand-off never blocks."""
+"""The MCAP writers, thread and process, against one contract: readable files,
+no NaN, the precision records have, a hand-off that never blocks."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import pytest
 from mcap.reader import make_reader
 
+from rigd.logproc import ProcessMcapSink
 from rigd.mcaplog import McapSink
 
+BACKENDS: dict[str, Callable[..., Any]] = {"thread": McapSink, "process": ProcessMcapSink}
+backend = pytest.mark.parametrize("make", BACKENDS.values(), ids=BACKENDS.keys())
 
-def test_writes_channels_metadata_and_no_nan(tmp_path: Path) -> None:
+
+@backend
+def test_writes_channels_metadata_and_no_nan(tmp_path: Path, make: Callable[..., Any]) -> None:
     """Every channel and the metadata are in the file; non-finite values are null."""
     path = tmp_path / "run.mcap"
-    sink = McapSink(path, {"config": {"json": "{}"}}, wall_start_ns=1_700_000_000 * 10**9)
+    sink = make(path, {"config": {"json": "{}"}}, wall_start_ns=1_700_000_000 * 10**9)
     sink.cycle(1000, {"t": 1e-6, "theta": 0.5, "u": 0.1})
     sink.event(2000, {"t": 2e-6, "kind": "fault", "values": {"x": math.nan}})
     sink.rx(500, b"\xa5\x5a\x03", 0)
@@ -47,7 +58,10 @@ def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path: Path) -> None
     assert [c["t"] for c in cycles] == [float(k) for k in range(10)]
 
 
-def test_cycle_records_are_logged_to_the_precision_they_have(tmp_path: Path) -> None:
+@backend
+def test_cycle_records_are_logged_to_the_precision_they_have(
+    tmp_path: Path, make: Callable[..., Any]
+) -> None:
     """Times to 1 µs, values to 6 significant digits; the replay's comparison uses
     the same rounding, so re-execution still matches bit for bit."""
     from rigd.mcaplog import compact_cycle
@@ -61,9 +75,83 @@ def test_cycle_records_are_logged_to_the_precision_they_have(tmp_path: Path) -> 
         "state": "RUN",
     }
     path = tmp_path / "run.mcap"
-    sink = McapSink(path, {}, 0)
+    sink = make(path, {}, 0)
     sink.cycle(1, rec)
     sink.close()
     with path.open("rb") as fh:
         (logged,) = [json.loads(m.data) for _, _, m in make_reader(fh).iter_messages()]
     assert logged == compact_cycle(rec)
+
+
+def _cycles_in(path: Path) -> list[float]:
+    with path.open("rb") as fh:
+        messages = make_reader(fh).iter_messages(topics=["/rigd/cycle"])
+        return [json.loads(m.data)["t"] for _, _, m in messages]
+
+
+def test_stalled_writer_process_never_blocks_the_hand_off(tmp_path: Path) -> None:
+    """With the writer process stopped (SIGSTOP), 20 000 hand-offs and pumps all
+    return: the pipe fills, then the buffer, then each new record is dropped and
+    counted. After SIGCONT the file holds exactly the records kept, in order."""
+    path = tmp_path / "run.mcap"
+    sink = ProcessMcapSink(path, {}, 0, max_buffer_bytes=64 << 10, batch_s=0.0)
+    os.kill(sink._proc.pid, signal.SIGSTOP)  # the one way to stall a real process
+    try:
+        for k in range(20_000):
+            sink.cycle(k, {"t": float(k), "theta": 0.5 + k * 1e-4, "state": "RUN"})
+            sink.pump()
+    finally:
+        os.kill(sink._proc.pid, signal.SIGCONT)
+    assert 0 < sink.dropped < 20_000
+    sink.close()
+    kept = 20_000 - sink.dropped
+    assert _cycles_in(path) == [float(k) for k in range(kept)]
+
+
+def test_buffer_limit_drops_and_counts_before_any_pump(tmp_path: Path) -> None:
+    """Without a pump, the buffer stops at its limit: every further record is
+    dropped and counted, and close() still writes all that was kept."""
+    path = tmp_path / "run.mcap"
+    sink = ProcessMcapSink(path, {}, 0, max_buffer_bytes=4096)
+    for k in range(5000):
+        sink.cycle(k, {"t": float(k)})
+    assert 0 < sink.dropped < 5000
+    sink.close()
+    assert _cycles_in(path) == [float(k) for k in range(5000 - sink.dropped)]
+
+
+def test_unwritable_log_is_a_clear_error_at_start(tmp_path: Path) -> None:
+    """A log path that cannot be created fails at construction with LogError, and
+    the writer process does not linger."""
+    from rigd.errors import LogError
+
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(LogError, match="cannot create log"):
+        ProcessMcapSink(blocker / "sub" / "run.mcap", {}, 0)
+
+
+def test_process_hand_off_makes_no_syscall_only_pump_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Handing records to the writer process touches no fd (the cycle never waits on
+    the pipe); the pump, after the command is sent, is what writes. The same guard
+    catches the pump, so it can fail."""
+    sink = ProcessMcapSink(tmp_path / "run.mcap", {}, 0, batch_s=0.0)
+    calls: list[str] = []
+    real_write = os.write
+
+    def spy(fd: int, data: bytes) -> int:
+        calls.append("write")
+        return real_write(fd, data)
+
+    monkeypatch.setattr(os, "write", spy)
+    for k in range(100):
+        sink.cycle(k, {"t": float(k)})
+        sink.event(k, {"t": float(k), "kind": "x"})
+    assert calls == []
+    sink.pump()
+    assert calls == ["write"]
+    monkeypatch.undo()
+    sink.close()
+    assert _cycles_in(tmp_path / "run.mcap") == [float(k) for k in range(100)]

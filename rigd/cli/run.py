@@ -16,8 +16,9 @@ from ..daemon import serve, wall_and_clock
 from ..errors import ConfigError, LinkError, LogError
 from ..experiments import Experiment
 from ..link import check_port
+from ..logproc import ProcessMcapSink
 from ..logsetup import configure
-from ..mcaplog import McapSink, log_path, run_metadata
+from ..mcaplog import log_path, run_metadata
 from ..runner import EXIT_USAGE, Runner
 from .embedded import EmbeddedSim
 
@@ -91,13 +92,14 @@ async def _run(
         return EXIT_USAGE
     wall0, clock = wall_and_clock()
     try:
-        sink = McapSink(
+        sink = ProcessMcapSink(
             log_path(cfg.log.dir, wall0 / 1e9),
             run_metadata(cfg, port, wall0, args.duration, getattr(args, "kind", "")),
             wall0,
             cfg.log.chunk_kib,
             cfg.log.flush_s,
             raw=cfg.log.raw,
+            zstd_level=cfg.log.zstd_level,
         )
     except LogError as exc:
         print(f"rigd: config error: {where}: log.dir: {exc}", file=sys.stderr)
@@ -125,7 +127,7 @@ async def _run(
     return runner.exit_code
 
 
-def _finish(sink: McapSink, runner: Runner | None, t_ns: int) -> None:
+def _finish(sink: ProcessMcapSink, runner: Runner | None, t_ns: int) -> None:
     if runner is not None:
         runner.finish(t_ns)
     try:

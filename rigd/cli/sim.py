@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import FrameType as PyFrame
 from typing import Any
 
@@ -29,6 +32,8 @@ _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--invalid-frames": ("invalid_frames", int, "how many non-rotation frames"),
     "--corrupt-rate": ("corrupt_rate", float, "probability that a byte is corrupted"),
     "--drop-rate": ("drop_rate", float, "probability that a frame is dropped"),
+    "--push-at": ("push_at_s", float, "a hand pushes the beam up from SECONDS"),
+    "--push-rate": ("push_deg_s", float, "how fast the hand pushes, deg/s"),
 }
 
 
@@ -40,6 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, (_, typ, text) in _FAULT_FLAGS.items():
         p.add_argument(flag, type=typ, help=text)
     p.add_argument("--blocked", action="store_true", help="the beam cannot move")
+    p.add_argument(
+        "--sent-log",
+        metavar="PATH",
+        help="at exit, write every frame sent (before corruption) to PATH, one hex line each",
+    )
+    p.add_argument(
+        "--trace",
+        metavar="PATH",
+        help="at exit, write the true beam angle at each orientation frame: t_us deg",
+    )
     return p
 
 
@@ -61,7 +76,12 @@ def main(argv: Sequence[str]) -> int:
         return EXIT_USAGE
     name = args.frame_type or cfg.serial.frame_type
     frame_type = FrameType.ORIENT8 if name == "orient8" else FrameType.ORIENT16
-    rig = PtyRig(SimDevice(cfg.sim, frame_type, faults))
+    device = SimDevice(cfg.sim, frame_type, faults)
+    if args.sent_log:
+        device.sent_clean = []
+    if args.trace:
+        device.trace = []
+    rig = PtyRig(device)
     stop = False
 
     def on_signal(signum: int, frame: PyFrame | None) -> None:
@@ -77,5 +97,23 @@ def main(argv: Sequence[str]) -> int:
             file=sys.stderr,
             flush=True,
         )
-    rig.serve(lambda: stop, sys.stdin.fileno() if args.lifeline else None)
+    cut_reported = -1
+
+    def report_motor_cut() -> None:
+        # The moment the watchdog cuts a running motor, for whoever waits for it.
+        nonlocal cut_reported
+        cut = device.counters.motor_cut_ns
+        if cut != cut_reported:
+            cut_reported = cut
+            with contextlib.suppress(OSError):
+                print("MOTOR_CUT " + json.dumps({"t_s": cut / 1e9}), flush=True)
+
+    rig.serve(lambda: stop, sys.stdin.fileno() if args.lifeline else None, report_motor_cut)
+    if args.sent_log and device.sent_clean is not None:
+        Path(args.sent_log).write_text("".join(f.hex() + "\n" for f in device.sent_clean))
+    if args.trace and device.trace is not None:
+        Path(args.trace).write_text("".join(f"{t} {deg:.5f}\n" for t, deg in device.trace))
+    # What the device did, for whoever started it (nobody reads it under the daemon).
+    with contextlib.suppress(OSError):
+        print("DEVICE " + json.dumps(device.summary()), flush=True)
     return 0

@@ -53,7 +53,9 @@ class DeviceCounters:
     watchdog_trips: int = 0
     frames_sent: int = 0
     frames_dropped: int = 0
+    frames_corrupted: int = 0
     bytes_corrupted: int = 0
+    motor_cut_ns: int = -1  # device time the watchdog last cut a running motor
 
 
 class SimDevice:
@@ -82,6 +84,10 @@ class SimDevice:
         self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
         self._invalid_left = self.faults.invalid_frames
+        # Every frame as it was before any corruption, and the true beam angle at each
+        # orientation frame (MCU µs, degrees), when a test asks for them.
+        self.sent_clean: list[bytes] | None = None
+        self.trace: list[tuple[int, float]] | None = None
 
     # -- host → device --------------------------------------------------------
     def receive(self, data: bytes, t_ns: int) -> None:
@@ -124,9 +130,13 @@ class SimDevice:
         if t_ns - self.last_cmd_ns > self.cfg.watchdog_ms * 1e6:
             if self.armed:
                 self.counters.watchdog_trips += 1
+                if self.throttle > 0:
+                    self.counters.motor_cut_ns = t_ns
             self.armed, self.throttle, self.watchdog_flag = False, 0, True
         self.plant.gravity_scale = math.cos(f.tip_rad(t_s))
         self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
+        if f.active(f.push_at_s, t_s):
+            self._push()
         if t_ns >= self._next_frame_ns:
             self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)
             if not f.active(f.stop_at_s, t_s):
@@ -135,15 +145,43 @@ class SimDevice:
             self._next_status_ns += round(NS / self.cfg.status_rate_hz)
             self._emit(out, self._status_frame())
 
+    def _push(self) -> None:
+        """A hand moves the beam up at a fixed rate, whatever the thrust, to the stop."""
+        s, stop = self.plant.s, math.radians(self.cfg.plant.stop_deg)
+        rate = math.radians(self.faults.push_deg_s)
+        s.theta = min(stop, s.theta + rate * STEP_NS / NS)
+        s.omega = rate if s.theta < stop else 0.0
+
     def _emit(self, out: list[tuple[int, bytes]], frame: bytes) -> None:
         f = self.faults
         if f.drop_rate and self.rng.random() < f.drop_rate:
             self.counters.frames_dropped += 1
             return
+        if self.sent_clean is not None:
+            self.sent_clean.append(frame)
         if f.corrupt_rate:
-            frame = self._corrupt(frame)
+            damaged = self._corrupt(frame)
+            self.counters.frames_corrupted += damaged is not frame
+            frame = damaged
         self.counters.frames_sent += 1
         out.append((self.t_ns, frame))
+
+    def summary(self) -> dict[str, int | float | bool]:
+        """What the device did, for whoever ran it (``rigd sim`` prints it at exit)."""
+        c = self.counters
+        return {
+            "t_s": self.t_ns / NS,
+            "armed": self.armed,
+            "throttle": self.throttle,
+            "last_command_s": self.last_cmd_ns / NS,
+            "motor_cut_s": c.motor_cut_ns / NS if c.motor_cut_ns >= 0 else -1.0,
+            "watchdog_trips": c.watchdog_trips,
+            "commands": c.commands,
+            "frames_sent": c.frames_sent,
+            "frames_dropped": c.frames_dropped,
+            "frames_corrupted": c.frames_corrupted,
+            "bytes_corrupted": c.bytes_corrupted,
+        }
 
     def _corrupt(self, frame: bytes) -> bytes:
         hits = self.rng.random(len(frame)) < self.faults.corrupt_rate
@@ -177,6 +215,8 @@ class SimDevice:
     def _orientation_frame(self, t_ns: int, t_s: float) -> bytes:
         f = self.faults
         seq = self._next_seq(self.frame_type)
+        if self.trace is not None:
+            self.trace.append((t_ns // 1000, math.degrees(self.plant.s.theta)))
         if self._frozen is not None:  # the link still works; clock and content do not
             return encode_orientation(seq, self._frozen[0], self._frozen[1], self.frame_type)
         m = self.true_matrix(t_s)

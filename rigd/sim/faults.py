@@ -20,6 +20,8 @@ class FaultPlan(BaseModel):
     stop_at_s: float | None = Field(None, ge=0.0, description="orientation frames stop")
     close_at_s: float | None = Field(None, ge=0.0, description="the device is unplugged")
     blocked: bool = Field(False, description="the beam cannot move")
+    push_at_s: float | None = Field(None, ge=0.0, description="a hand pushes the beam up")
+    push_deg_s: float = Field(90.0, gt=0.0, le=10_000.0, description="how fast it pushes")
     sensor_fault_at_s: float | None = Field(None, ge=0.0, description="STATUS sensor-fault bit")
     invalid_at_s: float | None = Field(None, ge=0.0, description="burst of non-rotations")
     invalid_frames: int = Field(20, ge=1, le=1_000_000)

@@ -56,7 +56,12 @@ class PtyRig:
             os.close(self.master)
             os.close(self._slave)
 
-    def serve(self, should_stop: Callable[[], bool], lifeline_fd: int | None = None) -> None:
+    def serve(
+        self,
+        should_stop: Callable[[], bool],
+        lifeline_fd: int | None = None,
+        after_advance: Callable[[], None] | None = None,
+    ) -> None:
         """Play the device until ``should_stop()``, the lifeline closes or the device unplugs.
 
         The device runs on its own time: host time less the simulator's own pauses.
@@ -73,6 +78,8 @@ class PtyRig:
                 self.paused_ns += overslept
             t_dev = now - self.paused_ns
             self._write(dev.advance(t_dev))
+            if after_advance is not None:
+                after_advance()
             if dev.closed:
                 break
             self._read(t_dev)
