@@ -93,7 +93,7 @@ class ControlConfig(_Section):
     kd: float = Field(0.05, ge=0.0, le=100.0, description="per rad/s")
     ks: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward gain on sin(setpoint)")
     d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
-    rate_window_frames: int = Field(4, ge=2, le=100, description="frames in the rate fit")
+    rate_window_frames: int = Field(4, ge=2, le=100, description="cycles in the rate fit")
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
     i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="integrate only within")
 

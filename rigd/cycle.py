@@ -56,12 +56,14 @@ class ControlCycle:
         c = cfg.control
         self.period_ns = round(NS / cfg.loop.rate_hz)
         self.decoder = Decoder()
-        self.tracker = FrameTracker(cfg.safety, c.rate_window_frames)
-        # The D term's rate: a least-squares slope through the angle as each cycle saw
-        # it, not through the frames. Over frames, a lost frame changes the fit's
-        # weights, and the rate's noise then reaches low frequencies, where the beam
-        # follows it (1 % corrupted bytes made the hold 3× worse). Over cycles the fit
-        # is one fixed filter whose integral is the angle's change, lost frame or not.
+        self.tracker = FrameTracker(cfg.safety)
+        # The rate (the D term's, and the logged omega): a least-squares slope through
+        # the angle as each cycle saw it, not through the frames. Differencing two
+        # ORIENT8 frames would turn one quantisation step into ±1.6 rad/s at 200 Hz,
+        # hence a fit. Fitted over frames, a lost frame changed the fit's weights and
+        # the rate's noise reached low frequencies, where the beam follows it (1 %
+        # corrupted bytes made the hold 3× worse). Over cycles the fit is one fixed
+        # filter whose integral is the angle's change, lost frame or not.
         self._cycle_angles: deque[tuple[float, float]] = deque(maxlen=c.rate_window_frames)
         self.calibrator = Calibrator(cfg.calibration)
         self.pid = Pid(
@@ -257,8 +259,7 @@ class ControlCycle:
                 )
             sp = self.ramp.step(target, dt_s)
             est = self.tracker.est
-            rate = slope(self._cycle_angles)
-            self.terms = self.pid.update(sp, est.theta, rate, self._feed_forward(sp), dt_s)
+            self.terms = self.pid.update(sp, est.theta, est.omega, self._feed_forward(sp), dt_s)
             return self.terms.u, True
         return 0.0, False
 
@@ -267,8 +268,10 @@ class ControlCycle:
         self.last_t_ns = inp.t_ns
         self._account_lateness(inp.t_ns, inp.late_ns)
         self._take_frames(inp.rx)
-        if self.tracker.calibration is not None and math.isfinite(self.tracker.est.theta):
-            self._cycle_angles.append((inp.t_ns / NS, self.tracker.est.theta))
+        est = self.tracker.est
+        if self.tracker.calibration is not None and math.isfinite(est.theta):
+            self._cycle_angles.append((inp.t_ns / NS, est.theta))
+            est.omega = slope(self._cycle_angles)
         fault = check_faults(self, inp)
         if fault is not None:
             self._transition(fault, inp.t_ns)
@@ -292,7 +295,23 @@ class ControlCycle:
 
     def _record(self, inp: CycleInput, arm: bool) -> dict[str, Any]:
         est, terms = self.tracker.est, self.terms
-        active = terms is not None and self.state in (State.RUN, State.LANDING)
+        setpoint: float | None
+        error: float | None
+        p: float | None
+        i: float | None
+        d: float | None
+        ff: float | None
+        if terms is not None and self.state in (State.RUN, State.LANDING):
+            setpoint, error, p, i, d, ff = (
+                self.ramp.value,
+                terms.error,
+                terms.p,
+                terms.i,
+                terms.d,
+                terms.ff,
+            )
+        else:
+            setpoint = error = p = i = d = ff = None
         return {
             "t": inp.t_ns / NS,
             "frame_seq": est.seq,
@@ -301,12 +320,12 @@ class ControlCycle:
             "theta": _finite(est.theta),
             "omega": _finite(est.omega),
             "tilt": _finite(est.tilt),
-            "setpoint": self.ramp.value if active else None,
-            "error": terms.error if active and terms else None,
-            "p": terms.p if active and terms else None,
-            "i": terms.i if active and terms else None,
-            "d": terms.d if active and terms else None,
-            "ff": terms.ff if active and terms else None,
+            "setpoint": setpoint,
+            "error": error,
+            "p": p,
+            "i": i,
+            "d": d,
+            "ff": ff,
             "u": self.u,
             "arm": arm,
             "state": self.state.value,

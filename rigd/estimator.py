@@ -106,7 +106,7 @@ class Estimate:
 class FrameTracker:
     """Validates frames and keeps the running estimate and the monitor counters."""
 
-    def __init__(self, cfg: SafetyConfig, rate_window: int = 4) -> None:
+    def __init__(self, cfg: SafetyConfig) -> None:
         self.cfg = cfg
         self.est = Estimate()
         self.calibration: AxisCalibration | None = None
@@ -119,11 +119,6 @@ class FrameTracker:
         self._last_raw: tuple[int, ...] | None = None
         self._raw_since_ns = 0
         self.stalls: deque[tuple[int, int]] = deque(maxlen=64)  # host stalls (start, end)
-        # Rate from a least-squares line through the last frames, on the MCU's
-        # clock: differencing two ORIENT8 frames turns one quantisation step
-        # (0.45°) into ±1.6 rad/s of noise at 200 Hz.
-        self._rate_window: deque[tuple[float, float]] = deque(maxlen=rate_window)
-        self._mcu_s = 0.0
 
     def feed(self, frame: Orientation, arrival_ns: int) -> Mat3 | None:
         """Take one orientation frame; the matrix when it is a valid rotation."""
@@ -143,28 +138,18 @@ class FrameTracker:
         if frame.raw != self._last_raw:
             self._last_raw = frame.raw
             self._raw_since_ns = arrival_ns
-        dt_us = (frame.t_us - est.t_us) & 0xFFFFFFFF
-        first = est.matrix is None
         est.seq, est.t_us, est.arrival_ns, est.matrix = frame.seq, frame.t_us, arrival_ns, m
         while self.stalls and self.stalls[0][1] <= arrival_ns:
             self.stalls.popleft()  # stalls before this frame no longer matter
         if self.calibration is not None:
-            self._update_angle(m, dt_us, first)
+            self._update_angle(m)
         return m
 
-    def _update_angle(self, m: Mat3, dt_us: int, first: bool) -> None:
+    def _update_angle(self, m: Mat3) -> None:
         est, cal = self.est, self.calibration
         assert cal is not None
         up = m[2]
-        theta = beam_angle(up, cal)
-        if first or not 0 < dt_us < 1_000_000:
-            self._rate_window.clear()  # a gap or a clock jump: start the fit afresh
-            self._mcu_s = 0.0
-        else:
-            self._mcu_s += dt_us * 1e-6
-        self._rate_window.append((self._mcu_s, theta))
-        est.omega = slope(self._rate_window)
-        est.theta = theta
+        est.theta = beam_angle(up, cal)
         est.tilt = axis_tilt(up, cal)
         # Debounce: the median of the last few frames must exceed the tolerance,
         # so one glitch cannot trip it and quantisation noise cannot hide a lean.
@@ -187,6 +172,8 @@ class FrameTracker:
         if self.est.matrix is None:
             return 0
         arrival = self.est.arrival_ns
+        if not self.stalls:  # the usual case: no stall since the latest frame
+            return max(0, now_ns - arrival)
         stalled = sum(max(0, min(end, now_ns) - max(start, arrival)) for start, end in self.stalls)
         return max(0, now_ns - arrival - stalled)
 

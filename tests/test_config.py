@@ -91,6 +91,7 @@ def test_missing_file(tmp_path: Path) -> None:
         ("[loop]\nrate_hz = -1\n", []),
         ("[serial]\nport = '/nonexistent/tty'\n", []),
         ("", ["--port", "/dev/null"]),
+        ("", ["--port", "/"]),  # cannot be opened as a port: a directory
         ("", ["--duration", "-3"]),
     ],
 )
