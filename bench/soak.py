@@ -26,6 +26,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -137,6 +138,11 @@ def main() -> None:
             text=True,
             cwd=ROOT,
         )
+        # Read the daemon's log as it comes: a pipe nobody drains fills up.
+        assert proc.stderr is not None
+        raw_lines: list[str] = []
+        reader = threading.Thread(target=lambda: raw_lines.extend(proc.stderr), daemon=True)
+        reader.start()
         samples: list[dict[str, float | None]] = []
         writer = None
         while proc.poll() is None:
@@ -149,8 +155,8 @@ def main() -> None:
                     "writer_mib": rss_mib(writer) if writer else None,
                 }
             )
-        assert proc.stderr is not None
-        lines = [json.loads(line) for line in proc.stderr.read().splitlines() if line.strip()]
+        reader.join(60)
+        lines = [json.loads(line) for line in raw_lines if line.strip()]
         wall_s = time.monotonic() - t0
         (log,) = sorted(logs.glob("*.mcap"))
         result = summarise(args, proc.returncode, wall_s, samples, lines, check_log(log))

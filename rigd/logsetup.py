@@ -1,21 +1,95 @@
-"""structlog, configured once at the entry point: readable on a terminal, JSON otherwise."""
+"""structlog, configured once at the entry point: readable on a terminal, JSON otherwise.
+
+The lines go to stderr through a thread. Whoever reads stderr can stop reading:
+a pipe nobody drains, a terminal on hold (Ctrl-S), a slow journald. A direct
+write would then block the control loop mid-cycle. Here the loop only queues
+the line; past ``MAX_LINES`` queued, new lines are dropped and counted, and the
+writer thread says how many once it catches up.
+"""
 
 from __future__ import annotations
 
+import atexit
 import logging
+import queue
 import sys
-from typing import Literal
+import threading
+from typing import Literal, TextIO
 
 import structlog
 
 LogFormat = Literal["auto", "console", "json"]
+MAX_LINES = 10_000
+DRAIN_S = 2.0
 
 
-def configure(fmt: LogFormat = "auto", level: int = logging.INFO) -> None:
+class BackgroundStream:
+    """A text stream whose writes never block: a thread does the real writing."""
+
+    def __init__(self, out: TextIO, max_items: int = MAX_LINES) -> None:
+        self.out = out
+        self.dropped = 0
+        self._q: queue.Queue[str] = queue.Queue(max_items)
+        self._thread = threading.Thread(target=self._run, name="rigd-stderr", daemon=True)
+        self._thread.start()
+
+    def write(self, text: str) -> int:
+        try:
+            self._q.put_nowait(text)
+        except queue.Full:
+            self.dropped += 1
+        return len(text)
+
+    def flush(self) -> None:
+        """Nothing to do here: the thread flushes after each write."""
+
+    def isatty(self) -> bool:
+        return self.out.isatty()
+
+    def drain(self, timeout_s: float = DRAIN_S) -> None:
+        """Wait (boundedly) until what was queued is written: at exit, and in tests."""
+        done = threading.Event()
+        try:
+            self._q.put(_Marker(done), timeout=timeout_s)
+        except queue.Full:
+            return
+        done.wait(timeout_s)
+
+    def _run(self) -> None:
+        reported = 0
+        while True:
+            item = self._q.get()
+            if isinstance(item, _Marker):
+                item.done.set()
+                continue
+            try:
+                if self.dropped > reported:
+                    self.out.write(f"rigd: {self.dropped - reported} log lines dropped\n")
+                    reported = self.dropped
+                self.out.write(item)
+                self.out.flush()
+            except (OSError, ValueError):
+                pass  # stderr closed: nothing more can be said there
+
+
+class _Marker(str):
+    """A queue entry that is not text: drain() waits for the thread to reach it."""
+
+    done: threading.Event
+
+    def __new__(cls, done: threading.Event) -> _Marker:
+        self = super().__new__(cls, "")
+        self.done = done
+        return self
+
+
+def configure(fmt: LogFormat = "auto", level: int = logging.INFO) -> BackgroundStream:
     console = fmt == "console" or (fmt == "auto" and sys.stderr.isatty())
     renderer: structlog.typing.Processor = (
         structlog.dev.ConsoleRenderer() if console else structlog.processors.JSONRenderer()
     )
+    stream = BackgroundStream(sys.stderr)
+    atexit.register(stream.drain)
     structlog.configure(
         processors=[
             structlog.processors.add_log_level,
@@ -23,6 +97,7 @@ def configure(fmt: LogFormat = "auto", level: int = logging.INFO) -> None:
             renderer,
         ],
         wrapper_class=structlog.make_filtering_bound_logger(level),
-        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
+        logger_factory=structlog.PrintLoggerFactory(file=stream),  # type: ignore[arg-type]
         cache_logger_on_first_use=True,
     )
+    return stream

@@ -69,3 +69,24 @@ def test_the_guard_catches_io(monkeypatch: pytest.MonkeyPatch) -> None:
     with no_io(monkeypatch) as seen, open(os.devnull, "rb"):
         pass
     assert seen == ["open"]
+
+
+def test_log_lines_never_block_when_nobody_reads_stderr() -> None:
+    """With stderr a pipe nobody reads (as when a supervisor stalls), 20 000 log lines
+    all return at once: the pipe fills, then the queue, then lines are dropped and
+    counted. Written directly, the first full pipe would have blocked the loop."""
+    import os
+
+    from rigd.logsetup import BackgroundStream
+
+    r, w = os.pipe()
+    out = os.fdopen(w, "w")
+    stream = BackgroundStream(out, max_items=100)
+    line = "x" * 200 + "\n"
+    for _ in range(20_000):  # 4 MB against a 64 KiB pipe
+        stream.write(line)
+    assert stream.dropped > 0
+    with os.fdopen(r, "rb") as reader:  # unblock the writer thread, then tidy up
+        os.set_blocking(r, False)
+        while reader.read(1 << 16):
+            pass

@@ -62,7 +62,7 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, Any], Experiment | None, f
 
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
-    configure(args.log_format)
+    stream = configure(args.log_format)
     control, experiment, duration = plan(args)
     if args.duration is None:
         args.duration = duration
@@ -74,4 +74,7 @@ def main(argv: Sequence[str]) -> int:
     except (ConfigError, ValueError) as exc:
         print(f"rigd experiment: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE
-    return asyncio.run(_run(cfg, args, experiment))
+    try:
+        return asyncio.run(_run(cfg, args, experiment))
+    finally:
+        stream.drain()  # the log lines out before the exit status

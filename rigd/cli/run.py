@@ -66,13 +66,16 @@ def main(argv: Sequence[str]) -> int:
     if args.duration is not None and not 0 < args.duration <= 7 * 86400:
         print("rigd: --duration: must be > 0 and at most a week", file=sys.stderr)
         return EXIT_USAGE
-    configure(args.log_format)
+    stream = configure(args.log_format)
     try:
-        cfg = load_config(args)
-    except ConfigError as exc:
-        print(f"rigd: config error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    return asyncio.run(_run(cfg, args))
+        try:
+            cfg = load_config(args)
+        except ConfigError as exc:
+            print(f"rigd: config error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        return asyncio.run(_run(cfg, args))
+    finally:
+        stream.drain()  # the log lines out before the exit status
 
 
 async def _run(
