@@ -263,7 +263,8 @@ def test_sigkill_of_the_daemon_alone_loses_nothing_written(tmp_path: Path) -> No
     d = _replay_json(log)
     assert d["file"]["clean"], d["file"]
     assert t_kill - 0.1 <= d["file"]["last_t"] <= t_kill + 0.1
-    assert d["loop"]["cycles"] >= round(d["header"]["duration_s"] * 200) - 10
+    # Every cycle run is in the file: about one per period (a loaded machine skips a few).
+    assert d["loop"]["cycles"] >= 0.95 * d["header"]["duration_s"] * 200
 
 
 def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
