@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import LogError
+from .mcaplog import McapFile, TopicSink
 
 _LEN = struct.Struct("<I")
 F_SETPIPE_SZ = 1031  # Linux: ask for a 1 MiB pipe, about 3 s of log at 1 kHz
@@ -46,7 +47,7 @@ CLOSE_TIMEOUT_S = 60.0
 CHECK_NS = 1_000_000_000
 
 
-class ProcessMcapSink:
+class ProcessMcapSink(TopicSink):
     """A Sink whose MCAP file is written by a child process."""
 
     def __init__(
@@ -109,21 +110,6 @@ class ProcessMcapSink:
         body = pickle.dumps(item, 5)
         self._buf += _LEN.pack(len(body))
         self._buf += body
-
-    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
-        self._put(("/rigd/cycle", t_ns, record))
-
-    def event(self, t_ns: int, event: dict[str, Any]) -> None:
-        self._put(("/rigd/event", t_ns, event))
-
-    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
-        self._put(("/rigd/stats", t_ns, dict(stats, log_dropped=self.dropped)))
-
-    def rx(self, t_ns: int, data: bytes, cycle: int) -> None:
-        self._put(("/rigd/rx", t_ns, (cycle, data)))
-
-    def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
-        self._put(("/rigd/tx", t_ns, (cycle, data)))
 
     def pump(self) -> None:
         """Once per ``batch_s``: hand the buffer to the pipe, without blocking."""
@@ -225,11 +211,11 @@ def _say(line: str) -> None:
 
 
 def _read_header(buf: bytearray) -> dict[str, Any] | None:
+    """The first frame. The parent sends nothing else until the child says OK."""
     while True:
         got = _frames(buf)
         if got:
             header: dict[str, Any] = got[0]
-            buf[:0] = b"".join(_frame(x) for x in got[1:])
             return header
         data = os.read(0, 1 << 16)
         if not data:
@@ -239,8 +225,6 @@ def _read_header(buf: bytearray) -> dict[str, Any] | None:
 
 def child_main() -> int:
     """Write the MCAP file that the parent streams in; finish it at end of input."""
-    from .mcaplog import McapFile
-
     # The daemon lands first, then closes the pipe: a stop signal is not for us.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -29,7 +29,7 @@ class BackgroundStream:
     def __init__(self, out: TextIO, max_items: int = MAX_LINES) -> None:
         self.out = out
         self.dropped = 0
-        self._q: queue.Queue[str] = queue.Queue(max_items)
+        self._q: queue.Queue[str | threading.Event] = queue.Queue(max_items)
         self._thread = threading.Thread(target=self._run, name="rigd-stderr", daemon=True)
         self._thread.start()
 
@@ -50,7 +50,7 @@ class BackgroundStream:
         """Wait (boundedly) until what was queued is written: at exit, and in tests."""
         done = threading.Event()
         try:
-            self._q.put(_Marker(done), timeout=timeout_s)
+            self._q.put(done, timeout=timeout_s)
         except queue.Full:
             return
         done.wait(timeout_s)
@@ -59,8 +59,8 @@ class BackgroundStream:
         reported = 0
         while True:
             item = self._q.get()
-            if isinstance(item, _Marker):
-                item.done.set()
+            if isinstance(item, threading.Event):  # drain() waits for the thread to get here
+                item.set()
                 continue
             try:
                 if self.dropped > reported:
@@ -70,17 +70,6 @@ class BackgroundStream:
                 self.out.flush()
             except (OSError, ValueError):
                 pass  # stderr closed: nothing more can be said there
-
-
-class _Marker(str):
-    """A queue entry that is not text: drain() waits for the thread to reach it."""
-
-    done: threading.Event
-
-    def __new__(cls, done: threading.Event) -> _Marker:
-        self = super().__new__(cls, "")
-        self.done = done
-        return self
 
 
 def configure(fmt: LogFormat = "auto", level: int = logging.INFO) -> BackgroundStream:

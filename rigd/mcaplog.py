@@ -215,7 +215,32 @@ class McapFile:
         self._file.close()
 
 
-class McapSink:
+class TopicSink:
+    """What both MCAP sinks share: each record becomes (topic, t_ns, payload) for
+    the backend's ``_put``, which must not block; the drop count goes in the stats."""
+
+    dropped = 0
+
+    def _put(self, item: tuple[str, int, Any]) -> None:
+        raise NotImplementedError
+
+    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
+        self._put(("/rigd/cycle", t_ns, record))
+
+    def event(self, t_ns: int, event: dict[str, Any]) -> None:
+        self._put(("/rigd/event", t_ns, event))
+
+    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
+        self._put(("/rigd/stats", t_ns, dict(stats, log_dropped=self.dropped)))
+
+    def rx(self, t_ns: int, data: bytes, cycle: int) -> None:
+        self._put(("/rigd/rx", t_ns, (cycle, data)))
+
+    def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
+        self._put(("/rigd/tx", t_ns, (cycle, data)))
+
+
+class McapSink(TopicSink):
     """A Sink that writes MCAP from a thread of this process.
 
     For offline runs (the simulated clock, replay tools, tests). The daemon uses
@@ -262,21 +287,6 @@ class McapSink:
             while len(self._items) >= self._max_queue and self._thread.is_alive():
                 time.sleep(0.001)
         self._items.append(item)
-
-    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
-        self._put(("/rigd/cycle", t_ns, record))
-
-    def event(self, t_ns: int, event: dict[str, Any]) -> None:
-        self._put(("/rigd/event", t_ns, event))
-
-    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
-        self._put(("/rigd/stats", t_ns, dict(stats, log_dropped=self.dropped)))
-
-    def rx(self, t_ns: int, data: bytes, cycle: int) -> None:
-        self._put(("/rigd/rx", t_ns, (cycle, data)))
-
-    def tx(self, t_ns: int, data: bytes, cycle: int) -> None:
-        self._put(("/rigd/tx", t_ns, (cycle, data)))
 
     def pump(self) -> None:
         """Nothing to do: the thread takes what is queued on its own."""

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from ptykit import RIGD, device, faulted_run, one_cpu, rigd
+from ptykit import RIGD, device, faulted_run, one_cpu, rigd, run_until
 
 from conftest import ROOT
 from logcheck import only_log, read_log
@@ -185,7 +185,6 @@ def _killed_run(tmp_path: Path, whole_group: bool) -> tuple[float, Path]:
     """Start a 20 s run, SIGKILL it when the second setpoint is commanded (the
     daemon alone, or its whole process group as systemd and the OOM killer's
     group kill do); the kill time in run seconds and the log."""
-    import json
     import signal
 
     cfg = tmp_path / "rig.toml"
@@ -194,30 +193,29 @@ def _killed_run(tmp_path: Path, whole_group: bool) -> tuple[float, Path]:
         " {t_s = 6.0, setpoint_deg = 60.0}]\n"
     )
     logs = tmp_path / "logs"
-    args = [*RIGD, "--config", str(cfg), "--duration", "20", "--log-dir", str(logs)]
-    proc = subprocess.Popen(
-        [*args, "--log-format", "json"],
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=ROOT,
-        preexec_fn=one_cpu,
-        start_new_session=True,
+    seen: list[float] = []
+
+    def kill(proc: subprocess.Popen[str]) -> None:
+        if whole_group:
+            os.killpg(proc.pid, signal.SIGKILL)
+        else:
+            proc.send_signal(signal.SIGKILL)
+
+    def second_setpoint(rec: dict[str, Any]) -> bool:
+        hit = rec.get("event") == "setpoint" and round(rec["target_deg"]) == 60
+        if hit:
+            seen.append(rec["t"])
+        return hit
+
+    # run_until waits for the end of the daemon's stderr, which the log writer and
+    # the device share: the moment the last of them has exited (the writer, done).
+    run_until(
+        ["--config", str(cfg), "--duration", "20", "--log-dir", str(logs)],
+        second_setpoint,
+        kill,
+        new_session=True,
     )
-    assert proc.stderr is not None
-    t_kill = None
-    for line in proc.stderr:
-        rec = json.loads(line)
-        if rec.get("event") == "setpoint" and round(rec["target_deg"]) == 60:
-            t_kill = rec["t"]
-            if whole_group:
-                os.killpg(proc.pid, signal.SIGKILL)
-            else:
-                proc.send_signal(signal.SIGKILL)
-            break
-    proc.wait(30)
-    # The log writer and the device share the daemon's stderr: its end of file
-    # is the moment the last of them has exited (the writer, having finished).
-    proc.stderr.read()
+    t_kill = seen[0] if seen else None
     assert t_kill is not None
     return t_kill, only_log(logs)
 
