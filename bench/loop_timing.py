@@ -50,25 +50,19 @@ sys.stdout.write(json.dumps(gaps)); sys.stdout.flush()
 """
 
 
-class SleepPacer:
-    """The naive baseline: ``asyncio.sleep(period)`` after the work. It aims one
-    period after it was called, so its lateness is each sleep's overshoot (its
-    drift shows in the achieved rate)."""
+async def sleep_paced(runner: Any, link: Any, clock: Any, pacer: Any, observe: Any = None) -> None:
+    """The naive baseline, as a user would write it: the work, then
+    ``await asyncio.sleep(period)``. It aims one period after it was called, so
+    its lateness is each sleep's overshoot (its drift shows in the achieved rate)."""
+    from rigd.loops import Cycler
 
-    name = "sleep"
-
-    def __init__(self, period_ns: int) -> None:
-        self.period_ns = period_ns
-
-    async def sleep_until(
-        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
-    ) -> int:
-        aimed = time.monotonic_ns() + self.period_ns
-        await asyncio.sleep(self.period_ns / 1e9)
-        return aimed
-
-    def close(self) -> None:
-        pass
+    cycler = Cycler(runner, link, clock, observe)
+    period = runner.period_ns
+    while not runner.finished:
+        aimed = clock.now_ns() + period
+        await asyncio.sleep(period / 1e9)
+        now = clock.now_ns()
+        cycler.run(aimed, now, max(0, now - aimed))
 
 
 class Recorder:
@@ -136,12 +130,14 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     meta = run_metadata(cfg, embedded.path, wall0, duration_s)
     sink = ProcessMcapSink(path, meta, wall0, raw=cfg.log.raw)
     period_ns = round(1e9 / rate_hz)
-    pacers = {"rigd": lambda: make_pacer("auto"), "frame": lambda: make_pacer("auto")}
-    pacer = {**pacers, "call_at": CallAtPacer}.get(mode, lambda: SleepPacer(period_ns))()
+    pacer = CallAtPacer() if mode in ("call_at", "sleep") else make_pacer("auto")
+    paced = sleep_paced if mode == "sleep" else None
     rec = Recorder()
     ru0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     try:
-        runner = await serve(cfg, embedded.path, sink, duration_s, clock, pacer=pacer, observe=rec)
+        runner = await serve(
+            cfg, embedded.path, sink, duration_s, clock, pacer=pacer, observe=rec, paced=paced
+        )
     finally:
         wall_s = time.monotonic() - t0
         ru1 = resource.getrusage(resource.RUSAGE_SELF)
@@ -164,7 +160,7 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
         "peak_rss_mib": round(ru1.ru_maxrss / 1024, 1),
         "mcap_bytes_per_cycle": round(path.stat().st_size / max(1, runner.cycle.cycles), 1),
         "log_dropped": sink.dropped,
-        "pacer": pacer.name,
+        "pacer": "asyncio.sleep" if mode == "sleep" else pacer.name,
     }
 
 

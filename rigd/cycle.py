@@ -88,6 +88,7 @@ class ControlCycle:
         self._events: list[dict[str, Any]] = []
         self._pending: Event | Fault | None = None
         self._frame_type: str = cfg.serial.frame_type
+        self._last: tuple[CycleInput, bool] | None = None  # the last command's, for record()
 
     # -- inputs ---------------------------------------------------------------
     def _take_frames(self, rx: Sequence[tuple[int, bytes]]) -> None:
@@ -264,6 +265,13 @@ class ControlCycle:
         return 0.0, False
 
     def step(self, inp: CycleInput) -> CycleOutput:
+        """One whole cycle: the command, its record and its events."""
+        tx, events = self.command(inp)
+        return CycleOutput(tx, self.record(), events)
+
+    def command(self, inp: CycleInput) -> tuple[bytes, list[dict[str, Any]]]:
+        """The cycle up to its command frame, and the events it raised. Its record
+        comes from :meth:`record`, which the daemon calls once the command is sent."""
         dt_s = 0.0 if self.last_t_ns is None else (inp.t_ns - self.last_t_ns) / NS
         self.last_t_ns = inp.t_ns
         self._account_lateness(inp.t_ns, inp.late_ns)
@@ -284,8 +292,15 @@ class ControlCycle:
         tx = encode_command(self.seq, throttle, arm)
         self.seq = (self.seq + 1) & 0xFF
         self.cycles += 1
+        self._last = (inp, arm)
         events, self._events = self._events, []
-        return CycleOutput(tx, self._record(inp, arm), events)
+        return tx, events
+
+    def record(self) -> dict[str, Any]:
+        """The record of the last :meth:`command`: what it saw, what it decided."""
+        assert self._last is not None, "record() before any command()"
+        inp, arm = self._last
+        return self._record(inp, arm)
 
     def disarm_frame(self) -> bytes:
         """A command with throttle 0 and ARM clear, for shutdown paths."""

@@ -36,10 +36,12 @@ async def serve(
     experiment: Experiment | None = None,
     pacer: Pacer | None = None,
     observe: CycleObserver | None = None,
+    paced: loops.PacedLoop | None = None,
 ) -> Runner:
     """Run one session on an already-resolved port; returns the finished runner.
-    ``pacer`` and ``observe`` default to the config's pacer and the daemon's own
-    timing tally (logged at the end); benchmarks pass theirs."""
+    ``pacer``, ``observe`` and ``paced`` default to the config's pacer, the daemon's
+    own timing tally (logged at the end) and the config's loop mode; benchmarks
+    pass theirs."""
     runner = Runner(cfg, sink, duration_s, experiment)
     loop = asyncio.get_running_loop()
 
@@ -65,7 +67,9 @@ async def serve(
         duration_s=duration_s,
     )
     try:
-        paced = loops.frame_synchronised if cfg.loop.mode == "frame" else loops.fixed_rate
+        if paced is None:
+            frame = cfg.loop.mode == "frame"
+            paced = loops.frame_synchronised if frame else loops.fixed_rate
         await paced(runner, link, clock, pacer, observe or timing)
         # Belt and braces: the last command on the wire is a disarm.
         link.send(runner.cycle.disarm_frame())

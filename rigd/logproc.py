@@ -8,7 +8,9 @@ other thread in the control process, that wait is gone.
 The control path pickles each record (about 1 µs) into a bounded buffer. Once
 per ``batch_s``, after a cycle has sent its command, :meth:`pump` writes the
 buffer to the pipe without blocking. A full pipe keeps the bytes for the next
-pump. A full buffer drops the new record and counts it. Nothing waits.
+pump. A full buffer drops the new record and counts it. Nothing waits. Every
+wake-up of the writer costs CPU (about 50 µs on the build machine's VM), so the
+batch is 50 ms: 20 wake-ups a second, and at most 50 ms more in a crash.
 
 The child does the rest: encoding, zstd, the file, a flush about once a second.
 It ignores SIGINT and SIGTERM, because the daemon lands first and then closes
@@ -60,7 +62,7 @@ class ProcessMcapSink(TopicSink):
         raw: bool = True,
         zstd_level: int = 15,
         max_buffer_bytes: int = 4 << 20,
-        batch_s: float = 0.01,
+        batch_s: float = 0.05,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns

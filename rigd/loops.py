@@ -12,12 +12,18 @@
 The frame-size test is only a wake-up hint. The cycle's decoder still does all
 the framing, so a chunk that held a status frame and half an orientation frame
 costs at most that frame's latency, never a wrong decode.
+
+Both run their cycles in event-loop callbacks (the pacer's, the link's), not in
+a task woken by a future: that would cost one more pass of the event loop, an
+``epoll_wait`` and a task step, between the wake-up and the cycle. The coroutine
+only waits for the end.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 import structlog
@@ -60,7 +66,7 @@ def _log_events(events: list[dict[str, Any]]) -> None:
             )
 
 
-class _Cycler:
+class Cycler:
     """One cycle and what follows it: send, observe, log."""
 
     def __init__(
@@ -96,6 +102,41 @@ class _Cycler:
             )
 
 
+PacedLoop = Callable[
+    [Runner, SerialLink, MonotonicClock, Pacer, CycleObserver | None], Awaitable[None]
+]
+
+
+class _End:
+    """How a callback-driven loop ends: the coroutine awaits this, the callbacks
+    resolve it (finished, or the exception a cycle raised, which is not the event
+    loop's to swallow)."""
+
+    def __init__(self, pacer: Pacer, link: SerialLink) -> None:
+        self.future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self.pacer, self.link = pacer, link
+
+    @property
+    def done(self) -> bool:
+        return self.future.done()
+
+    def stop(self, exc: Exception | None = None) -> None:
+        self.pacer.cancel()
+        self.link.on_ready = None
+        if self.future.done():
+            return
+        if exc is None:
+            self.future.set_result(None)
+        else:
+            self.future.set_exception(exc)
+
+    async def wait(self) -> None:
+        try:
+            await self.future
+        finally:
+            self.stop()  # cancelled from outside too: no callback after we return
+
+
 async def fixed_rate(
     runner: Runner,
     link: SerialLink,
@@ -103,18 +144,32 @@ async def fixed_rate(
     pacer: Pacer,
     observe: CycleObserver | None = None,
 ) -> None:
-    """One cycle per absolute deadline, until the runner is finished."""
+    """One cycle per absolute deadline, until the runner is finished. The cycle
+    runs in the pacer's own callback: nothing between the wake-up and the cycle."""
     period = runner.period_ns
-    cycler = _Cycler(runner, link, clock, observe)
+    cycler = Cycler(runner, link, clock, observe)
+    end = _End(pacer, link)
     deadline = clock.now_ns() + period
-    while not runner.finished:
-        # The pacer says what it aimed for: the deadline, for all but a bench baseline.
-        deadline = await pacer.sleep_until(clock.origin_ns + deadline) - clock.origin_ns
-        now = clock.now_ns()
-        cycler.run(deadline, now, max(0, now - deadline))
-        deadline += period
-        if now >= deadline:  # overran past the next slot: skip to the next future one
-            deadline += ((now - deadline) // period + 1) * period
+
+    def tick() -> None:
+        nonlocal deadline
+        try:
+            now = clock.now_ns()
+            cycler.run(deadline, now, max(0, now - deadline))
+            deadline += period
+            if now >= deadline:  # overran past the next slot: skip to the next future one
+                deadline += ((now - deadline) // period + 1) * period
+            if runner.finished:
+                end.stop()
+            else:
+                pacer.call_at(clock.origin_ns + deadline, tick)
+        except Exception as exc:
+            end.stop(exc)
+
+    if runner.finished:
+        return
+    pacer.call_at(clock.origin_ns + deadline, tick)
+    await end.wait()
 
 
 async def frame_synchronised(
@@ -127,47 +182,42 @@ async def frame_synchronised(
     """A cycle per orientation frame, with the fixed-rate deadline as the watchdog.
 
     The cycle runs inside the link's receive callback, the moment the frame's
-    last byte is in: no second wake-up of this task before the command goes out.
-    The task only keeps the watchdog: it re-arms after each cycle, and when it
-    expires first, it runs the cycle itself.
+    last byte is in. Each cycle re-arms the watchdog; when it expires first, its
+    callback runs the cycle.
     """
-    loop = asyncio.get_running_loop()
     watchdog = runner.period_ns * 3 // 2
     ft = FrameType.ORIENT8 if runner.cfg.serial.frame_type == "orient8" else FrameType.ORIENT16
     link.ready_bytes = frame_size(ft)
-    cycler = _Cycler(runner, link, clock, observe)
-    waiter: asyncio.Future[None] | None = None
+    cycler = Cycler(runner, link, clock, observe)
+    end = _End(pacer, link)
     last = clock.now_ns()
 
     def cycle(by_frame: bool) -> None:
         nonlocal last
-        deadline = last + watchdog
-        now = clock.now_ns()
-        # Lateness against the watchdog deadline either way: a host stall still
-        # shows (and is credited to the frames' age) as in fixed mode. For the
-        # observer, a frame's arrival is its deadline: lateness is the wake-up.
-        cycler.run(link.last_arrival_ns if by_frame else deadline, now, max(0, now - deadline))
-        last = now
+        try:
+            deadline = last + watchdog
+            now = clock.now_ns()
+            # Lateness against the watchdog deadline either way: a host stall still
+            # shows (and is credited to the frames' age) as in fixed mode. For the
+            # observer, a frame's arrival is its deadline: lateness is the wake-up.
+            cycler.run(link.last_arrival_ns if by_frame else deadline, now, max(0, now - deadline))
+            last = now
+            if runner.finished:
+                end.stop()
+            else:
+                pacer.call_at(clock.origin_ns + last + watchdog, on_watchdog)
+        except Exception as exc:
+            end.stop(exc)
+
+    def on_watchdog() -> None:
+        cycle(by_frame=link.pending_bytes >= link.ready_bytes)
 
     def frame_ready() -> None:
-        if runner.finished or waiter is None or waiter.done():
-            return  # between two watchdog arms: the task's own cycle will take it
-        try:
+        if not end.done:
             cycle(by_frame=True)
-        except BaseException as exc:  # not the transport's to handle: fail the loop
-            waiter.set_exception(exc)
-            return
-        waiter.set_result(None)
 
+    if runner.finished:
+        return
     link.on_ready = frame_ready
-    try:
-        while not runner.finished:
-            before = last
-            if link.pending_bytes < link.ready_bytes:
-                waiter = loop.create_future()
-                await pacer.sleep_until(clock.origin_ns + last + watchdog, waiter)
-                waiter = None
-            if last == before and not runner.finished:  # no frame-driven cycle ran
-                cycle(by_frame=link.pending_bytes >= link.ready_bytes)
-    finally:
-        link.on_ready = None
+    pacer.call_at(clock.origin_ns + last + watchdog, on_watchdog)
+    await end.wait()

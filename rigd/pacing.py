@@ -20,6 +20,7 @@ import ctypes
 import ctypes.util
 import os
 import sys
+from collections.abc import Callable
 from typing import Protocol
 
 CLOCK_MONOTONIC = 1
@@ -39,20 +40,17 @@ class _Itimerspec(ctypes.Structure):
 class Pacer(Protocol):
     name: str
 
-    async def sleep_until(
-        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
-    ) -> int:
-        """Return at ``monotonic_ns`` (``time.monotonic_ns`` time) or just after, or
-        as soon as someone else resolves ``waiter``; returns the time it aimed for
-        (``monotonic_ns`` for a deadline pacer)."""
+    def call_at(self, monotonic_ns: int, callback: Callable[[], None]) -> None:
+        """Run ``callback`` from the running event loop at ``monotonic_ns``
+        (``time.monotonic_ns`` time) or just after. Arming again replaces the
+        previous deadline: at most one callback is pending."""
+        ...
+
+    def cancel(self) -> None:
+        """Forget the pending callback, if any."""
         ...
 
     def close(self) -> None: ...
-
-
-def _resolve(fut: asyncio.Future[None]) -> None:
-    if not fut.done():
-        fut.set_result(None)
 
 
 class CallAtPacer:
@@ -60,20 +58,21 @@ class CallAtPacer:
 
     name = "call_at"
 
-    async def sleep_until(
-        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
-    ) -> int:
-        loop = asyncio.get_running_loop()
-        fut = waiter if waiter is not None else loop.create_future()
-        handle = loop.call_at(monotonic_ns / NS, _resolve, fut)
-        try:
-            await fut
-        finally:
-            handle.cancel()
-        return monotonic_ns
+    def __init__(self) -> None:
+        self._handle: asyncio.TimerHandle | None = None
+
+    def call_at(self, monotonic_ns: int, callback: Callable[[], None]) -> None:
+        self.cancel()
+        # loop.time() is time.monotonic(): the same clock, in seconds.
+        self._handle = asyncio.get_running_loop().call_at(monotonic_ns / NS, callback)
+
+    def cancel(self) -> None:
+        if self._handle is not None:
+            self._handle.cancel()
+            self._handle = None
 
     def close(self) -> None:
-        pass
+        self.cancel()
 
 
 def _libc() -> ctypes.CDLL | None:
@@ -88,7 +87,11 @@ def _libc() -> ctypes.CDLL | None:
 
 
 class TimerfdPacer:
-    """A timerfd armed for each absolute deadline, read by the event loop."""
+    """A timerfd armed for each absolute deadline, read by the event loop.
+
+    The callback runs inside the loop's reader callback for the timerfd: no
+    future and no task switch between the expiry and the cycle, which saves an
+    event-loop pass (an ``epoll_wait`` and a task step) on every cycle."""
 
     name = "timerfd"
 
@@ -98,8 +101,8 @@ class TimerfdPacer:
         if fd < 0:
             raise OSError(ctypes.get_errno(), "timerfd_create failed")
         self._fd = fd
-        self._spec = _Itimerspec()  # reused: nothing allocated per cycle but the future
-        self._waiter: asyncio.Future[None] | None = None
+        self._spec = _Itimerspec()  # reused: nothing is allocated per cycle
+        self._callback: Callable[[], None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)  # harmless if refused
 
@@ -107,30 +110,26 @@ class TimerfdPacer:
         try:
             os.read(self._fd, 8)
         except BlockingIOError:
-            return
-        waiter = self._waiter
-        if waiter is not None and not waiter.done():
-            waiter.set_result(None)
+            return  # re-armed after it fired: settime reset the count, not due yet
+        callback, self._callback = self._callback, None
+        if callback is not None:
+            callback()
 
-    async def sleep_until(
-        self, monotonic_ns: int, waiter: asyncio.Future[None] | None = None
-    ) -> int:
-        loop = asyncio.get_running_loop()
-        if self._loop is not loop:
-            loop.add_reader(self._fd, self._expired)
-            self._loop = loop
+    def call_at(self, monotonic_ns: int, callback: Callable[[], None]) -> None:
+        if self._loop is None:
+            self._loop = asyncio.get_running_loop()
+            self._loop.add_reader(self._fd, self._expired)
         value = self._spec.it_value
         value.tv_sec, value.tv_nsec = divmod(max(1, monotonic_ns), NS)
         if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
             raise OSError(ctypes.get_errno(), "timerfd_settime failed")
-        self._waiter = waiter if waiter is not None else loop.create_future()
-        try:
-            await self._waiter
-        finally:
-            self._waiter = None
-        return monotonic_ns
+        self._callback = callback
+
+    def cancel(self) -> None:
+        self._callback = None
 
     def close(self) -> None:
+        self._callback = None
         if self._loop is not None and not self._loop.is_closed():
             self._loop.remove_reader(self._fd)
         self._loop = None

@@ -11,7 +11,7 @@ from dataclasses import asdict
 from typing import Any
 
 from .config import RigConfig
-from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput, CycleOutput
+from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
 from .estimator import NS
 from .experiments import Experiment
 from .safety import State
@@ -46,8 +46,7 @@ class Runner:
         self.log_failed = False
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
-        self._out: CycleOutput | None = None
-        self._pending: tuple[int, Sequence[tuple[int, bytes]], int] | None = None
+        self._pending: tuple[int, bytes, Sequence[tuple[int, bytes]], int] | None = None
         self._last_inputs: tuple[int, bool, str, bool, float | None, float | None] = (
             STOP_NONE,
             True,
@@ -139,30 +138,30 @@ class Runner:
                     "target_rate_rad_s": target_rate,
                 },
             )
-        self._pending = (t_ns, rx, self.cycle.cycles)
-        out = self.cycle.step(
+        index = self.cycle.cycles
+        tx, self.last_events = self.cycle.command(
             CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release, target, target_rate)
         )
-        self._out = out
-        self.last_events = out.events
-        return out.tx
+        self._pending = (t_ns, tx, rx, index)
+        return tx
 
     def record(self) -> None:
         """Hand the last cycle to the experiment and the log."""
-        out, pending = self._out, self._pending
-        if out is None or pending is None:
+        pending = self._pending
+        if pending is None:
             return
-        self._out = self._pending = None
-        t_ns, rx, index = pending
+        self._pending = None
+        t_ns, tx, rx, index = pending
         sink = self.sink
+        record = self.cycle.record()
         if self.experiment is not None:
-            self.experiment.observe(out.record)
+            self.experiment.observe(record)
         if self.cfg.log.raw:
             for arrival_ns, chunk in rx:
                 sink.rx(arrival_ns, chunk, index)
-            sink.tx(t_ns, out.tx, index)
-        sink.cycle(t_ns, out.record)
-        for ev in out.events:
+            sink.tx(t_ns, tx, index)
+        sink.cycle(t_ns, record)
+        for ev in self.last_events:
             sink.event(t_ns, ev)
         if t_ns >= self._next_stats_ns:
             self._next_stats_ns = t_ns + NS
