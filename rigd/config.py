@@ -153,6 +153,12 @@ class SimConfig(_Section):
     watchdog_ms: float = Field(100.0, ge=10.0, le=10_000.0)
 
 
+class ServiceConfig(_Section):
+    state_dir: str = Field(
+        "", description="fault latch directory; empty: $STATE_DIRECTORY if set, else no latch"
+    )
+
+
 class RigConfig(_Section):
     serial: SerialConfig = Field(default_factory=SerialConfig)
     loop: LoopConfig = Field(default_factory=LoopConfig)
@@ -163,6 +169,7 @@ class RigConfig(_Section):
     landing: LandingConfig = Field(default_factory=LandingConfig)
     model: ModelConfig | None = None
     sim: SimConfig = Field(default_factory=SimConfig)
+    service: ServiceConfig = Field(default_factory=ServiceConfig)
 
 
 Overrides = dict[str, dict[str, Any]]

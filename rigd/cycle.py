@@ -36,6 +36,7 @@ class CycleInput:
     release: bool = False  # an experiment asks to cut the motor while holding
     target_rad: float | None = None  # an experiment's setpoint, instead of the profile's
     target_rate_rad_s: float | None = None  # and how fast to ramp to it (None: the config's)
+    locked: str = ""  # the fault latch's cause: never arm (empty: no latch)
 
 
 @dataclass(slots=True)
@@ -156,6 +157,8 @@ class ControlCycle:
             return Event.STOP
         if inp.release and self.state is State.RUN:
             return Event.RELEASE
+        if pending is Event.FRAMES_OK and inp.locked:
+            return Event.FRAMES_OK_LOCKED
         if pending is not None:
             return pending
         st, cal = self.state, self.tracker.calibration

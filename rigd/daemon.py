@@ -19,6 +19,7 @@ from .clock import MonotonicClock
 from .config import RigConfig
 from .experiments import Experiment
 from .link import SerialLink
+from .notify import SdNotify, Supervisor, watchdog_ns_from_env
 from .pacing import Pacer, make_pacer
 from .runner import Runner
 from .sink import Sink
@@ -37,12 +38,15 @@ async def serve(
     pacer: Pacer | None = None,
     observe: CycleObserver | None = None,
     paced: loops.PacedLoop | None = None,
+    locked: str = "",
 ) -> Runner:
     """Run one session on an already-resolved port; returns the finished runner.
     ``pacer``, ``observe`` and ``paced`` default to the config's pacer, the daemon's
     own timing tally (logged at the end) and the config's loop mode; benchmarks
-    pass theirs."""
-    runner = Runner(cfg, sink, duration_s, experiment)
+    pass theirs. ``locked`` is the fault latch's cause: the run never arms."""
+    runner = Runner(cfg, sink, duration_s, experiment, locked)
+    notifier = SdNotify.from_env()
+    supervisor = None if notifier is None else _supervise(runner, notifier)
     loop = asyncio.get_running_loop()
 
     def on_signal(signum: int) -> None:
@@ -74,6 +78,10 @@ async def serve(
         # Belt and braces: the last command on the wire is a disarm.
         link.send(runner.cycle.disarm_frame())
     finally:
+        if notifier is not None and supervisor is not None:
+            if not supervisor.stopping:
+                notifier.send("STOPPING=1")
+            notifier.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
         link.close()
@@ -83,6 +91,19 @@ async def serve(
             log.info("timing", pacer=pacer.name, **summary)
             sink.event(clock.now_ns(), {"t": clock.now_ns() / 1e9, "kind": "timing", **summary})
     return runner
+
+
+def _supervise(runner: Runner, notifier: SdNotify) -> Supervisor:
+    """Send systemd its notifications from the control path, after each cycle."""
+    cfg = runner.cfg
+    sup = Supervisor(watchdog_ns_from_env(), round(cfg.safety.stale_ms * 1e6), runner.period_ns)
+
+    def after_cycle(now_ns: int, late_ns: int) -> None:
+        for message in sup.after_cycle(runner.cycle, now_ns, late_ns, runner.stopping):
+            notifier.send(message)
+
+    runner.after_cycle = after_cycle
+    return sup
 
 
 def wall_and_clock() -> tuple[int, MonotonicClock]:

@@ -225,6 +225,18 @@ def _read_header(buf: bytearray) -> dict[str, Any] | None:
         buf += data
 
 
+def _yield_to_the_loop() -> None:
+    """SCHED_IDLE: the writer runs only when the control loop does not want the CPU.
+    As an ordinary task, a zstd chunk (about 20 ms) could hold the loop's CPU for
+    a scheduler slice after the loop's timer fired: at 1 kHz, fixed mode, 30 s
+    runs missed 5–17 deadlines (median 11) with it, 3–5 (median 4.5) without.
+    Unprivileged processes may lower their own priority; where refused, it
+    stays an ordinary task. Starved by a saturated machine, the writer falls
+    behind, and the daemon's buffer drops and counts, never waits."""
+    with contextlib.suppress(AttributeError, OSError):
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
 def child_main() -> int:
     """Write the MCAP file that the parent streams in; finish it at end of input."""
     # The daemon lands first, then closes the pipe: a stop signal is not for us.
@@ -232,6 +244,7 @@ def child_main() -> int:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     # A file-size limit must be an error we report (EFBIG), like a full disk, not a kill.
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    _yield_to_the_loop()
     buf = bytearray()
     header = _read_header(buf)
     if header is None:

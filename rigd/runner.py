@@ -6,7 +6,7 @@ control logic of its own. ``tick`` is read → update → write for one deadline
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import Any
 
@@ -30,8 +30,12 @@ class Runner:
         sink: Sink,
         duration_s: float | None = None,
         experiment: Experiment | None = None,
+        locked: str = "",
     ) -> None:
         self.cfg = cfg
+        self.locked = locked  # the fault latch's cause: the cycle never arms
+        # Called after each cycle's log hand-off (the daemon's service notifications).
+        self.after_cycle: Callable[[int, int], None] | None = None
         self.experiment = experiment
         self.sink = sink
         self.cycle = ControlCycle(cfg)
@@ -47,13 +51,14 @@ class Runner:
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
         self._pending: tuple[int, bytes, Sequence[tuple[int, bytes]], int] | None = None
-        self._last_inputs: tuple[int, bool, str, bool, float | None, float | None] = (
+        self._last_inputs: tuple[int, bool, str, bool, float | None, float | None, str] = (
             STOP_NONE,
             True,
             "",
             False,
             None,
             None,
+            "",
         )
 
     @property
@@ -64,6 +69,13 @@ class Runner:
         """First call: land. Second call: disarm at once."""
         self.stop_level = STOP_KILL if self.stop_level >= STOP_LAND else STOP_LAND
         self.stop_reason = reason
+
+    @property
+    def stopping(self) -> bool:
+        """A stop was asked for, or a bounded run reached its landing."""
+        if self.stop_level > STOP_NONE:
+            return True
+        return self._land_at is not None and self.cycle.cycles >= self._land_at
 
     @property
     def finished(self) -> bool:
@@ -119,7 +131,8 @@ class Runner:
         if exp is not None and exp.land:
             stop = max(stop, STOP_LAND)
             self.stop_reason = self.stop_reason or "experiment finished"
-        inputs = (stop, link_up, link_error, release, target, target_rate)
+        locked = self.locked
+        inputs = (stop, link_up, link_error, release, target, target_rate, locked)
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
             # feed the cycle exactly what it saw.
@@ -136,11 +149,20 @@ class Runner:
                     "release": release,
                     "target_rad": target,
                     "target_rate_rad_s": target_rate,
+                    "locked": locked,
                 },
             )
         index = self.cycle.cycles
+        if late_ns > self.period_ns:
+            # The cycle record keeps `late` to 1 µs, but a late cycle's lateness sets
+            # the host stall it credits to the frame's age: replay needs it exact.
+            self.sink.event(
+                t_ns, {"t": t_ns / NS, "kind": "late", "cycle": index, "late_ns": late_ns}
+            )
         tx, self.last_events = self.cycle.command(
-            CycleInput(t_ns, late_ns, rx, link_up, stop, link_error, release, target, target_rate)
+            CycleInput(
+                t_ns, late_ns, rx, link_up, stop, link_error, release, target, target_rate, locked
+            )
         )
         self._pending = (t_ns, tx, rx, index)
         return tx

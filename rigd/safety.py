@@ -15,6 +15,7 @@ from typing import Final
 
 class State(StrEnum):
     WAIT = "WAIT"  # disarmed, waiting for valid frames
+    LOCKED = "LOCKED"  # disarmed, arming refused: an earlier run ended unclean (latch)
     CALIBRATE = "CALIBRATE"  # disarmed, waiting for the beam to be still at rest (M1)
     ARMING = "ARMING"  # ARM with throttle 0 until the device reports armed
     HAND_LIFT = "HAND_LIFT"  # disarmed, the operator lifts the beam by hand (M2)
@@ -34,6 +35,7 @@ _ARMED_STATES: Final = frozenset({State.ARMING, State.LIFT, State.RUN, State.LAN
 
 class Event(StrEnum):
     FRAMES_OK = "frames_ok"
+    FRAMES_OK_LOCKED = "frames_ok_locked"  # as FRAMES_OK, with the fault latch set
     STILL = "still"  # M1 captured (motor lift)
     STILL_HAND = "still_hand"  # M1 captured (hand lift)
     ARM_ACK = "arm_ack"  # device reports armed
@@ -75,6 +77,10 @@ TRANSITIONS: Final[dict[tuple[State, Event], State]] = {
     (State.WAIT, Event.FRAMES_OK): State.CALIBRATE,
     (State.WAIT, Event.STOP): State.DONE,
     (State.WAIT, Event.KILL): State.DONE,
+    # The fault latch of an unclean end: frames are read and logged, never armed.
+    (State.WAIT, Event.FRAMES_OK_LOCKED): State.LOCKED,
+    (State.LOCKED, Event.STOP): State.DONE,
+    (State.LOCKED, Event.KILL): State.DONE,
     (State.CALIBRATE, Event.STILL): State.ARMING,
     (State.CALIBRATE, Event.STILL_HAND): State.HAND_LIFT,
     (State.CALIBRATE, Event.STOP): State.DONE,

@@ -67,12 +67,13 @@ class Driver:
         stop: int = 0,
         dt_ns: int | None = None,
         arrival_ns: int | None = None,
+        locked: str = "",
     ) -> CycleOutput:
         """One cycle, ``dt_ns`` after the previous one; ``chunks`` arrive just before it."""
         self.t_ns += self.period_ns if dt_ns is None else dt_ns
         at = self.t_ns - 1000 if arrival_ns is None else arrival_ns
         out = self.cycle.step(
-            CycleInput(self.t_ns, late_ns, [(at, c) for c in chunks], link_up, stop)
+            CycleInput(self.t_ns, late_ns, [(at, c) for c in chunks], link_up, stop, locked=locked)
         )
         (cmd,) = self._dec.feed(out.tx)
         assert isinstance(cmd, Command)

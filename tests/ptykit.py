@@ -74,8 +74,12 @@ def sim(*flags: str) -> list[str]:
 
 
 def rigd(
-    *args: str, timeout: float = 120, preexec: Callable[[], None] = one_cpu
+    *args: str,
+    timeout: float = 120,
+    preexec: Callable[[], None] = one_cpu,
+    env: dict[str, str] | None = None,
 ) -> subprocess.CompletedProcess[str]:
+    """The daemon, to its end; ``env`` adds to the environment."""
     return subprocess.run(
         [*RIGD, *args, "--log-format", "json"],
         capture_output=True,
@@ -83,6 +87,7 @@ def rigd(
         timeout=timeout,
         cwd=ROOT,
         preexec_fn=preexec,
+        env=None if env is None else {**os.environ, **env},
     )
 
 

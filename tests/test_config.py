@@ -31,7 +31,16 @@ def test_rig_toml_states_the_defaults() -> None:
     """The annotated rig.toml says what the code's defaults are, with the real port."""
     cfg = load(ROOT / "config" / "rig.toml")
     defaults = RigConfig()
-    for section in ("serial", "loop", "log", "calibration", "safety", "control", "landing"):
+    for section in (
+        "serial",
+        "loop",
+        "log",
+        "calibration",
+        "safety",
+        "control",
+        "landing",
+        "service",
+    ):
         assert getattr(cfg, section) == getattr(defaults, section), section
     assert cfg.serial.port == "/dev/ttyACM0"
 

@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from conftest import ROOT
+from cyclekit import Driver
 from rigd.cli import main
 from rigd.config import RigConfig
 from rigd.mcaplog import McapSink, run_metadata
@@ -24,6 +25,7 @@ from rigd.replay.report import to_dict
 from rigd.replay.salvage import salvage
 from rigd.replay.summary import Summarizer
 from rigd.replay.verify import recorded_config, verify
+from rigd.runner import Runner
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import run_virtual
 
@@ -197,6 +199,32 @@ def test_verify_reproduces_a_tip_over_run_exactly(tip_log: Path) -> None:
     """Re-executing the recorded bytes reproduces every command and state."""
     result = verify(tip_log)
     assert result.exact and result.cycles == 20 * 200
+
+
+def test_verify_is_exact_through_a_late_cycle(tmp_path: Path) -> None:
+    """A host stall re-executes exactly. The cycle record keeps `late` to 1 µs, but
+    the stall a late cycle credits to the frame's age needs it to the ns (a real
+    pty run diverged on frame_age by 1 µs): the log keeps late cycles' lateness."""
+    cfg = RigConfig.model_validate({"log": {"raw": True}})
+    path = tmp_path / "late.mcap"
+    sink = McapSink(path, run_metadata(cfg, "virtual", WALL0, None), WALL0, raw=True)
+    runner, d = Runner(cfg, sink), Driver(cfg)
+    t_ns = 0
+    for k in range(300):
+        t_ns += runner.period_ns
+        # The frame arrived 300 ns before the deadline; the stall starts after it.
+        rx = [(t_ns - 300, d.pose_frame(0.0))]
+        late_ns = 0
+        if k == 200:  # 12.345499 ms late, no frame during the stall
+            late_ns = 12_345_499
+            t_ns += late_ns
+            rx = []
+        runner.tick(t_ns, late_ns, rx, True)
+    runner.finish(t_ns)
+    sink.close()
+    result = verify(path)
+    assert result.exact and result.cycles == 300, result.first_divergence
+    assert runner.cycle.missed_deadlines == 2
 
 
 def test_verify_finds_the_first_divergence_after_a_gain_change(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from . import experiment, identify, replay, run, sim, tune
+from . import clearfault, disarm, experiment, identify, replay, run, sim, tune
 
 VERBS: dict[str, Callable[[Sequence[str]], int]] = {
     "run": run.main,
@@ -14,6 +14,8 @@ VERBS: dict[str, Callable[[Sequence[str]], int]] = {
     "tune": tune.main,
     "experiment": experiment.main,
     "identify": identify.main,
+    "clear-fault": clearfault.main,
+    "disarm": disarm.main,
 }
 
 

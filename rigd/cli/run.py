@@ -11,6 +11,7 @@ from typing import Any
 
 import structlog
 
+from .. import latch
 from ..config import SIM_PORT, RigConfig, load, validate
 from ..daemon import serve, wall_and_clock
 from ..errors import ConfigError, LinkError, LogError
@@ -82,6 +83,24 @@ async def _run(
     cfg: RigConfig, args: argparse.Namespace, experiment: Experiment | None = None
 ) -> int:
     where = args.config or "<built-in defaults>"
+    state = latch.state_dir(cfg.service.state_dir)
+    held: latch.Latch | None = None
+    if state is not None:
+        try:
+            held = latch.begin_run(state)
+        except OSError as exc:
+            reason = exc.strerror or exc
+            print(
+                f"rigd: config error: {where}: service.state_dir: {state}: {reason}",
+                file=sys.stderr,
+            )
+            return EXIT_USAGE
+    if held is not None:
+        log.warning(
+            "locked",
+            cause=held.describe(),
+            action="stays disarmed; `rigd clear-fault`, then restart",
+        )
     embedded: EmbeddedSim | None = None
     port = cfg.serial.port
     try:
@@ -92,6 +111,7 @@ async def _run(
             check_port(port)
     except LinkError as exc:
         print(f"rigd: config error: {where}: serial.port: {port}: {exc}", file=sys.stderr)
+        _end(state, None)
         return EXIT_USAGE
     wall0, clock = wall_and_clock()
     try:
@@ -108,12 +128,15 @@ async def _run(
         print(f"rigd: config error: {where}: log.dir: {exc}", file=sys.stderr)
         if embedded:
             await embedded.stop()
+        _end(state, None)
         return EXIT_USAGE
     runner: Runner | None = None
+    locked = "" if held is None else held.describe()
     try:
-        runner = await serve(cfg, port, sink, args.duration, clock, experiment)
+        runner = await serve(cfg, port, sink, args.duration, clock, experiment, locked=locked)
     except LinkError as exc:
         print(f"rigd: config error: {where}: serial.port: {exc}", file=sys.stderr)
+        _end(state, None)
         return EXIT_USAGE
     finally:
         _finish(sink, runner, clock.now_ns())
@@ -127,7 +150,22 @@ async def _run(
         log=str(sink.path),
         exit_code=runner.exit_code,
     )
+    fault = runner.cycle.fault
+    if fault is not None:
+        _end(state, {"code": fault.code.value, "message": fault.message, "values": fault.values})
+    else:
+        _end(state, None)
     return runner.exit_code
+
+
+def _end(state: Path | None, fault: dict[str, Any] | None) -> None:
+    """A controlled end: latch a FAULT, and clear the mark of a running process."""
+    if state is None:
+        return
+    try:
+        latch.end_run(state, fault)
+    except OSError as exc:  # the latch itself failed: say so; the next start latches anyway
+        log.error("latch", error=str(exc), state_dir=str(state))
 
 
 def _finish(sink: ProcessMcapSink, runner: Runner | None, t_ns: int) -> None:

@@ -16,6 +16,7 @@ from .summary import Summary
 
 STATE_COLOURS = {
     "WAIT": "#eeeeee",
+    "LOCKED": "#f0e0e0",
     "CALIBRATE": "#dde8f5",
     "HAND_LIFT": "#e8ddf5",
     "ARMING": "#fff1c9",

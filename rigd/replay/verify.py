@@ -85,7 +85,9 @@ def replay_cycles(
         "release": False,
         "target_rad": None,
         "target_rate_rad_s": None,
+        "locked": "",
     }
+    exact_late: dict[int, int] = {}  # late cycles' lateness, to the ns
     index = 0
     for topic, log_time, data in scan:
         msg = orjson.loads(data)
@@ -95,11 +97,13 @@ def replay_cycles(
             tx = base64.b64decode(msg["data"])
         elif topic == "/rigd/event" and msg.get("kind") == "input":
             inputs = {k: msg.get(k, inputs[k]) for k in inputs}
+        elif topic == "/rigd/event" and msg.get("kind") == "late":
+            exact_late[msg["cycle"]] = msg["late_ns"]
         elif topic == "/rigd/cycle":
             t_ns = log_time - wall0 if wall0 is not None else round(msg["t"] * NS)
             inp = CycleInput(
                 t_ns,
-                round(msg["late"] * NS),
+                exact_late.pop(index, round(msg["late"] * NS)),
                 rx,
                 inputs["link_up"],
                 inputs["stop"],
@@ -107,6 +111,7 @@ def replay_cycles(
                 inputs["release"],
                 inputs["target_rad"],
                 inputs["target_rate_rad_s"],
+                inputs["locked"],
             )
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, compact_cycle(out.record), out.tx)

@@ -1,0 +1,114 @@
+"""systemd's service notifications (sd_notify), and when the daemon sends them.
+
+:class:`Supervisor` is pure: after each cycle it says which messages are due.
+:class:`SdNotify` is the I/O: one datagram per message to ``$NOTIFY_SOCKET``
+(an abstract socket when the name starts with ``@``). The protocol is a few
+lines; a dependency (``sdnotify``, ``systemd-python`` with its C build) would
+not earn its place.
+
+- ``READY=1`` once: the port is open, valid frames arrived, and the state
+  machine is still disarmed.
+- ``STATUS=…`` when the state changes, and once a second: ``RUN 90.0° u=0.11``,
+  ``FAULT axis_tilt 14.2°``.
+- ``WATCHDOG=1`` at half the ``WatchdogSec=`` interval, from the control path,
+  and only while the cycles are on time and the frames fresh: a stalled loop or
+  a dead link stops it, and systemd kills the service. Never from a timer of its
+  own.
+- ``STOPPING=1`` when a stop is requested.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+
+from .cycle import ControlCycle
+from .safety import State
+
+NS = 1_000_000_000
+STATUS_EVERY_NS = NS
+
+
+class Supervisor:
+    def __init__(self, watchdog_ns: int | None, stale_ns: int, period_ns: int) -> None:
+        self.watchdog_ns = watchdog_ns
+        self.stale_ns = stale_ns
+        self.period_ns = period_ns
+        self.ready = False
+        self.stopping = False
+        self.watchdogs = 0
+        self._next_watchdog_ns = 0
+        self._next_status_ns = 0
+        self._state: State | None = None
+
+    def after_cycle(
+        self, cycle: ControlCycle, now_ns: int, late_ns: int, stopping: bool
+    ) -> list[str]:
+        out: list[str] = []
+        st = cycle.state
+        if not self.ready and cycle.tracker.valid_frames > 0 and not st.armed:
+            self.ready = True
+            out.append("READY=1")
+        if stopping and not self.stopping:
+            self.stopping = True
+            out.append("STOPPING=1")
+        if st is not self._state or now_ns >= self._next_status_ns:
+            self._state = st
+            self._next_status_ns = now_ns + STATUS_EVERY_NS
+            out.append("STATUS=" + status_line(cycle))
+        if self.watchdog_ns is not None and now_ns >= self._next_watchdog_ns:
+            fresh = cycle.tracker.est.matrix is not None
+            fresh = fresh and cycle.tracker.age_ns(now_ns) < self.stale_ns
+            if fresh and late_ns <= self.period_ns and cycle.late_streak == 0:
+                self._next_watchdog_ns = now_ns + self.watchdog_ns // 2
+                self.watchdogs += 1
+                out.append("WATCHDOG=1")
+        return out
+
+
+def status_line(cycle: ControlCycle) -> str:
+    """The state in one line, for ``systemctl status``."""
+    st = cycle.state
+    theta = cycle.tracker.est.theta
+    angle = f"{math.degrees(theta):.1f}°" if math.isfinite(theta) else "—"
+    if st is State.FAULT and cycle.fault is not None:
+        return f"FAULT {cycle.fault.code.value} {angle}"
+    if st is State.LOCKED:
+        return "LOCKED: an earlier run ended unclean; see `rigd clear-fault`"
+    return f"{st.value} {angle} u={cycle.u:.2f}"
+
+
+def watchdog_ns_from_env() -> int | None:
+    """``WatchdogSec=``, as systemd passes it (``WATCHDOG_USEC``, for our pid)."""
+    usec = os.environ.get("WATCHDOG_USEC", "")
+    pid = os.environ.get("WATCHDOG_PID", "")
+    if not usec.isdigit() or int(usec) == 0 or (pid and pid != str(os.getpid())):
+        return None
+    return int(usec) * 1000
+
+
+class SdNotify:
+    """Datagrams to the service manager; never raises, never blocks."""
+
+    def __init__(self, address: str) -> None:
+        self.address = "\0" + address[1:] if address.startswith("@") else address
+        self.errors = 0
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+        self._sock.setblocking(False)
+
+    @classmethod
+    def from_env(cls) -> SdNotify | None:
+        address = os.environ.get("NOTIFY_SOCKET", "")
+        return cls(address) if address else None
+
+    def send(self, message: str) -> bool:
+        try:
+            self._sock.sendto(message.encode(), self.address)
+        except OSError:  # the manager is gone or its queue is full: not the loop's problem
+            self.errors += 1
+            return False
+        return True
+
+    def close(self) -> None:
+        self._sock.close()

@@ -1,0 +1,342 @@
+"""The service on the bench PC: systemd notifications, the fault latch, the unit.
+
+The notification logic (:class:`rigd.notify.Supervisor`) is driven cycle by
+cycle with hand-made frames; the daemon itself runs against `rigd sim` over a
+pty with a fake ``$NOTIFY_SOCKET``, a datagram socket the test binds, as
+systemd would.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from ptykit import RIGD, device, rigd, sim
+
+from cyclekit import Driver
+from logcheck import only_log, read_log
+from rigd import latch
+from rigd.notify import Supervisor
+from rigd.protocol import STATUS_ARMED
+from rigd.safety import State
+
+ROOT = Path(__file__).resolve().parent.parent
+WATCHDOG_NS = 200_000_000
+
+
+def supervisor(d: Driver) -> Supervisor:
+    return Supervisor(WATCHDOG_NS, 100_000_000, d.period_ns)
+
+
+def messages_of(sup: Supervisor, d: Driver, late_ns: int = 0, stopping: bool = False) -> list[str]:
+    return sup.after_cycle(d.cycle, d.t_ns, late_ns, stopping)
+
+
+# -- the notification logic -----------------------------------------------------------
+
+
+def test_ready_once_valid_frames_arrived_while_disarmed() -> None:
+    """No READY before a valid frame; READY=1 exactly once, in the first cycle with one."""
+    d = Driver()
+    sup = supervisor(d)
+    for _ in range(3):
+        d.tick()
+        assert "READY=1" not in messages_of(sup, d)
+    d.tick(d.pose_frame(0.0))
+    assert "READY=1" in messages_of(sup, d)
+    later: list[str] = []
+    for _ in range(50):
+        d.tick(d.pose_frame(0.0))
+        later += messages_of(sup, d)
+    assert "READY=1" not in later
+
+
+def test_watchdog_at_half_the_interval_only_while_healthy() -> None:
+    """WATCHDOG=1 every WatchdogSec/2 while holding on time; none in a late cycle,
+    none once the frames are older than safety.stale_ms."""
+    d = Driver()
+    d.to_run()
+    sup = supervisor(d)
+    times = []
+    for _ in range(200):  # 1 s at 200 Hz
+        d.tick(d.pose_frame(d.theta), d.status(STATUS_ARMED))
+        if "WATCHDOG=1" in messages_of(sup, d):
+            times.append(d.t_ns)
+    gaps = {b - a for a, b in itertools.pairwise(times)}
+    assert len(times) == 10 and gaps == {WATCHDOG_NS // 2}
+    d.tick(d.pose_frame(d.theta), d.status(STATUS_ARMED), dt_ns=WATCHDOG_NS, late_ns=WATCHDOG_NS)
+    assert "WATCHDOG=1" not in messages_of(sup, d, late_ns=WATCHDOG_NS)
+    for _ in range(60):  # no frames: stale after 100 ms, then FAULT
+        d.tick(d.status(STATUS_ARMED))
+        sent = "WATCHDOG=1" in messages_of(sup, d)
+        assert not (sent and d.cycle.tracker.age_ns(d.t_ns) >= 100_000_000)
+    assert d.state is State.FAULT
+    for _ in range(60):
+        d.tick(d.status(STATUS_ARMED))
+        assert "WATCHDOG=1" not in messages_of(sup, d)
+
+
+def test_status_on_each_state_change_and_once_a_second() -> None:
+    """STATUS= in the cycle the state changes, and again at least once a second."""
+    d = Driver()
+    sup = supervisor(d)
+    seen: list[tuple[str, str]] = []
+    for _ in range(400):
+        before = d.state
+        d.tick(d.pose_frame(0.0))
+        status = [m for m in messages_of(sup, d) if m.startswith("STATUS=")]
+        if d.state is not before:
+            assert status, f"no STATUS on {before} → {d.state}"
+        seen += [(d.state.value, m) for m in status]
+    assert any(m.startswith("STATUS=ARMING ") for _, m in seen)
+    calibrate = [m for s, m in seen if s == "CALIBRATE"]
+    assert calibrate[0] == "STATUS=CALIBRATE — u=0.00"  # no angle before calibration
+
+
+def test_fault_status_names_the_fault_and_the_angle() -> None:
+    """In FAULT the status line carries the fault's code and the beam angle."""
+    d = Driver()
+    d.to_run()
+    sup = supervisor(d)
+    for _ in range(30):
+        d.tick(d.status(STATUS_ARMED))  # frames stop: FAULT(stale)
+    status = [m for m in messages_of(sup, d) if m.startswith("STATUS=")]
+    assert d.state is State.FAULT and status[0].startswith("STATUS=FAULT stale ")
+
+
+def test_stopping_once() -> None:
+    """STOPPING=1 in the first cycle of a stop, never twice."""
+    d = Driver()
+    sup = supervisor(d)
+    d.tick(d.pose_frame(0.0))
+    assert "STOPPING=1" not in messages_of(sup, d)
+    d.tick(d.pose_frame(0.0), stop=1)
+    assert "STOPPING=1" in messages_of(sup, d, stopping=True)
+    d.tick(d.pose_frame(0.0), stop=1)
+    assert "STOPPING=1" not in messages_of(sup, d, stopping=True)
+
+
+def test_a_latched_cycle_never_arms() -> None:
+    """With the latch's cause as input, valid still frames lead to LOCKED, never to
+    ARMING: every command has ARM clear and throttle 0."""
+    d = Driver()
+    for _ in range(600):  # 3 s of a still beam: CALIBRATE would have armed
+        d.tick(d.pose_frame(0.0), d.status(STATUS_ARMED), locked="FAULT axis_tilt")
+    assert d.state is State.LOCKED
+    assert all(not c.arm and c.throttle == 0 for c in d.commands)
+
+
+# -- the latch files --------------------------------------------------------------------
+
+
+def test_an_unclean_end_latches_the_next_start(tmp_path: Path) -> None:
+    """A run that never reached its controlled end leaves `running`; the next start
+    latches with that cause; a clean end of that one removes `running` but keeps
+    the latch until it is cleared."""
+    assert latch.begin_run(tmp_path) is None
+    held = latch.begin_run(tmp_path)  # the first never ended
+    assert held is not None and "did not end cleanly" in held.cause
+    assert held.details["pid"] == os.getpid()
+    latch.end_run(tmp_path, None)
+    assert not (tmp_path / latch.RUNNING).exists()
+    assert latch.read(tmp_path) == held
+    assert latch.clear(tmp_path) and latch.read(tmp_path) is None
+    assert latch.begin_run(tmp_path) is None
+
+
+def test_a_damaged_latch_file_still_latches(tmp_path: Path) -> None:
+    """A latch file that does not parse is a latch, with a cause saying so."""
+    (tmp_path / latch.LATCH).write_text("{not json")
+    held = latch.read(tmp_path)
+    assert held is not None and "cannot be read" in held.cause
+
+
+# -- the daemon, with a fake $NOTIFY_SOCKET ------------------------------------------------
+
+
+@contextmanager
+def notify_socket() -> Iterator[tuple[str, list[tuple[float, str]]]]:
+    """An abstract datagram socket, as systemd's; yields its name and the messages
+    (arrival time, text) received until the block ends."""
+    name = f"@rigd-test-{uuid.uuid4().hex}"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind("\0" + name[1:])
+    sock.settimeout(0.2)
+    got: list[tuple[float, str]] = []
+    done = threading.Event()
+
+    def receive() -> None:
+        while not done.is_set():
+            try:
+                data = sock.recv(4096)
+            except TimeoutError:
+                continue
+            got.append((time.monotonic(), data.decode()))
+
+    reader = threading.Thread(target=receive, daemon=True)
+    reader.start()
+    try:
+        yield name, got
+    finally:
+        done.set()
+        reader.join()
+        sock.close()
+
+
+def test_daemon_notifies_ready_status_watchdog_stopping_in_order(tmp_path: Path) -> None:
+    """Against `rigd sim --stop-at 4`: READY=1 before any WATCHDOG=1, STATUS lines
+    through the states, WATCHDOG=1 every half WATCHDOG_USEC while holding, none
+    once the frames stop (FAULT stale) although the process goes on, and
+    STOPPING=1 once, when the landing of the bounded run begins."""
+    with notify_socket() as (name, got), device(sim("--stop-at", "4")) as dev:
+        env = {"NOTIFY_SOCKET": name, "WATCHDOG_USEC": str(WATCHDOG_NS // 1000)}
+        r = rigd("--port", dev.port, "--duration", "9", "--log-dir", str(tmp_path), env=env)
+    assert r.returncode == 3, r.stderr[-2000:]
+    texts = [m for _, m in got]
+    assert texts.count("READY=1") == 1 and texts.count("STOPPING=1") == 1
+    watchdogs = [k for k, m in enumerate(texts) if m == "WATCHDOG=1"]
+    assert watchdogs and texts.index("READY=1") < watchdogs[0]
+    states = [m.split()[0].removeprefix("STATUS=") for m in texts if m.startswith("STATUS=")]
+    assert {"CALIBRATE", "ARMING", "LIFT", "RUN", "FAULT"} <= set(states)
+    run_at = next(k for k, m in enumerate(texts) if m.startswith("STATUS=RUN"))
+    fault_at = next(k for k, m in enumerate(texts) if m.startswith("STATUS=FAULT stale"))
+    assert watchdogs[-1] < fault_at < texts.index("STOPPING=1")
+    # While holding: one WATCHDOG per 100 ms of the daemon's own clock.
+    log = read_log(only_log(tmp_path))
+    t = {e["to"]: e["t"] for e in log.events if e["kind"] in ("state", "fault")}
+    expected = (t["FAULT"] - t["RUN"]) / (WATCHDOG_NS / 2 / 1e9)
+    held = [k for k in watchdogs if run_at < k < fault_at]
+    assert abs(len(held) - expected) <= 2, (len(held), expected)
+
+
+def test_fault_latches_and_the_next_start_stays_locked_until_cleared(tmp_path: Path) -> None:
+    """A FAULT run leaves the latch in $STATE_DIRECTORY; the next start reads frames,
+    logs and stays LOCKED, disarmed, for its whole run; `rigd clear-fault` shows
+    the cause and clears it; the start after that arms and holds."""
+    env = {"STATE_DIRECTORY": str(tmp_path / "state")}
+    with device(sim("--tip-at", "4", "--tip-rate", "300")) as dev:
+        r = rigd("--port", dev.port, "--duration", "9", "--log-dir", str(tmp_path / "a"), env=env)
+    assert r.returncode == 3, r.stderr[-2000:]
+    held = latch.read(tmp_path / "state")
+    assert held is not None and held.cause.startswith("FAULT axis_tilt")
+    with device(sim()) as dev:
+        r = rigd("--port", dev.port, "--duration", "6", "--log-dir", str(tmp_path / "b"), env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert '"locked"' in r.stderr and "axis_tilt" in r.stderr
+    log = read_log(only_log(tmp_path / "b"))
+    assert {c["state"] for c in log.cycles} <= {"WAIT", "LOCKED", "DONE"}
+    assert "LOCKED" in {c["state"] for c in log.cycles}
+    assert not any(c["arm"] for c in log.cycles) and dev.summary["armed"] is False
+    show = subprocess.run(
+        [*RIGD, "clear-fault", "--yes"], capture_output=True, text=True, env={**os.environ, **env}
+    )
+    assert show.returncode == 0 and "axis_tilt" in show.stdout and "cleared" in show.stdout
+    assert latch.read(tmp_path / "state") is None
+    with device(sim()) as dev:
+        r = rigd("--port", dev.port, "--duration", "9", "--log-dir", str(tmp_path / "c"), env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "RUN" in {c["state"] for c in read_log(only_log(tmp_path / "c")).cycles}
+
+
+def test_clear_fault_without_a_terminal_needs_yes(tmp_path: Path) -> None:
+    """Without a terminal and without --yes, the latch is shown, not cleared, exit 1."""
+    latch.write(tmp_path, "FAULT stale: frames stopped", {"age_ms": 101})
+    r = subprocess.run(
+        [*RIGD, "clear-fault", "--state-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
+    assert r.returncode == 1 and "frames stopped" in r.stdout and "--yes" in r.stderr
+    assert latch.read(tmp_path) is not None
+
+
+def test_disarm_sends_disarm_frames_to_the_port() -> None:
+    """`rigd disarm --port P` (the unit's ExecStopPost) sends commands with
+    throttle 0 and ARM clear; the device receives them."""
+    with device(sim()) as dev:
+        r = subprocess.run([*RIGD, "disarm", "--port", dev.port], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    s = dev.summary
+    assert s["commands"] >= 5 and s["armed"] is False and s["throttle"] == 0
+
+
+# -- the unit and the udev rule ---------------------------------------------------------------
+
+
+def _analyze(*args: str) -> subprocess.CompletedProcess[str]:
+    exe = shutil.which("systemd-analyze")
+    assert exe, "systemd-analyze is needed (.ci/run installs it: apt-get install systemd)"
+    return subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
+
+
+def test_unit_verifies(tmp_path: Path) -> None:
+    """`systemd-analyze verify` accepts the unit (with this venv's rigd as the binary)."""
+    unit = (ROOT / "systemd" / "rigd.service").read_text()
+    rigd_bin = Path(sys.executable).parent / "rigd"
+    assert rigd_bin.exists(), rigd_bin
+    path = tmp_path / "rigd.service"
+    path.write_text(unit.replace("/opt/rigd/bin/rigd", str(rigd_bin)))
+    r = _analyze("verify", str(path))
+    problems = [
+        line
+        for line in (r.stdout + r.stderr).splitlines()
+        # Only the device the unit binds to is missing on a build machine.
+        if line.strip() and "dev-rig.device" not in line
+    ]
+    assert r.returncode == 0 or not problems, problems
+
+
+def test_unit_exposure_at_most_2() -> None:
+    """`systemd-analyze security --offline=yes`: an overall exposure of at most 2.0."""
+    r = _analyze("security", "--offline=yes", str(ROOT / "systemd" / "rigd.service"))
+    line = next(x for x in r.stdout.splitlines() if "Overall exposure level" in x)
+    score = float(line.split(":")[1].split()[0])
+    assert score <= 2.0, r.stdout
+
+
+def test_unit_keeps_what_the_daemon_needs() -> None:
+    """The unit is a notify service with a watchdog, never restarts into a FAULT,
+    config or log failure, and does not forbid the real-time settings."""
+    unit = (ROOT / "systemd" / "rigd.service").read_text()
+    keys = [line.split("=", 1) for line in unit.splitlines() if "=" in line and line[0] != "#"]
+    conf = {k: v for k, v in keys}
+    assert conf["Type"] == "notify" and conf["NotifyAccess"] == "main"
+    assert conf["WatchdogSec"] and conf["Restart"] == "on-failure"
+    assert set(conf["RestartPreventExitStatus"].split()) == {"2", "3", "4"}
+    assert "StartLimitBurst" in conf and conf["ExecStopPost"].startswith("-")
+    assert "RestrictRealtime" not in conf and "PrivateDevices" not in conf
+    assert conf["RestrictAddressFamilies"] == "AF_UNIX" and conf["PrivateNetwork"] == "yes"
+
+
+def test_udev_rule_names_the_mcu_for_systemd() -> None:
+    """The udev rule matches by USB vendor, product and serial and gives /dev/rig,
+    group dialout, the systemd tag and ModemManager's ignore flag."""
+    rule = next(
+        line
+        for line in (ROOT / "systemd" / "99-rigd.rules").read_text().splitlines()
+        if line and not line.startswith("#")
+    )
+    for part in (
+        'SUBSYSTEM=="tty"',
+        "ATTRS{idVendor}==",
+        "ATTRS{idProduct}==",
+        "ATTRS{serial}==",
+        'SYMLINK+="rig"',
+        'GROUP="dialout"',
+        'TAG+="systemd"',
+        'ENV{ID_MM_DEVICE_IGNORE}="1"',
+    ):
+        assert part in rule, part
+    assert json.dumps(rule)  # one line, no continuation
