@@ -24,9 +24,9 @@ import os
 import socket
 
 from .cycle import ControlCycle
+from .estimator import NS
 from .safety import State
 
-NS = 1_000_000_000
 STATUS_EVERY_NS = NS
 
 
@@ -37,7 +37,6 @@ class Supervisor:
         self.period_ns = period_ns
         self.ready = False
         self.stopping = False
-        self.watchdogs = 0
         self._next_watchdog_ns = 0
         self._next_status_ns = 0
         self._state: State | None = None
@@ -62,7 +61,6 @@ class Supervisor:
             fresh = fresh and cycle.tracker.age_ns(now_ns) < self.stale_ns
             if fresh and late_ns <= self.period_ns and cycle.late_streak == 0:
                 self._next_watchdog_ns = now_ns + self.watchdog_ns // 2
-                self.watchdogs += 1
                 out.append("WATCHDOG=1")
         return out
 
@@ -93,7 +91,6 @@ class SdNotify:
 
     def __init__(self, address: str) -> None:
         self.address = "\0" + address[1:] if address.startswith("@") else address
-        self.errors = 0
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
         self._sock.setblocking(False)
 
@@ -106,7 +103,6 @@ class SdNotify:
         try:
             self._sock.sendto(message.encode(), self.address)
         except OSError:  # the manager is gone or its queue is full: not the loop's problem
-            self.errors += 1
             return False
         return True
 
