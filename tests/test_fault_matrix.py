@@ -218,8 +218,21 @@ def test_one_percent_of_bytes_corrupted_for_a_minute(tmp_path: Path) -> None:
     sent = [bytes.fromhex(line) for line in sent_log.read_text().split()]
     frames = [_reencode(f) for f in decoded if isinstance(f, Orientation | Status)]
     where = _positions_in(sent, frames)  # each in the order sent, or the test fails
-    lost = where[-1] - where[0] + 1 - len(where)
+    lost = _lost_between_received(sent, where)
     assert lost > 0 and dec.stats.seq_gaps == lost
+
+
+def _lost_between_received(sent: list[bytes], where: list[int]) -> int:
+    """Frames sent but not received, counted per frame type between the first and the
+    last received frame of that type: the decoder's sequence counter is per type, so a
+    loss before a type's first frame or after its last one is invisible to it."""
+    lost = 0
+    for frame_type in {sent[k][2] for k in where}:
+        of_type = [k for k, f in enumerate(sent) if f[2] == frame_type]
+        rank = {k: i for i, k in enumerate(of_type)}
+        got = [rank[k] for k in where if k in rank]
+        lost += got[-1] - got[0] + 1 - len(got)
+    return lost
 
 
 def _positions_in(sent: list[bytes], frames: list[bytes]) -> list[int]:
