@@ -108,7 +108,9 @@ def _outside_stalls(rec: Recorder, stalls: list[tuple[int, int]], origin_ns: int
     return keep
 
 
-async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> dict[str, Any]:
+async def _serve(
+    mode: str, rate_hz: float, duration_s: float, work: Path, extra_toml: str = ""
+) -> dict[str, Any]:
     from rigd.cli.embedded import EmbeddedSim
     from rigd.config import load
     from rigd.daemon import serve, wall_and_clock
@@ -122,7 +124,7 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     sim = (HERE.parent / "config" / "sim.toml").read_text()
     sim = sim.replace("frame_rate_hz = 200.0", f"frame_rate_hz = {rate_hz}")
     mode_line = 'mode = "frame"\n' if mode == "frame" else ""
-    toml.write_text(sim + f"\n[loop]\nrate_hz = {rate_hz}\n{mode_line}")
+    toml.write_text(sim + f"\n[loop]\nrate_hz = {rate_hz}\n{mode_line}{extra_toml}")
     cfg = load(toml)
     embedded = await EmbeddedSim.start(str(toml))
     wall0, clock = wall_and_clock()
@@ -136,7 +138,15 @@ async def _serve(mode: str, rate_hz: float, duration_s: float, work: Path) -> di
     ru0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     try:
         runner = await serve(
-            cfg, embedded.path, sink, duration_s, clock, pacer=pacer, observe=rec, paced=paced
+            cfg,
+            embedded.path,
+            sink,
+            duration_s,
+            clock,
+            pacer=pacer,
+            observe=rec,
+            paced=paced,
+            ctl_path=Path(cfg.ctl.socket) if cfg.ctl.socket else None,
         )
     finally:
         wall_s = time.monotonic() - t0
@@ -177,11 +187,12 @@ def _canary(cpu: int) -> subprocess.Popen[str]:
     return proc
 
 
-def one(mode: str, rate_hz: float, duration_s: float) -> dict[str, Any]:
-    """One run in this process, with a canary on every CPU beside it."""
+def one(mode: str, rate_hz: float, duration_s: float, extra_toml: str = "") -> dict[str, Any]:
+    """One run in this process, with a canary on every CPU beside it. ``extra_toml``
+    is appended to the run's config (bench/ctl_barrage.py: a [ctl] table)."""
     canaries = [_canary(cpu) for cpu in sorted(os.sched_getaffinity(0))]
     with tempfile.TemporaryDirectory() as tmp:
-        run = asyncio.run(_serve(mode, rate_hz, duration_s, Path(tmp)))
+        run = asyncio.run(_serve(mode, rate_hz, duration_s, Path(tmp), extra_toml))
     stalls: list[tuple[int, int]] = []
     for c in canaries:
         assert c.stdin is not None and c.stdout is not None

@@ -159,6 +159,22 @@ class ServiceConfig(_Section):
     )
 
 
+class CtlConfig(_Section):
+    socket: str = Field(
+        "", description="control socket; empty: $RUNTIME_DIRECTORY/rigd.sock if set, else none"
+    )
+    setpoint_min_deg: float = Field(0.0, ge=0.0, le=179.0, description="lowest `rigd ctl` angle")
+    setpoint_max_deg: float = Field(150.0, ge=0.0, le=179.0, description="highest one")
+    max_clients: int = Field(8, ge=1, le=64)
+    requests_per_s: float = Field(50.0, gt=0.0, le=10_000.0, description="per client")
+
+    @model_validator(mode="after")
+    def _bounds_ordered(self) -> CtlConfig:
+        if self.setpoint_min_deg > self.setpoint_max_deg:
+            raise ValueError("setpoint_min_deg must not exceed setpoint_max_deg")
+        return self
+
+
 class RigConfig(_Section):
     serial: SerialConfig = Field(default_factory=SerialConfig)
     loop: LoopConfig = Field(default_factory=LoopConfig)
@@ -170,6 +186,7 @@ class RigConfig(_Section):
     model: ModelConfig | None = None
     sim: SimConfig = Field(default_factory=SimConfig)
     service: ServiceConfig = Field(default_factory=ServiceConfig)
+    ctl: CtlConfig = Field(default_factory=CtlConfig)
 
 
 Overrides = dict[str, dict[str, Any]]

@@ -11,12 +11,14 @@ from __future__ import annotations
 import asyncio
 import signal
 import time
+from pathlib import Path
 
 import structlog
 
 from . import loops, rt
 from .clock import MonotonicClock
 from .config import RigConfig
+from .ctl import CtlServer
 from .experiments import Experiment
 from .link import SerialLink
 from .notify import SdNotify, Supervisor, watchdog_ns_from_env
@@ -39,12 +41,17 @@ async def serve(
     observe: CycleObserver | None = None,
     paced: loops.PacedLoop | None = None,
     locked: str = "",
+    ctl_path: Path | None = None,
 ) -> Runner:
     """Run one session on an already-resolved port; returns the finished runner.
     ``pacer``, ``observe`` and ``paced`` default to the config's pacer, the daemon's
     own timing tally (logged at the end) and the config's loop mode; benchmarks
-    pass theirs. ``locked`` is the fault latch's cause: the run never arms."""
+    pass theirs. ``locked`` is the fault latch's cause: the run never arms.
+    ``ctl_path``: where to serve the control socket (none: no socket)."""
     runner = Runner(cfg, sink, duration_s, experiment, locked)
+    ctl = None if ctl_path is None else CtlServer(runner, ctl_path, clock)
+    if ctl is not None:
+        await ctl.start()
     notifier = SdNotify.from_env()
     supervisor = None if notifier is None else _supervise(runner, notifier)
     loop = asyncio.get_running_loop()
@@ -57,7 +64,12 @@ async def serve(
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, on_signal, sig)
     link = SerialLink(port, cfg.serial.baudrate, clock)
-    await link.open()
+    try:
+        await link.open()
+    except BaseException:
+        if ctl is not None:
+            await ctl.close()
+        raise
     pacer = pacer or make_pacer(cfg.loop.pacer)
     applied, refused = rt.apply(cfg.loop)
     log.info("realtime", applied=applied, not_applied=refused)
@@ -84,6 +96,8 @@ async def serve(
             notifier.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
+        if ctl is not None:
+            await ctl.close()
         link.close()
         pacer.close()
         if timing is not None:
@@ -102,7 +116,7 @@ def _supervise(runner: Runner, notifier: SdNotify) -> Supervisor:
         for message in sup.after_cycle(runner.cycle, now_ns, late_ns, runner.stopping):
             notifier.send(message)
 
-    runner.after_cycle = after_cycle
+    runner.after_cycle.append(after_cycle)
     return sup
 
 

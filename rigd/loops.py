@@ -88,8 +88,8 @@ class Cycler:
         # After the command: the log's bookkeeping and its pipe never delay it.
         runner.record()
         runner.sink.pump()
-        if runner.after_cycle is not None:
-            runner.after_cycle(now_ns, late_ns)
+        for hook in runner.after_cycle:
+            hook(now_ns, late_ns)
         if runner.log_failed and not self._said_log_failed:
             self._said_log_failed = True
             log.error("log failed", error=runner.sink.error, action="landing")

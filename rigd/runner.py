@@ -15,6 +15,7 @@ from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
 from .estimator import NS
 from .experiments import Experiment
 from .safety import State
+from .setpoint import RemoteSetpoint
 from .sink import Sink
 
 EXIT_OK = 0
@@ -34,9 +35,12 @@ class Runner:
     ) -> None:
         self.cfg = cfg
         self.locked = locked  # the fault latch's cause: the cycle never arms
-        # Called after each cycle's log hand-off (the daemon's service notifications).
-        self.after_cycle: Callable[[int, int], None] | None = None
+        # Called after each cycle's log hand-off, with (now_ns, late_ns): the daemon's
+        # service notifications, the control socket's slot.
+        self.after_cycle: list[Callable[[int, int], None]] = []
         self.experiment = experiment
+        self.remote = RemoteSetpoint()  # `rigd ctl setpoint` / `profile`
+        self.stay_up = False  # `rigd ctl land`: land, then stay up disarmed until a stop
         self.sink = sink
         self.cycle = ControlCycle(cfg)
         rate = cfg.loop.rate_hz
@@ -47,6 +51,7 @@ class Runner:
         self._land_at = None if self.max_cycles is None else max(0, self.max_cycles - land_cycles)
         self.stop_level = STOP_NONE
         self.stop_reason = ""
+        self._stop_signals = 0
         self.log_failed = False
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
@@ -66,15 +71,32 @@ class Runner:
         return self.cycle.state
 
     def request_stop(self, reason: str) -> None:
-        """First call: land. Second call: disarm at once."""
-        self.stop_level = STOP_KILL if self.stop_level >= STOP_LAND else STOP_LAND
+        """A signal (or a failed log). First: land, then end the run. Second: disarm
+        at once."""
+        self._stop_signals += 1
+        self.request_exit(reason)
+        if self._stop_signals > 1:
+            self.stop_level = STOP_KILL
+
+    def request_exit(self, reason: str) -> None:
+        """Land (if flying), then end the run (`rigd ctl stop`: never escalates)."""
+        self.stay_up = False
+        self.stop_level = max(self.stop_level, STOP_LAND)
         self.stop_reason = reason
+
+    def land(self, reason: str) -> None:
+        """Land and disarm, then stay up, disarmed and logging, until a stop
+        (`rigd ctl land`)."""
+        if self.stop_level == STOP_NONE:
+            self.stay_up = True
+            self.stop_level = STOP_LAND
+            self.stop_reason = reason
 
     @property
     def stopping(self) -> bool:
         """A stop was asked for, or a bounded run reached its landing."""
         if self.stop_level > STOP_NONE:
-            return True
+            return not self.stay_up
         return self._land_at is not None and self.cycle.cycles >= self._land_at
 
     @property
@@ -85,7 +107,8 @@ class Runner:
             return True
         if self.experiment is not None and self.experiment.land:
             return self.state in (State.DONE, State.FAULT)
-        return self.stop_level > STOP_NONE and self.state in (State.DONE, State.FAULT)
+        stopped = self.stop_level > STOP_NONE and not self.stay_up
+        return stopped and self.state in (State.DONE, State.FAULT)
 
     @property
     def exit_code(self) -> int:
@@ -126,7 +149,7 @@ class Runner:
             stop = max(stop, STOP_LAND)
         exp = self.experiment
         release = exp is not None and exp.release
-        target = None if exp is None else exp.target_rad
+        target = self.remote.target_rad(t_ns) if exp is None else exp.target_rad
         target_rate = None if exp is None else exp.target_rate_rad_s
         if exp is not None and exp.land:
             stop = max(stop, STOP_LAND)

@@ -1,4 +1,5 @@
-"""Setpoint: a fixed angle or a profile of timed steps, approached at a bounded rate."""
+"""Setpoint: a fixed angle or a profile of timed steps, approached at a bounded rate;
+and the operator's (``rigd ctl``), which overrides the config's while it is set."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from bisect import bisect_right
 from collections.abc import Sequence
 
 from .config import StepConfig
+from .estimator import NS
 
 
 class SetpointProfile:
@@ -37,3 +39,30 @@ class Ramp:
         delta = target - self.value
         self.value = target if abs(delta) <= limit else self.value + math.copysign(limit, delta)
         return self.value
+
+
+class RemoteSetpoint:
+    """The operator's setpoint: one angle, or a profile timed from its arrival.
+    ``None`` leaves the config's setpoint (or profile) in charge."""
+
+    def __init__(self) -> None:
+        self._fixed_rad: float | None = None
+        self._t0_ns = 0
+        self._times_s: list[float] = []
+        self._values_rad: list[float] = []
+
+    def hold(self, deg: float) -> None:
+        self._fixed_rad, self._times_s, self._values_rad = math.radians(deg), [], []
+
+    def follow(self, steps: list[StepConfig], t0_ns: int) -> None:
+        # Before its first step, a profile holds whatever was asked before it.
+        self._fixed_rad = self.target_rad(t0_ns)
+        self._t0_ns = t0_ns
+        self._times_s = [s.t_s for s in steps]
+        self._values_rad = [math.radians(s.setpoint_deg) for s in steps]
+
+    def target_rad(self, t_ns: int) -> float | None:
+        if not self._times_s:
+            return self._fixed_rad
+        k = bisect_right(self._times_s, (t_ns - self._t0_ns) / NS)
+        return self._fixed_rad if k == 0 else self._values_rad[k - 1]

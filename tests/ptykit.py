@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -149,3 +150,70 @@ def state_is(name: str) -> Callable[[dict[str, Any]], bool]:
 
 def send(sig: signal.Signals) -> Callable[[subprocess.Popen[str]], None]:
     return lambda proc: proc.send_signal(sig)
+
+
+class Daemon:
+    """The daemon in the background, for tests that talk to it while it runs. A
+    thread collects its JSON log lines, and :meth:`wait_for` waits on a condition
+    for one (no sleeping). Leaving the block kills it if it is still running."""
+
+    def __init__(self, args: list[str]) -> None:
+        self.args = args
+        self.lines: list[dict[str, Any]] = []
+        self._cond = threading.Condition()
+        self._ended = False
+
+    def __enter__(self) -> Daemon:
+        self.proc = subprocess.Popen(
+            [*RIGD, *self.args, "--log-format", "json"],
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+            preexec_fn=one_cpu,
+        )
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        return self
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        try:
+            for line in self.proc.stderr:
+                try:
+                    rec = json.loads(line)
+                except ValueError:
+                    rec = {"raw": line}
+                with self._cond:
+                    self.lines.append(rec)
+                    self._cond.notify_all()
+        finally:
+            with self._cond:
+                self._ended = True
+                self._cond.notify_all()
+
+    def wait_for(
+        self, when: Callable[[dict[str, Any]], bool], timeout: float = 60
+    ) -> dict[str, Any]:
+        """The first log line for which ``when`` holds (waiting for it if need be)."""
+        seen = 0
+        with self._cond:
+            while True:
+                for rec in self.lines[seen:]:
+                    if when(rec):
+                        return rec
+                seen = len(self.lines)
+                if self._ended:
+                    raise AssertionError(f"the daemon ended first: {self.lines[-5:]}")
+                if not self._cond.wait(timeout):
+                    raise AssertionError(f"no such log line in {timeout} s: {self.lines[-5:]}")
+
+    def wait(self) -> int:
+        """Its exit status, once it and its log writer have finished."""
+        code = self.proc.wait(60)
+        self._reader.join(60)
+        return code
+
+    def __exit__(self, *exc: object) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.wait()

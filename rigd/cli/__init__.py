@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from . import clearfault, disarm, experiment, identify, replay, run, sim, tune
+from . import clearfault, ctl, disarm, experiment, identify, replay, run, sim, tune
 
 VERBS: dict[str, Callable[[Sequence[str]], int]] = {
     "run": run.main,
@@ -16,6 +16,7 @@ VERBS: dict[str, Callable[[Sequence[str]], int]] = {
     "identify": identify.main,
     "clear-fault": clearfault.main,
     "disarm": disarm.main,
+    "ctl": ctl.main,
 }
 
 

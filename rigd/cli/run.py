@@ -11,7 +11,7 @@ from typing import Any
 
 import structlog
 
-from .. import latch
+from .. import ctl, latch
 from ..config import SIM_PORT, RigConfig, load, validate
 from ..daemon import serve, wall_and_clock
 from ..errors import ConfigError, LinkError, LogError
@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="bounded run of SECONDS × loop.rate_hz cycles, ending with the landing",
     )
+    p.add_argument(
+        "--ctl-socket", metavar="PATH", help="serve `rigd ctl` here (overrides ctl.socket)"
+    )
     p.add_argument("--log-format", choices=("auto", "console", "json"), default="auto")
     return p
 
@@ -56,6 +59,8 @@ def load_config(args: argparse.Namespace) -> RigConfig:
         overrides["log"] = {"dir": args.log_dir}
     if args.raw:
         overrides.setdefault("log", {})["raw"] = True
+    if getattr(args, "ctl_socket", None):
+        overrides["ctl"] = {"socket": args.ctl_socket}
     if args.config:
         return load(args.config, overrides)
     overrides.setdefault("serial", {}).setdefault("port", SIM_PORT)
@@ -133,9 +138,22 @@ async def _run(
     runner: Runner | None = None
     locked = "" if held is None else held.describe()
     try:
-        runner = await serve(cfg, port, sink, args.duration, clock, experiment, locked=locked)
+        runner = await serve(
+            cfg,
+            port,
+            sink,
+            args.duration,
+            clock,
+            experiment,
+            locked=locked,
+            ctl_path=ctl.socket_path(cfg.ctl.socket),
+        )
     except LinkError as exc:
         print(f"rigd: config error: {where}: serial.port: {exc}", file=sys.stderr)
+        _end(state, None)
+        return EXIT_USAGE
+    except ctl.CtlError as exc:
+        print(f"rigd: config error: {where}: ctl.socket: {exc}", file=sys.stderr)
         _end(state, None)
         return EXIT_USAGE
     finally:
