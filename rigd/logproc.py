@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import LogError
+from .live import LiveView
 from .mcaplog import McapFile, TopicSink
 
 _LEN = struct.Struct("<I")
@@ -63,6 +64,7 @@ class ProcessMcapSink(TopicSink):
         zstd_level: int = 15,
         max_buffer_bytes: int = 4 << 20,
         batch_s: float = 0.05,
+        live_port: int | None = None,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -89,6 +91,7 @@ class ProcessMcapSink(TopicSink):
             "flush_s": flush_s,
             "raw": raw,
             "zstd_level": zstd_level,
+            "live_port": live_port,
         }
         try:
             _write_all(self._out, _frame(header))
@@ -261,6 +264,16 @@ def child_main() -> int:
     except LogError as exc:
         _say(f"ERR {exc}")
         return 1
+    live = None
+    if header.get("live_port") is not None:
+        try:
+            live = LiveView(log.channels, int(header["live_port"]))
+        except LogError as exc:
+            log.abandon()
+            Path(header["path"]).unlink(missing_ok=True)  # an empty file would only puzzle
+            _say(f"ERR {exc}")
+            return 1
+        log.on_message = live.publish
     _say("OK")
     flush_s = float(header["flush_s"])
     try:
@@ -272,6 +285,9 @@ def child_main() -> int:
         while os.read(0, 1 << 20):
             pass  # keep reading so the daemon is never blocked by us
         return 1
+    finally:
+        if live is not None:
+            live.close()
     return 0
 
 

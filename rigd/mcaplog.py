@@ -20,6 +20,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -180,6 +181,13 @@ class McapFile:
         for name, data in metadata.items():
             self._writer.add_metadata(name, data)
         self._seq = dict.fromkeys(self._channels, 0)
+        # Each message as written, also to the live view (rigd run --live).
+        self.on_message: Callable[[str, int, bytes], None] | None = None
+
+    @property
+    def channels(self) -> dict[str, dict[str, Any]]:
+        """The recorded topics and their JSON schemas."""
+        return {topic: CHANNELS[topic] for topic in self._channels}
 
     @staticmethod
     def encode(topic: str, payload: Any) -> bytes:
@@ -196,9 +204,10 @@ class McapFile:
         log_time = self.wall_start_ns + t_ns
         seq = self._seq[topic]
         self._seq[topic] = seq + 1
-        self._writer.add_message(
-            self._channels[topic], log_time, self.encode(topic, payload), log_time, sequence=seq
-        )
+        data = self.encode(topic, payload)
+        self._writer.add_message(self._channels[topic], log_time, data, log_time, sequence=seq)
+        if self.on_message is not None:
+            self.on_message(topic, log_time, data)
 
     def flush(self) -> None:
         """Close the chunk: what is written so far survives a crash."""

@@ -17,6 +17,7 @@ from ..daemon import serve, wall_and_clock
 from ..errors import ConfigError, LinkError, LogError
 from ..experiments import Experiment
 from ..link import check_port
+from ..live import DEFAULT_PORT
 from ..logproc import ProcessMcapSink
 from ..logsetup import configure
 from ..mcaplog import log_path, run_metadata
@@ -46,6 +47,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--ctl-socket", metavar="PATH", help="serve `rigd ctl` here (overrides ctl.socket)"
+    )
+    p.add_argument(
+        "--live",
+        nargs="?",
+        type=int,
+        const=DEFAULT_PORT,
+        metavar="PORT",
+        help=f"publish the log's channels live to Foxglove on 127.0.0.1:PORT "
+        f"(default {DEFAULT_PORT}; needs rigd[live])",
     )
     p.add_argument("--log-format", choices=("auto", "console", "json"), default="auto")
     return p
@@ -128,13 +138,17 @@ async def _run(
             cfg.log.flush_s,
             raw=cfg.log.raw,
             zstd_level=cfg.log.zstd_level,
+            live_port=getattr(args, "live", None),
         )
     except LogError as exc:
-        print(f"rigd: config error: {where}: log.dir: {exc}", file=sys.stderr)
+        key = "" if str(exc).startswith("--live") else f"{where}: log.dir: "
+        print(f"rigd: config error: {key}{exc}", file=sys.stderr)
         if embedded:
             await embedded.stop()
         _end(state, None)
         return EXIT_USAGE
+    if getattr(args, "live", None) is not None:
+        log.info("live view", url=f"ws://127.0.0.1:{args.live}", open_in="Foxglove")
     runner: Runner | None = None
     locked = "" if held is None else held.describe()
     try:
