@@ -80,22 +80,30 @@ CHANNELS = {
 
 
 _SECONDS = ("t", "frame_age", "late")  # kept to the microsecond
-_VALUES = ("theta", "omega", "tilt", "setpoint", "error", "p", "i", "d", "ff", "u")
+_ANGLES = ("theta", "setpoint")  # 6 significant digits
+_DERIVED = ("omega", "tilt", "error", "p", "i", "d", "ff", "u")  # 5 significant digits
 
 
 def compact_cycle(record: dict[str, Any]) -> dict[str, Any]:
-    """A cycle record as logged: times to 1 µs, values to 6 significant digits
-    (1e-5 rad on the angle, finer than ORIENT16 resolves). The digits below that
-    are noise, and noise does not compress: it was most of the log's size."""
+    """A cycle record as logged: times to 1 µs, the angle and setpoint to 6
+    significant digits (1e-5 rad, finer than ORIENT16 resolves), the values
+    derived from them (rate, tilt, PID terms, throttle) to 5: a relative 1e-5,
+    far below their noise (the rate is a fit through quantised angles). The
+    digits below that are noise, and noise does not compress: it was most of the
+    log's size. The 6th digit of the derived values cost 1.9 B a cycle."""
     out = dict(record)
     for key in _SECONDS:
         v = out.get(key)
         if isinstance(v, float):
             out[key] = round(v, 6)
-    for key in _VALUES:
+    for key in _ANGLES:
         v = out.get(key)
         if isinstance(v, float) and math.isfinite(v):
             out[key] = float(f"{v:.6g}")
+    for key in _DERIVED:
+        v = out.get(key)
+        if isinstance(v, float) and math.isfinite(v):
+            out[key] = float(f"{v:.5g}")
     return out
 
 

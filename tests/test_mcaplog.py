@@ -62,15 +62,24 @@ def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path: Path) -> None
 def test_cycle_records_are_logged_to_the_precision_they_have(
     tmp_path: Path, make: Callable[..., Any]
 ) -> None:
-    """Times to 1 µs, values to 6 significant digits; the replay's comparison uses
-    the same rounding, so re-execution still matches bit for bit."""
+    """Times to 1 µs, the angle to 6 significant digits, the values derived from it
+    to 5; the replay's comparison uses the same rounding, so re-execution still
+    matches bit for bit."""
     from rigd.mcaplog import compact_cycle
 
-    rec = {"t": 1.23456789, "late": 3.3333e-5, "theta": 1.2345678901, "u": None, "state": "RUN"}
+    rec = {
+        "t": 1.23456789,
+        "late": 3.3333e-5,
+        "theta": 1.2345678901,
+        "omega": -0.0123456789,
+        "u": None,
+        "state": "RUN",
+    }
     assert compact_cycle(rec) == {
         "t": 1.234568,
         "late": 3.3e-5,
         "theta": 1.23457,
+        "omega": -0.012346,
         "u": None,
         "state": "RUN",
     }
