@@ -72,6 +72,21 @@ class BackgroundStream:
                 pass  # stderr closed: nothing more can be said there
 
 
+class _ToStructlog(logging.Handler):
+    """The standard library's log records (asyncio's, the serial library's) as rigd's
+    own lines: without it, Python's last-resort handler writes a bare text line
+    ("Fatal write error on serial transport") into a stream of JSON."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            extra: dict[str, str] = {"logger": record.name}
+            if record.exc_info and record.exc_info[1] is not None:
+                extra["error"] = repr(record.exc_info[1])
+            structlog.get_logger(record.name).log(record.levelno, record.getMessage(), **extra)
+        except Exception:
+            self.handleError(record)
+
+
 def configure(fmt: LogFormat = "auto", level: int = logging.INFO) -> BackgroundStream:
     console = fmt == "console" or (fmt == "auto" and sys.stderr.isatty())
     renderer: structlog.typing.Processor = (
@@ -89,4 +104,7 @@ def configure(fmt: LogFormat = "auto", level: int = logging.INFO) -> BackgroundS
         logger_factory=structlog.PrintLoggerFactory(file=stream),  # type: ignore[arg-type]
         cache_logger_on_first_use=True,
     )
+    root = logging.getLogger()
+    root.handlers[:] = [_ToStructlog()]
+    root.setLevel(logging.WARNING)
     return stream

@@ -15,6 +15,7 @@ so that a crash loses at most about a second of log. Two sinks own one:
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import math
 import threading
@@ -229,7 +230,10 @@ class McapFile:
             self._file.close()
 
     def abandon(self) -> None:
-        self._file.close()
+        """Close without finishing, after a write failed. Closing flushes the file's
+        buffer, which fails again on a full disk: the file is closed all the same."""
+        with contextlib.suppress(OSError):
+            self._file.close()
 
 
 class TopicSink:

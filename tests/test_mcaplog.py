@@ -164,3 +164,37 @@ def test_process_hand_off_makes_no_syscall_only_pump_writes(
     monkeypatch.undo()
     sink.close()
     assert _cycles_in(tmp_path / "run.mcap") == [float(k) for k in range(100)]
+
+
+ABANDON_ON_A_FULL_DISK = """
+import resource, signal, sys
+from pathlib import Path
+from rigd.mcaplog import McapFile
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+log = McapFile(Path(sys.argv[1]), {}, 0, chunk_kib=1, raw=False)
+resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, resource.RLIM_INFINITY))
+try:
+    for k in range(100_000):
+        log.write(("/rigd/cycle", k, {"t": k / 500, "theta": k * 1e-4, "state": "RUN"}))
+except OSError as exc:
+    print("write failed:", exc.errno)
+log.abandon()
+print("abandoned")
+"""
+
+
+def test_abandon_after_a_full_disk_closes_without_raising(tmp_path: Path) -> None:
+    """Once a write failed for a full disk (RLIMIT_FSIZE, as in the fault matrix),
+    abandoning the file closes it without a second error from its buffer's flush
+    (it raised EFBIG again, and the log writer died with a traceback)."""
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", ABANDON_ON_A_FULL_DISK, str(tmp_path / "full.mcap")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split("\n")[:2] == ["write failed: 27", "abandoned"]

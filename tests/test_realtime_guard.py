@@ -90,3 +90,32 @@ def test_log_lines_never_block_when_nobody_reads_stderr() -> None:
         os.set_blocking(r, False)
         while reader.read(1 << 16):
             pass
+
+
+STDLIB_RECORD = """
+import logging
+from rigd.logsetup import configure
+stream = configure("json")
+lost = OSError(5, "EIO")
+logging.getLogger("asyncio").error("Fatal write error on serial transport", exc_info=lost)
+logging.getLogger("asyncio").info("below the level: not shown")
+stream.drain()
+"""
+
+
+def test_stdlib_log_records_become_json_lines_too() -> None:
+    """A record of the standard library's logging (asyncio reports a lost serial
+    port that way) comes out as one JSON line like rigd's own, never as bare
+    text in the JSON stream; records below WARNING are not shown."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", STDLIB_RECORD], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0, r.stderr
+    (line,) = r.stderr.splitlines()
+    rec = json.loads(line)
+    assert rec["event"] == "Fatal write error on serial transport"
+    assert rec["level"] == "error" and rec["logger"] == "asyncio" and "EIO" in rec["error"]
