@@ -10,7 +10,14 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .errors import ConfigError
 
@@ -84,6 +91,14 @@ class StepConfig(_Section):
     setpoint_deg: float = Field(ge=0.0, le=179.0)
 
 
+def in_time_order(steps: list[StepConfig]) -> list[StepConfig]:
+    """A profile's steps, checked to be in time order (a config's, a `rigd ctl` one's)."""
+    times = [s.t_s for s in steps]
+    if times != sorted(times):
+        raise ValueError("profile steps must be in time order")
+    return steps
+
+
 class ControlConfig(_Section):
     setpoint_deg: float = Field(90.0, ge=0.0, le=179.0)
     profile: list[StepConfig] = Field(default_factory=list, max_length=10_000)
@@ -97,12 +112,7 @@ class ControlConfig(_Section):
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
     i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="integrate only within")
 
-    @model_validator(mode="after")
-    def _profile_sorted(self) -> ControlConfig:
-        times = [s.t_s for s in self.profile]
-        if times != sorted(times):
-            raise ValueError("profile steps must be in time order")
-        return self
+    _profile_sorted = field_validator("profile")(in_time_order)
 
 
 class LandingConfig(_Section):

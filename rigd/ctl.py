@@ -91,6 +91,7 @@ class CtlServer:
         self._server: asyncio.Server | None = None
         self._clients: set[asyncio.Task[None]] = set()
         self._slot: asyncio.Future[None] | None = None
+        self.waiting = asyncio.Event()  # set while requests wait for the next cycle
         self._last_cycle_ns: int | None = None
         runner.after_cycle.append(self._cycle_done)
 
@@ -100,6 +101,7 @@ class CtlServer:
         slot = self._slot
         if slot is not None:
             self._slot = None
+            self.waiting.clear()
             if not slot.done():
                 slot.set_result(None)
 
@@ -112,6 +114,7 @@ class CtlServer:
             return
         if self._slot is None:
             self._slot = asyncio.get_running_loop().create_future()
+        self.waiting.set()
         await asyncio.shield(self._slot)  # shared: one waiter's cancel must not end it
 
     async def start(self) -> None:
@@ -193,7 +196,7 @@ class CtlServer:
         except RequestError as exc:
             self.rejected += 1
             return error_reply(str(exc)), None
-        if not isinstance(request, WatchRequest) and request.cmd != "status":
+        if request.cmd not in ("status", "watch"):
             log.info("ctl", **request.model_dump(exclude={"steps"}), state=reply.get("state"))
         return reply, request if isinstance(request, WatchRequest) else None
 

@@ -13,9 +13,9 @@ import math
 from typing import Annotated, Any, Literal
 
 import orjson
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
-from .config import RigConfig, StepConfig
+from .config import RigConfig, StepConfig, in_time_order
 from .errors import RigdError
 from .estimator import NS
 from .runner import Runner
@@ -56,12 +56,7 @@ class ProfileRequest(_Request):
     cmd: Literal["profile"]
     steps: list[StepConfig] = Field(min_length=1, max_length=MAX_PROFILE_STEPS)
 
-    @model_validator(mode="after")
-    def _in_time_order(self) -> ProfileRequest:
-        times = [s.t_s for s in self.steps]
-        if times != sorted(times):
-            raise ValueError("steps must be in time order")
-        return self
+    _in_time_order = field_validator("steps")(in_time_order)
 
 
 class LandRequest(_Request):

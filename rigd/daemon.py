@@ -52,6 +52,25 @@ async def serve(
     ctl = None if ctl_path is None else CtlServer(runner, ctl_path, clock)
     if ctl is not None:
         await ctl.start()
+    try:
+        await _session(runner, port, duration_s, clock, pacer, observe, paced)
+    finally:
+        if ctl is not None:
+            await ctl.close()
+    return runner
+
+
+async def _session(
+    runner: Runner,
+    port: str,
+    duration_s: float | None,
+    clock: MonotonicClock,
+    pacer: Pacer | None,
+    observe: CycleObserver | None,
+    paced: loops.PacedLoop | None,
+) -> None:
+    """Signals, service notifications, the port and the loop, for one run."""
+    cfg, sink = runner.cfg, runner.sink
     notifier = SdNotify.from_env()
     supervisor = None if notifier is None else _supervise(runner, notifier)
     loop = asyncio.get_running_loop()
@@ -64,12 +83,7 @@ async def serve(
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, on_signal, sig)
     link = SerialLink(port, cfg.serial.baudrate, clock)
-    try:
-        await link.open()
-    except BaseException:
-        if ctl is not None:
-            await ctl.close()
-        raise
+    await link.open()
     pacer = pacer or make_pacer(cfg.loop.pacer)
     applied, refused = rt.apply(cfg.loop)
     log.info("realtime", applied=applied, not_applied=refused)
@@ -96,15 +110,12 @@ async def serve(
             notifier.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
-        if ctl is not None:
-            await ctl.close()
         link.close()
         pacer.close()
         if timing is not None:
             summary = timing.summary()
             log.info("timing", pacer=pacer.name, **summary)
             sink.event(clock.now_ns(), {"t": clock.now_ns() / 1e9, "kind": "timing", **summary})
-    return runner
 
 
 def _supervise(runner: Runner, notifier: SdNotify) -> Supervisor:

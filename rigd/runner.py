@@ -93,11 +93,16 @@ class Runner:
             self.stop_reason = reason
 
     @property
+    def _landing_due(self) -> bool:
+        """A bounded run has reached the cycle where its landing starts."""
+        return self._land_at is not None and self.cycle.cycles >= self._land_at
+
+    @property
     def stopping(self) -> bool:
         """A stop was asked for, or a bounded run reached its landing."""
         if self.stop_level > STOP_NONE:
             return not self.stay_up
-        return self._land_at is not None and self.cycle.cycles >= self._land_at
+        return self._landing_due
 
     @property
     def finished(self) -> bool:
@@ -145,7 +150,7 @@ class Runner:
             self.log_failed = True
             self.request_stop(f"log failed: {self.sink.error}")
         stop = self.stop_level
-        if self._land_at is not None and self.cycle.cycles >= self._land_at:
+        if self._landing_due:
             stop = max(stop, STOP_LAND)
         exp = self.experiment
         release = exp is not None and exp.release

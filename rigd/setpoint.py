@@ -48,21 +48,21 @@ class RemoteSetpoint:
     def __init__(self) -> None:
         self._fixed_rad: float | None = None
         self._t0_ns = 0
-        self._times_s: list[float] = []
-        self._values_rad: list[float] = []
+        self._profile: SetpointProfile | None = None
+        self._first_step_s = 0.0
 
     def hold(self, deg: float) -> None:
-        self._fixed_rad, self._times_s, self._values_rad = math.radians(deg), [], []
+        self._fixed_rad, self._profile = math.radians(deg), None
 
-    def follow(self, steps: list[StepConfig], t0_ns: int) -> None:
+    def follow(self, steps: Sequence[StepConfig], t0_ns: int) -> None:
         # Before its first step, a profile holds whatever was asked before it.
         self._fixed_rad = self.target_rad(t0_ns)
         self._t0_ns = t0_ns
-        self._times_s = [s.t_s for s in steps]
-        self._values_rad = [math.radians(s.setpoint_deg) for s in steps]
+        self._profile = SetpointProfile(0.0, steps)  # its default is never reached
+        self._first_step_s = steps[0].t_s
 
     def target_rad(self, t_ns: int) -> float | None:
-        if not self._times_s:
+        t_s = (t_ns - self._t0_ns) / NS
+        if self._profile is None or t_s < self._first_step_s:
             return self._fixed_rad
-        k = bisect_right(self._times_s, (t_ns - self._t0_ns) / NS)
-        return self._fixed_rad if k == 0 else self._values_rad[k - 1]
+        return self._profile.target(t_s)

@@ -385,12 +385,14 @@ def test_while_cycles_run_a_request_waits_for_the_slack_after_one() -> None:
         cycle()
         reader, writer = await asyncio.open_unix_connection(str(server.path))
         writer.write(b'{"cmd": "status"}\n')
-        for _ in range(50):  # event-loop passes: the request is read, then waits
-            await asyncio.sleep(0)
+        reply = asyncio.ensure_future(reader.readline())
+        parked = asyncio.ensure_future(server.waiting.wait())
+        await asyncio.wait({reply, parked}, return_when=asyncio.FIRST_COMPLETED)
+        assert parked.done() and not reply.done()  # read, then waiting for a cycle
         assert server.requests == 0
         clock.advance(server.runner.period_ns)
         cycle()
-        assert json.loads(await reader.readline())["ok"] and server.requests == 1
+        assert json.loads(await reply)["ok"] and server.requests == 1
         writer.close()
 
     with short_dir() as where:
@@ -452,7 +454,14 @@ def test_the_socket_is_0660_and_a_live_one_is_not_taken_over() -> None:
         stale = socket.socket(socket.AF_UNIX)
         stale.bind(str(path))  # bound, never listening: what a crash leaves
         stale.close()
-        asyncio.run(_served(RigConfig(), path, lambda server: asyncio.sleep(0)))
+        asyncio.run(_served(RigConfig(), path, _answers_status))
+
+
+async def _answers_status(server: CtlServer) -> None:
+    reader, writer = await asyncio.open_unix_connection(str(server.path))
+    writer.write(b'{"cmd": "status"}\n')
+    assert json.loads(await reader.readline())["ok"]
+    writer.close()
 
 
 # -- end to end: the daemon against `rigd sim`, steered by `rigd ctl` ---------------------

@@ -26,7 +26,6 @@ from pydantic import ValidationError
 
 from ..ctlproto import MAX_REQUEST_BYTES, ProfileRequest
 from ..runner import EXIT_USAGE
-from .watchview import watch_view
 
 DEFAULT_SOCKET = "/run/rigd/rigd.sock"  # the unit's RuntimeDirectory=rigd
 
@@ -120,6 +119,8 @@ def main(argv: Sequence[str]) -> int:
         print(f"rigd ctl: refused: {first.get('error')}", file=sys.stderr)
         return 1
     if args.cmd == "watch":
+        from .watchview import watch_view  # rich: not imported by every daemon start
+
         as_json = args.json or not sys.stdout.isatty()
         return watch_view(first, replies, as_json)
     print(json.dumps(first.get("status", first), indent=2 if args.cmd == "status" else None))

@@ -69,7 +69,7 @@ def load_config(args: argparse.Namespace) -> RigConfig:
         overrides["log"] = {"dir": args.log_dir}
     if args.raw:
         overrides.setdefault("log", {})["raw"] = True
-    if getattr(args, "ctl_socket", None):
+    if args.ctl_socket:
         overrides["ctl"] = {"socket": args.ctl_socket}
     if args.config:
         return load(args.config, overrides)
@@ -138,7 +138,7 @@ async def _run(
             cfg.log.flush_s,
             raw=cfg.log.raw,
             zstd_level=cfg.log.zstd_level,
-            live_port=getattr(args, "live", None),
+            live_port=args.live,
         )
     except LogError as exc:
         key = "" if str(exc).startswith("--live") else f"{where}: log.dir: "
@@ -147,7 +147,7 @@ async def _run(
             await embedded.stop()
         _end(state, None)
         return EXIT_USAGE
-    if getattr(args, "live", None) is not None:
+    if args.live is not None:
         log.info("live view", url=f"ws://127.0.0.1:{args.live}", open_in="Foxglove")
     runner: Runner | None = None
     locked = "" if held is None else held.describe()
