@@ -250,19 +250,24 @@ def main() -> None:
         out.update({"rate_hz": rate, "duration_s": args.duration, "machine": machine})
         out["command"] = f"python bench/loop_timing.py --duration {args.duration:g} --rates "
         out["command"] += f"{rate:g} --repeats {args.repeats}"
-        for mode in args.modes.split(","):
-            runs = []
-            for _ in range(args.repeats):
+        modes = args.modes.split(",")
+        # Round-robin: each repeat runs every loop once, back to back, so a slow
+        # spell of this shared machine falls on all of them alike.
+        runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in modes}
+        for _ in range(args.repeats):
+            for mode in modes:
                 cmd = [sys.executable, __file__, "--one", mode, str(rate)]
                 cmd += ["--duration", str(args.duration)]
                 res = subprocess.run(cmd, capture_output=True, text=True, check=True)
-                runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
-            out[mode] = {"median_of_runs": _median_runs(runs), "runs": runs}
+                runs[mode].append(json.loads(res.stdout.strip().splitlines()[-1]))
+        for mode in modes:
+            out[mode] = {"median_of_runs": _median_runs(runs[mode]), "runs": runs[mode]}
             m = out[mode]["median_of_runs"]["outside_stalls"]
             print(
                 f"{rate:6.0f} Hz {mode:8} lateness p50 {m['lateness_us']['p50']} "
                 f"p99 {m['lateness_us']['p99']} µs, missed {m['missed_deadlines']}, "
-                f"frame→cmd p99 {m['frame_to_command_us']['p99']} µs",
+                f"frame→cmd p99 {m['frame_to_command_us']['p99']} µs, "
+                f"CPU {out[mode]['median_of_runs']['cpu_pct_of_one_core']} %",
                 flush=True,
             )
         dest.write_text(json.dumps(out, indent=2) + "\n")

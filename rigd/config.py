@@ -52,9 +52,9 @@ class LogConfig(_Section):
     dir: str = Field("logs", min_length=1)
     chunk_kib: int = Field(128, ge=16, le=4096, description="MCAP chunk size")
     flush_s: float = Field(1.0, gt=0.0, le=10.0, description="bounds the log lost in a crash")
-    # 15 rather than zstd's default 3: 1 s chunks are small, and the writer process
-    # has a core to itself (≈ 2 % of one at 500 Hz for 13 B/cycle less; see
-    # docs/performance.md).
+    # 15 rather than zstd's default 3: 1 s chunks are small (13 B/cycle less at
+    # 500 Hz). rigd caps the level's search depth at 2² candidates: ≤ 0.25 B/cycle
+    # more, a third less compression time (docs/performance.md).
     zstd_level: int = Field(15, ge=1, le=22, description="compression of the MCAP chunks")
     # Off by default: the bytes cost ≈ 75 B/cycle on disk, more than everything else.
     raw: bool = Field(False, description="record the raw bytes received and sent")

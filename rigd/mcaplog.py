@@ -134,16 +134,28 @@ def log_path(log_dir: str | Path, wall_start_s: float) -> Path:
     return Path(log_dir) / f"rigd-{stamp}.{millis:03d}Z.mcap"
 
 
+ZSTD_MAX_SEARCH_LOG = 2
+
+
 class _LevelledZstd:
     """Stands in for the ``zstandard`` module inside ``mcap.writer``, which calls
     ``zstandard.compress(data)`` at zstd's default level and has no option for it.
-    The level is the one of the last file opened: one per process in practice."""
+    The level is the one of the last file opened: one per process in practice.
+
+    The level's search depth is capped at 2² candidates (level 15's own is 2⁶):
+    on 1 s chunks of cycle records that costs at most 0.25 B/cycle and saves a
+    third of the compression time (docs/performance.md)."""
 
     level = 15
 
     @classmethod
     def compress(cls, data: bytes) -> bytes:
-        return zstandard.ZstdCompressor(level=cls.level).compress(data)
+        params = zstandard.ZstdCompressionParameters.from_level(cls.level, source_size=len(data))
+        if params.search_log > ZSTD_MAX_SEARCH_LOG:
+            params = zstandard.ZstdCompressionParameters.from_level(
+                cls.level, source_size=len(data), search_log=ZSTD_MAX_SEARCH_LOG
+            )
+        return zstandard.ZstdCompressor(compression_params=params).compress(data)
 
 
 def _set_zstd_level(level: int) -> None:

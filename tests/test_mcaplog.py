@@ -92,6 +92,35 @@ def test_cycle_records_are_logged_to_the_precision_they_have(
     assert logged == compact_cycle(rec)
 
 
+def test_chunk_compression_caps_the_search_depth_and_keeps_the_level() -> None:
+    """The chunks are zstd frames any reader decompresses, with their size in the
+    header. Level 15 searches at most 2² candidates; a level that searches fewer
+    (level 1) is used as zstd defines it."""
+    import zstandard
+
+    from rigd.mcaplog import ZSTD_MAX_SEARCH_LOG, _LevelledZstd
+
+    data = b"".join(
+        json.dumps({"t": k / 500, "theta": math.sin(k / 50), "state": "RUN"}).encode()
+        for k in range(2000)
+    )
+    level = _LevelledZstd.level
+    try:
+        _LevelledZstd.level = 15
+        capped = _LevelledZstd.compress(data)
+        params = zstandard.ZstdCompressionParameters.from_level(
+            15, source_size=len(data), search_log=ZSTD_MAX_SEARCH_LOG
+        )
+        assert capped == zstandard.ZstdCompressor(compression_params=params).compress(data)
+        assert capped != zstandard.ZstdCompressor(level=15).compress(data)
+        _LevelledZstd.level = 1
+        assert _LevelledZstd.compress(data) == zstandard.ZstdCompressor(level=1).compress(data)
+    finally:
+        _LevelledZstd.level = level
+    assert zstandard.frame_content_size(capped) == len(data)
+    assert zstandard.ZstdDecompressor().decompress(capped) == data
+
+
 def _cycles_in(path: Path) -> list[float]:
     with path.open("rb") as fh:
         messages = make_reader(fh).iter_messages(topics=["/rigd/cycle"])
