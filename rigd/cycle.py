@@ -25,6 +25,9 @@ from .setpoint import Ramp, SetpointProfile
 STOP_NONE, STOP_LAND, STOP_KILL = 0, 1, 2
 
 
+_CALIBRATING = frozenset({State.CALIBRATE, State.LIFT, State.HAND_LIFT})
+
+
 @dataclass(frozen=True, slots=True)
 class CycleInput:
     t_ns: int  # cycle time, ns since the run started (injected clock)
@@ -112,13 +115,17 @@ class ControlCycle:
                 }
             )
             self._frame_type = frame.frame_type.name.lower()
-        m = self.tracker.feed(frame, arrival_ns)
-        if m is None or self._pending is not None:
+        if not self.tracker.feed(frame, arrival_ns) or self._pending is not None:
             return
         st = self.state
         if st is State.WAIT:
             self._pending = Event.FRAMES_OK
-        elif st is State.CALIBRATE and self.calibrator.feed_still(arrival_ns, m):
+            return
+        if st not in _CALIBRATING:
+            return  # the angle is all the other states need, and feed updated it
+        m = self.tracker.est.matrix
+        assert m is not None
+        if st is State.CALIBRATE and self.calibrator.feed_still(arrival_ns, m):
             hand = self.cfg.calibration.mode == "hand"
             self._pending = Event.STILL_HAND if hand else Event.STILL
         elif st in (State.LIFT, State.HAND_LIFT):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,10 +98,19 @@ class Estimate:
     seq: int = -1
     t_us: int = 0
     arrival_ns: int = 0
-    matrix: Mat3 | None = None
+    rows: list[list[float]] | None = None  # the matrix as it arrived, row-major
     theta: float = math.nan
     omega: float = 0.0
     tilt: float = math.nan
+    _matrix: Mat3 | None = None
+
+    @property
+    def matrix(self) -> Mat3 | None:
+        """The matrix as an array, made when first asked for: only the calibration
+        needs one, and making it on every frame cost more than the angle itself."""
+        if self._matrix is None and self.rows is not None:
+            self._matrix = np.asarray(self.rows, dtype=np.float64)
+        return self._matrix
 
 
 class FrameTracker:
@@ -120,35 +130,34 @@ class FrameTracker:
         self._raw_since_ns = 0
         self.stalls: deque[tuple[int, int]] = deque(maxlen=64)  # host stalls (start, end)
 
-    def feed(self, frame: Orientation, arrival_ns: int) -> Mat3 | None:
-        """Take one orientation frame; the matrix when it is a valid rotation."""
+    def feed(self, frame: Orientation, arrival_ns: int) -> bool:
+        """Take one orientation frame; True when it is a valid rotation."""
         rows = frame.matrix()
         if not is_rotation_rows(rows, self.cfg.rotation_tol):
             self.invalid_frames += 1
             self.invalid_streak += 1
-            return None
-        m = np.asarray(rows, dtype=np.float64)
+            return False
         self.invalid_streak = 0
         self.valid_frames += 1
         est = self.est
-        if est.matrix is not None and frame.t_us == est.t_us:
+        if est.rows is not None and frame.t_us == est.t_us:
             self.clock_frozen_frames += 1
         else:
             self.clock_frozen_frames = 0
         if frame.raw != self._last_raw:
             self._last_raw = frame.raw
             self._raw_since_ns = arrival_ns
-        est.seq, est.t_us, est.arrival_ns, est.matrix = frame.seq, frame.t_us, arrival_ns, m
+        est.seq, est.t_us, est.arrival_ns = frame.seq, frame.t_us, arrival_ns
+        est.rows, est._matrix = rows, None
         while self.stalls and self.stalls[0][1] <= arrival_ns:
             self.stalls.popleft()  # stalls before this frame no longer matter
         if self.calibration is not None:
-            self._update_angle(m)
-        return m
+            self._update_angle(rows[2])
+        return True
 
-    def _update_angle(self, m: Mat3) -> None:
+    def _update_angle(self, up: Sequence[float]) -> None:
         est, cal = self.est, self.calibration
         assert cal is not None
-        up = m[2]
         est.theta = beam_angle(up, cal)
         est.tilt = axis_tilt(up, cal)
         # Debounce: the median of the last few frames must exceed the tolerance,
@@ -162,14 +171,15 @@ class FrameTracker:
 
     def set_calibration(self, cal: AxisCalibration) -> None:
         self.calibration = cal
-        if self.est.matrix is not None:
-            self.est.theta = beam_angle(self.est.matrix[2], cal)
-            self.est.tilt = axis_tilt(self.est.matrix[2], cal)
+        rows = self.est.rows
+        if rows is not None:
+            self.est.theta = beam_angle(rows[2], cal)
+            self.est.tilt = axis_tilt(rows[2], cal)
 
     def age_ns(self, now_ns: int) -> int:
         """Frame age, less the time the host itself was stalled since that frame
         arrived (a frame read just before a stall must not look stale after it)."""
-        if self.est.matrix is None:
+        if self.est.rows is None:
             return 0
         arrival = self.est.arrival_ns
         if not self.stalls:  # the usual case: no stall since the latest frame

@@ -63,7 +63,7 @@ def _invalid(c: ControlCycle, inp: CycleInput) -> Fault | None:
 
 def _stale(c: ControlCycle, inp: CycleInput) -> Fault | None:
     t = c.tracker
-    if t.est.matrix is None:
+    if t.est.rows is None:
         return None
     age_ms = t.age_ns(inp.t_ns) / 1e6
     if age_ms <= c.cfg.safety.stale_ms:

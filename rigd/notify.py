@@ -57,7 +57,7 @@ class Supervisor:
             self._next_status_ns = now_ns + STATUS_EVERY_NS
             out.append("STATUS=" + status_line(cycle))
         if self.watchdog_ns is not None and now_ns >= self._next_watchdog_ns:
-            fresh = cycle.tracker.est.matrix is not None
+            fresh = cycle.tracker.est.rows is not None
             fresh = fresh and cycle.tracker.age_ns(now_ns) < self.stale_ns
             if fresh and late_ns <= self.period_ns and cycle.late_streak == 0:
                 self._next_watchdog_ns = now_ns + self.watchdog_ns // 2

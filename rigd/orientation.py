@@ -46,7 +46,10 @@ def is_rotation_rows(rows: Sequence[Sequence[float]], tol: float) -> bool:
         a0 * a2 + b0 * b2 + c0 * c2,
         a1 * a2 + b1 * b2 + c1 * c2,
     )
-    if max(abs(g) for g in gram) > tol:
+    g0, g1, g2, g3, g4, g5 = gram  # unrolled: a generator here cost a µs per frame
+    if abs(g0) > tol or abs(g1) > tol or abs(g2) > tol:
+        return False
+    if abs(g3) > tol or abs(g4) > tol or abs(g5) > tol:
         return False
     det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
     return det > 0.0
@@ -144,7 +147,7 @@ def calibrate_axis(m1: Mat3, m2: Mat3) -> AxisCalibration | None:
     )
 
 
-def beam_angle(up_sensor: Vec3, cal: AxisCalibration) -> float:
+def beam_angle(up_sensor: Vec3 | Sequence[float], cal: AxisCalibration) -> float:
     """Signed beam angle (radians, −π…π), 0 at rest, positive in the lift direction.
 
     "Up" in sensor coordinates turns about the axis by −θ when the beam turns by
@@ -163,7 +166,7 @@ def beam_angle(up_sensor: Vec3, cal: AxisCalibration) -> float:
     return math.atan2(cross, ax * bx + ay * by + az * bz)
 
 
-def axis_tilt(up_sensor: Vec3, cal: AxisCalibration) -> float:
+def axis_tilt(up_sensor: Vec3 | Sequence[float], cal: AxisCalibration) -> float:
     """Signed angle between the bearing axis and the horizontal (radians).
 
     Zero while the stand stands upright; it grows when the stand tips over.
