@@ -9,11 +9,10 @@ For each rate, three loops do exactly the same work (the daemon's run loop:
 ``Runner.tick`` against `rigd sim` on a pty, MCAP logging on) and differ only in
 how they wake: rigd's pacer (timerfd on absolute deadlines), ``loop.call_at`` on
 absolute deadlines, and ``asyncio.sleep(period)``. Each run is its own process,
-so CPU and peak RSS are its own. A canary process on each CPU (at nice 19)
-sleeps 1 ms at a time beside it and records its own wake-up gaps: a gap over
-2 ms, less the time the canary waited for a CPU, is a stall of the machine (this
-VM stalls one vCPU or all of them), which no code in the daemon can prevent.
-Every figure is given raw and with the
+so CPU and peak RSS are its own. A canary process on each CPU sleeps 1 ms at a
+time beside it and records its own wake-up gaps: a gap over 2 ms is a stall of
+the machine (this VM stalls one vCPU or all of them), which no code in the
+daemon can prevent. Every figure is given raw and with the
 cycles that overlap a stall left out. Writes bench/results/loop_timing_<rate>.json.
 """
 
@@ -37,22 +36,19 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 MODES = ("rigd", "call_at", "sleep", "frame")
 STALL_GAP_NS = 2_000_000  # a canary sleeping 1 ms that wakes 2 ms later was off the CPU ≥ 1 ms
-# The canary runs at nice 19 so that its thousand wake-ups a second never preempt
-# the loop (at nice 0 they did, mid-cycle: frame → command p99 335 µs against 250,
-# raw). Waiting for a CPU behind our own processes is then not a stall: the time
-# the canary spent runnable (schedstat's run-queue wait) is taken off each gap.
+# At nice 0 the canaries' wake-ups sometimes preempt the loop mid-cycle, which
+# lengthens its tails a little; at nice 19, with their run-queue wait taken off
+# each gap, they missed a 94 ms stall (bench E in docs/performance.md).
 CANARY = f"""
-import json, os, select, sys, time
-os.nice(19)
-stat = os.open("/proc/thread-self/schedstat", os.O_RDONLY)
-waited = lambda: int(os.pread(stat, 100, 0).split()[1])
-gaps, last, last_wait, limit = [], time.monotonic_ns(), waited(), {STALL_GAP_NS}
+import json, sys, time
+gaps, last, limit = [], time.monotonic_ns(), {STALL_GAP_NS}
 sys.stdout.write("READY\\n"); sys.stdout.flush()
+import select
 while not select.select([sys.stdin], [], [], 0.001)[0]:
-    now, wait = time.monotonic_ns(), waited()
-    if now - last - (wait - last_wait) > limit:
+    now = time.monotonic_ns()
+    if now - last > limit:
         gaps.append((last, now))
-    last, last_wait = now, wait
+    last = now
 sys.stdout.write(json.dumps(gaps)); sys.stdout.flush()
 """
 
