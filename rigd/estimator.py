@@ -102,15 +102,12 @@ class Estimate:
     theta: float = math.nan
     omega: float = 0.0
     tilt: float = math.nan
-    _matrix: Mat3 | None = None
 
     @property
     def matrix(self) -> Mat3 | None:
-        """The matrix as an array, made when first asked for: only the calibration
-        needs one, and making it on every frame cost more than the angle itself."""
-        if self._matrix is None and self.rows is not None:
-            self._matrix = np.asarray(self.rows, dtype=np.float64)
-        return self._matrix
+        """The matrix as an array, made when asked for: only the calibration and the
+        lift need one, and making it on every frame cost more than the angle itself."""
+        return None if self.rows is None else np.asarray(self.rows, dtype=np.float64)
 
 
 class FrameTracker:
@@ -147,8 +144,7 @@ class FrameTracker:
         if frame.raw != self._last_raw:
             self._last_raw = frame.raw
             self._raw_since_ns = arrival_ns
-        est.seq, est.t_us, est.arrival_ns = frame.seq, frame.t_us, arrival_ns
-        est.rows, est._matrix = rows, None
+        est.seq, est.t_us, est.arrival_ns, est.rows = frame.seq, frame.t_us, arrival_ns, rows
         while self.stalls and self.stalls[0][1] <= arrival_ns:
             self.stalls.popleft()  # stalls before this frame no longer matter
         if self.calibration is not None:
