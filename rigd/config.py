@@ -110,7 +110,7 @@ class ControlConfig(_Section):
     d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
     rate_window_frames: int = Field(4, ge=2, le=100, description="cycles in the rate fit")
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
-    i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="integrate only within")
+    i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="beyond it, I bleeds to 0")
 
     _profile_sorted = field_validator("profile")(in_time_order)
 

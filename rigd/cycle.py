@@ -19,6 +19,7 @@ from .estimator import NS, Calibrator, FrameTracker, slope
 from .monitors import check_faults
 from .pid import Pid, PidGains, PidTerms
 from .protocol import THROTTLE_FULL, Decoder, Orientation, Status, encode_command
+from .restbrake import RestBrake
 from .safety import Event, Fault, FaultCode, State, step
 from .setpoint import Ramp, SetpointProfile
 
@@ -40,6 +41,9 @@ class CycleInput:
     target_rad: float | None = None  # an experiment's setpoint, instead of the profile's
     target_rate_rad_s: float | None = None  # and how fast to ramp to it (None: the config's)
     locked: str = ""  # the fault latch's cause: never arm (empty: no latch)
+    # An experiment asks the beam to rest at 0°: motor idle but for braking a
+    # swing's downswings, integrator cleared (rigd.restbrake)
+    rest: bool = False
 
 
 @dataclass(slots=True)
@@ -74,6 +78,14 @@ class ControlCycle:
             PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit, i_band=math.radians(c.i_band_deg))
         )
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)
+        # The throttle that holds 90°: the model's when there is one, else ks.
+        model = cfg.model
+        self._hover_gain = c.ks
+        if model is not None:
+            self._hover_gain = (
+                model.mass_kg * model.g_m_s2 * model.l_m_m / (model.f_max_n * model.l_t_m)
+            )
+        self.rest_brake = RestBrake(self._hover_gain, cfg.loop.rate_hz)
         self._setpoint_rate = math.radians(c.setpoint_rate_deg_s)
         self.ramp = Ramp(self._setpoint_rate)
         self.state = State.WAIT
@@ -232,11 +244,7 @@ class ControlCycle:
 
     # -- control --------------------------------------------------------------
     def _feed_forward(self, setpoint: float) -> float:
-        model = self.cfg.model
-        if model is not None:
-            k = model.mass_kg * model.g_m_s2 * model.l_m_m / (model.f_max_n * model.l_t_m)
-            return k * math.sin(setpoint)
-        return self.cfg.control.ks * math.sin(setpoint)
+        return self._hover_gain * math.sin(setpoint)
 
     def _throttle(self, inp: CycleInput, dt_s: float) -> tuple[float, bool]:
         t_ns = inp.t_ns
@@ -252,7 +260,9 @@ class ControlCycle:
         if st in (State.RUN, State.LANDING):
             t_run = (t_ns - self.state_since_ns) / NS
             target = 0.0
-            if st is State.RUN:
+            if st is State.RUN and inp.rest:
+                target = 0.0
+            elif st is State.RUN:
                 target = self.profile.target(t_run) if inp.target_rad is None else inp.target_rad
                 rate = inp.target_rate_rad_s
                 self.ramp.rate = self._setpoint_rate if rate is None else rate
@@ -270,7 +280,14 @@ class ControlCycle:
                 )
             sp = self.ramp.step(target, dt_s)
             est = self.tracker.est
-            self.terms = self.pid.update(sp, est.theta, est.omega, self._feed_forward(sp), dt_s)
+            rest = inp.rest and st is State.RUN
+            ff = self._feed_forward(sp)
+            # Resting, the PID runs with a ceiling of 0, which clears its integrator,
+            # so that the hand-back to it is bumpless.
+            self.terms = self.pid.update(sp, est.theta, est.omega, ff, dt_s, 0.0 if rest else None)
+            if rest:
+                return self.rest_brake.update(t_ns / NS, est.theta), True
+            self.rest_brake.reset()
             return self.terms.u, True
         return 0.0, False
 

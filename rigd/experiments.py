@@ -23,6 +23,8 @@ class Experiment(Protocol):
     @property
     def target_rate_rad_s(self) -> float | None: ...  # its ramp rate (None: the config's)
     @property
+    def rest(self) -> bool: ...  # rest at 0°: motor idle but for braking a swing
+    @property
     def land(self) -> bool: ...  # finished: land and disarm, then end the run
     @property
     def done(self) -> bool: ...  # end the run now (the motor is already off)
@@ -38,6 +40,7 @@ class _Requests:
         self.land = False
         self.target_rad: float | None = None
         self.target_rate_rad_s: float | None = None
+        self.rest = False
 
 
 class _Window:
@@ -119,32 +122,36 @@ class StepFromRest(_Requests):
     """A setpoint step from real rest, for checking a model and gains.
 
     After the climb, descend to 0° at ``descent_deg_s`` (slow enough for thrust
-    to brake the fall: a swing left at the bottom dies only by friction, which
-    takes minutes), hold 0° until the beam is still near rest, then command
-    ``target`` for ``hold_s``, then land. A step from a still-swinging beam would
-    not be the step the gains were designed for."""
+    to brake the fall). Held there by the PID the beam is not at rest (thrust
+    cannot pull down; see :mod:`rigd.restbrake`), so once the ramp is down and
+    the beam near 0°, ask the run to rest: the motor idles (armed, throttle 0,
+    the integrator cleared) but for braking the swing's downswings. When the beam
+    is still, command ``target`` for ``hold_s``, bumplessly from that state; then
+    land. A step from a still-swinging beam would not be the step the gains were
+    designed for."""
 
     def __init__(
         self,
         target_deg: float = 90.0,
         hold_s: float = 4.0,
-        rest_tol_deg: float = 0.5,
+        rest_tol_deg: float = 0.3,
         near_deg: float = 3.0,
         rest_s: float = 1.5,
-        i_rest: float = 0.0005,
         max_wait_s: float = 60.0,
         descent_deg_s: float = 20.0,
     ) -> None:
         self.target = math.radians(target_deg)
         self.hold_s, self.rest_s, self.max_wait_s = hold_s, rest_s, max_wait_s
-        self.i_rest = i_rest
         self.rest_tol, self.near_rad = math.radians(rest_tol_deg), math.radians(near_deg)
         super().__init__()
         self.target_rad = 0.0  # down to rest first, slowly
         self.target_rate_rad_s = math.radians(descent_deg_s)
         self.stepped_at: float | None = None
+        self.rest_at: float | None = None  # when the run was asked to rest
         self._run_since: float | None = None
-        self._recent = _Window(rest_s)
+        self._smooth = _Window(0.1)  # the angle over 0.1 s: sensor noise averaged out
+        self._recent = _Window(rest_s)  # its mean, over rest_s
+        self._near = _Window(0.5)
 
     def observe(self, record: dict[str, Any]) -> None:
         t, state, theta = record["t"], record["state"], record["theta"]
@@ -158,19 +165,34 @@ class StepFromRest(_Requests):
         if self.stepped_at is not None:
             self.land = t - self.stepped_at >= self.hold_s
             return
-        waited = t - self._run_since
-        self._recent.add(t, theta)
-        spanned = self._recent.covered_s >= 0.95 * self.rest_s
-        # Still, not exactly at 0°: ORIENT8 steps are 0.45°, and D-term noise that
-        # the throttle clamp rectifies (never below 0) holds the beam 1–2° up.
-        values = np.asarray(self._recent.values(), dtype=np.float64)
-        at_rest = (
-            spanned
-            and float(np.std(values)) < self.rest_tol
-            and abs(float(np.mean(values))) < self.near_rad
-            # and the controller at rest too: no trim left from the lift's seed
-            and abs(record["i"] or 0.0) < self.i_rest
-        )
-        if at_rest or waited > self.max_wait_s:
+        self._smooth.add(t, theta)
+        smooth = self._smooth.values()
+        self._recent.add(t, sum(smooth) / len(smooth))
+        self._near.add(t, theta)
+        if self.rest_at is None:
+            self._watch_descent(t, record["setpoint"])
+        elif self._at_rest(t) or t - self._run_since > self.max_wait_s:
             self.target_rad, self.stepped_at = self.target, t
             self.target_rate_rad_s = None  # the step at the config's ramp, as tuned
+            self.rest = False
+
+    def _watch_descent(self, t: float, setpoint: float | None) -> None:
+        """The ramp is down and the beam has been near 0° for half a second."""
+        near = self._near
+        if (
+            setpoint == 0.0
+            and near.covered_s >= 0.45
+            and max(abs(v) for v in near.values()) < self.near_rad
+        ):
+            self.rest, self.rest_at = True, t
+
+    def _at_rest(self, t: float) -> bool:
+        """Resting for ``rest_s`` (more than a swing period), and the swing's
+        amplitude over it (√2 × the standard deviation of the smoothed angle: a
+        sine's) below ``rest_tol``, near 0°."""
+        assert self.rest_at is not None
+        if t - self.rest_at < 0.95 * self.rest_s:
+            return False
+        values = np.asarray(self._recent.values(), dtype=np.float64)
+        amplitude = math.sqrt(2.0) * float(np.std(values))
+        return amplitude < self.rest_tol and abs(float(np.mean(values))) < self.near_rad

@@ -56,7 +56,7 @@ class Runner:
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
         self._pending: tuple[int, bytes, Sequence[tuple[int, bytes]], int] | None = None
-        self._last_inputs: tuple[int, bool, str, bool, float | None, float | None, str] = (
+        self._last_inputs: tuple[int, bool, str, bool, float | None, float | None, str, bool] = (
             STOP_NONE,
             True,
             "",
@@ -64,6 +64,7 @@ class Runner:
             None,
             None,
             "",
+            False,
         )
 
     @property
@@ -156,11 +157,12 @@ class Runner:
         release = exp is not None and exp.release
         target = self.remote.target_rad(t_ns) if exp is None else exp.target_rad
         target_rate = None if exp is None else exp.target_rate_rad_s
+        rest = exp is not None and exp.rest
         if exp is not None and exp.land:
             stop = max(stop, STOP_LAND)
             self.stop_reason = self.stop_reason or "experiment finished"
         locked = self.locked
-        inputs = (stop, link_up, link_error, release, target, target_rate, locked)
+        inputs = (stop, link_up, link_error, release, target, target_rate, locked, rest)
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
             # feed the cycle exactly what it saw.
@@ -178,6 +180,7 @@ class Runner:
                     "target_rad": target,
                     "target_rate_rad_s": target_rate,
                     "locked": locked,
+                    "rest": rest,
                 },
             )
         index = self.cycle.cycles
@@ -189,7 +192,17 @@ class Runner:
             )
         tx, self.last_events = self.cycle.command(
             CycleInput(
-                t_ns, late_ns, rx, link_up, stop, link_error, release, target, target_rate, locked
+                t_ns,
+                late_ns,
+                rx,
+                link_up,
+                stop,
+                link_error,
+                release,
+                target,
+                target_rate,
+                locked,
+                rest,
             )
         )
         self._pending = (t_ns, tx, rx, index)

@@ -10,6 +10,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -286,6 +287,7 @@ def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
         text=True,
         cwd=ROOT,
     )
+    assert rep.returncode == 0, rep.stderr[-2000:]
     steps = json.loads(rep.stdout)["control"]["steps"]
     (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
     t0, t1 = step["t_start"], step["t_start"] + step["duration_s"]
@@ -296,28 +298,38 @@ def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
     return step, worst
 
 
-def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path) -> None:
+@pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
+def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_type: str) -> None:
     """The gains `rigd tune` chose (config/sim-tuned.toml), run by the daemon as
-    `rigd experiment step-from-rest` over a pty and measured by `rigd replay`:
-    rise and 2 % settling within 20 % of the tuner's prediction; overshoot ≤ 2 %
-    and within one ORIENT8 step (0.5 % of 90°) of it, the finest the sensor
-    resolves. A step during which the machine stalled (a cycle or a frame more
-    than a period late) measures the VM, not rigd: it is run once more. On the
-    simulated clock, ten noise seeds settle within 0.545–0.560 s."""
-    toml = "config/sim-tuned.toml"
-    step, worst_late_s = tuned_step(tmp_path / "1", toml)
+    `rigd experiment step-from-rest` over a pty with either frame type and measured
+    by `rigd replay`: the step starts from rest, and matches the tuner's prediction
+    for that frame type. The fixed-rate loop's phase to the frames is arbitrary,
+    so a frame is 0 to 1 period old when used: the prediction is the range between
+    those two (the tune bounds the worse, 1 period). Rise and 2 % settling within
+    20 % of it; overshoot ≤ 2 % and within one ORIENT8 step (0.5 % of 90°) of it,
+    the finest the sensor resolves. A step during which the machine stalled (a
+    cycle or a frame more than a period late) measures the VM, not rigd: it is
+    run once more."""
+    toml = tmp_path / "tuned.toml"
+    text = (ROOT / "config" / "sim-tuned.toml").read_text()
+    toml.write_text(text.replace('frame_type = "orient8"', f'frame_type = "{frame_type}"'))
+    step, worst_late_s = tuned_step(tmp_path / "1", str(toml))
     if worst_late_s > 0.005:
-        step, worst_late_s = tuned_step(tmp_path / "2", toml)
-    cfg = load(ROOT / toml)
+        step, worst_late_s = tuned_step(tmp_path / "2", str(toml))
+    cfg = load(toml)
+    assert cfg.serial.frame_type == frame_type
     gains = {p: getattr(cfg.control, p) for p in PARAMS}
-    pred = step_metrics(gains, plant_of(cfg, True, toml), loop_of(cfg))
-    seen = {k: step[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")}
-    context = (seen, {k: pred[k] for k in seen}, f"worst stall {worst_late_s * 1e3:.2f} ms")
-    assert abs(step["from_deg"]) < 3.0
+    plant, loop = plant_of(cfg, True, str(toml)), loop_of(cfg)
+    preds = [step_metrics(gains, plant, replace(loop, delay_frames=d)) for d in (0.0, 1.0)]
+    keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
+    lo = {k: min(p[k] for p in preds) for k in keys}
+    hi = {k: max(p[k] for p in preds) for k in keys}
+    context = ({k: step[k] for k in keys}, lo, hi, f"worst stall {worst_late_s * 1e3:.2f} ms")
+    assert abs(step["from_deg"]) < 0.5, step["from_deg"]
     for key in ("rise_time_s", "settling_time_s"):
-        assert step[key] == pytest.approx(pred[key], rel=0.20), context
-    assert pred["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0, context
-    assert abs(step["overshoot_pct"] - pred["overshoot_pct"]) <= 0.5, context
+        assert 0.8 * lo[key] <= step[key] <= 1.2 * hi[key], context
+    assert hi["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0, context
+    assert lo["overshoot_pct"] - 0.5 <= step["overshoot_pct"] <= hi["overshoot_pct"] + 0.5, context
 
 
 def test_frame_synchronised_mode_holds_and_answers_each_frame_at_once(tmp_path: Path) -> None:

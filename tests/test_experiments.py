@@ -5,11 +5,15 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from rigd.config import RigConfig
+import pytest
+
+from conftest import ROOT
+from rigd.config import RigConfig, load
 from rigd.experiments import FreeSwing, StepFromRest
 from rigd.mcaplog import McapSink, run_metadata
 from rigd.protocol import PC_TO_MCU, Command, Decoder
 from rigd.replay.verify import verify
+from rigd.sim.device import SimDevice
 from rigd.sim.virtual import run_virtual
 from rigd.sink import MemorySink
 
@@ -45,3 +49,39 @@ def test_step_from_rest_waits_for_rest_then_steps_and_lands(tmp_path: Path) -> N
     assert runner.state.value == "DONE" and runner.cycle.fault is None
     result = verify(path)
     assert result.exact, result.first_divergence
+
+
+SECOND_BEAM = {"j_kgm2": 0.0072, "f_max_n": 8.0, "motor_tau_s": 0.045}  # slower, weaker motor
+
+
+@pytest.mark.parametrize("beam", [{}, SECOND_BEAM], ids=["seed beam", "second beam"])
+def test_step_from_rest_starts_from_true_rest(beam: dict[str, float]) -> None:
+    """`rigd experiment step-from-rest` with ORIENT8 and the tuned gains, judged by
+    the simulated beam's true state: the wait ends within 3 s of the beam coming to
+    rest (its swing amplitude √(θ² + ω²/ω_n²) below 0.3° from then on), the step
+    begins within 0.3° of rest, with the integrator cleared and the motor idle."""
+    base = load(ROOT / "config" / "sim-tuned.toml").model_dump()
+    base["sim"]["plant"].update(beam)
+    cfg = RigConfig.model_validate(base)
+    p = cfg.sim.plant
+    wn2 = p.mass_kg * p.g_m_s2 * p.l_m_m / p.j_kgm2
+    truth: list[tuple[float, float, float]] = []
+    exp = StepFromRest(90.0, hold_s=1.0)
+
+    def watch(device: SimDevice) -> None:
+        s = device.plant.s
+        amp = math.degrees(math.sqrt(s.theta**2 + s.omega**2 / wn2))
+        truth.append((device.t_ns / 1e9, math.degrees(s.theta), amp))
+
+    runner, _ = run_virtual(cfg, None, None, MemorySink(), experiment=exp, each_cycle=watch)
+    assert exp.stepped_at is not None and exp.rest_at is not None
+    before = [x for x in truth if x[0] <= exp.stepped_at]
+    moving = [t for t, _, amp in before if amp >= 0.3]
+    rest_since = moving[-1] if moving else before[0][0]
+    theta_at_step = before[-1][1]
+    assert exp.stepped_at - rest_since <= 3.0, (exp.rest_at, rest_since, exp.stepped_at)
+    assert abs(theta_at_step) < 0.3, theta_at_step
+    sink = runner.sink
+    step = next(c for c in sink.cycles if c["t"] >= exp.stepped_at)  # type: ignore[attr-defined]
+    assert step["i"] == 0.0 and step["u"] == 0.0
+    assert runner.state.value == "DONE" and runner.cycle.fault is None

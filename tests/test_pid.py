@@ -121,3 +121,60 @@ def test_non_finite_input_never_reaches_the_integrator(bad: float) -> None:
         held = pid.update(*args, ff=0.1, dt_s=0.01)
         assert held == good
     assert (pid.i_term, pid.rate_filtered) == (i, f)
+
+
+# The trap of issue 14: the tuned gains (i_band 1.69°) at a 0° target, the beam 2.3°
+# up, an integrator of +0.0138 left from the lift. Frozen outside the band, I held
+# there for a minute: P (−0.011) + I gave just the throttle that holds the beam 2.3° up.
+TRAP = PidGains(kp=0.27, ki=0.35, kd=0.05, d_filter_hz=50.0, i_limit=0.5, i_band=math.radians(1.69))
+
+
+def test_outside_the_band_the_integrator_bleeds_toward_zero() -> None:
+    """At the trap's error, I falls toward 0 at ki·band per second and stops there,
+    never crossing; inside the band it integrates the error as before."""
+    pid = Pid(TRAP)
+    pid.i_term = 0.0138
+    rate = TRAP.ki * TRAP.i_band
+    t = pid.update(0.0, math.radians(2.3), 0.0, 0.0, 0.005)
+    assert t.i == pytest.approx(0.0138 - rate * 0.005)
+    for _ in range(round(0.0138 / rate / 0.005) + 10):
+        t = pid.update(0.0, math.radians(2.3), 0.0, 0.0, 0.005)
+    assert t.i == 0.0 and t.u == 0.0
+    inside = pid.update(0.0, math.radians(1.0), 0.0, 0.0, 0.005)
+    assert inside.i == 0.0  # would go negative, but I + FF stays ≥ u_min
+    pid.i_term = 0.01
+    inside = pid.update(0.5, 0.5 - math.radians(1.0), 0.0, 0.3, 0.005)
+    assert inside.i == pytest.approx(0.01 + TRAP.ki * math.radians(1.0) * 0.005)
+
+
+def test_no_equilibrium_held_away_from_the_target_outside_the_band() -> None:
+    """The trap in closed loop, on the simulated rig's beam (rigd.sim.plant): start
+    2.3° up, held, with the lift's integrator. The beam must come down to the target
+    instead of staying there (with the integrator frozen it stays above 2°)."""
+    from rigd.config import PlantConfig
+    from rigd.sim.plant import BeamPlant, PlantState
+
+    plant = BeamPlant(PlantConfig(), PlantState(theta=math.radians(2.3), u_motor=0.0051))
+    pid = Pid(TRAP)
+    pid.i_term = 0.0138
+    theta_deg = []
+    for _ in range(round(20.0 / 0.005)):
+        s = plant.s
+        u = pid.update(0.0, s.theta, s.omega, 0.0, 0.005).u
+        for _ in range(5):
+            plant.step(u, 0.001)
+        theta_deg.append(math.degrees(plant.s.theta))
+    assert abs(pid.i_term) < 1e-6
+    assert max(abs(x) for x in theta_deg[-1000:]) < 1.69  # inside the band, swinging down
+
+
+def test_a_lowered_ceiling_holds_the_integrator_to_it() -> None:
+    """``u_max`` for one step clamps the output and I + FF to it: a ceiling of 0 at a
+    0° setpoint (no feed-forward) leaves the integrator cleared."""
+    pid = Pid(G)
+    pid.i_term = 0.05
+    t = pid.update(0.0, -0.01, 0.0, 0.0, 0.005, u_max=0.0)
+    assert t.u == 0.0 and t.i == 0.0
+    pid.i_term = 0.2
+    t = pid.update(1.0, 0.9, 0.0, 0.1, 0.005, u_max=0.15)
+    assert t.u == 0.15 and t.saturated and t.i + t.ff <= 0.15 + 1e-12

@@ -57,15 +57,17 @@ def test_batch_predicts_the_daemons_step() -> None:
 
 
 def test_batch_pid_matches_the_daemons_pid_term_by_term() -> None:
-    """Fed the same measurements, the vectorised PID and rigd.pid.Pid agree."""
+    """Fed the same measurements, the vectorised PID and rigd.pid.Pid agree, the
+    integrator's bleed outside the band included (it starts with a trim to bleed)."""
     gains = PidGains(0.4, 0.6, 0.05, 30.0, 0.5, i_band=math.radians(5))
     pid = Pid(gains)
+    pid.i_term = 0.02
     model = BeamModel(one(5.5e-3), one(0.2465), one(2.54), one(1.85e-4), one(1.06e-4), one(0.03))
     g = Gains(one(0.4), one(0.6), one(0.05), one(0.0), one(30.0), one(0.5), math.radians(5))
     loop = LoopSpec(
         noise_rad=0.0, quant_rad=0.0, rate_window=2, delay_frames=0, setpoint_rate_rad_s=1e9
     )
-    trace = simulate(model, g, loop, np.array([0.6]), np.array([0.0]), 1.0)
+    trace = simulate(model, g, loop, np.array([0.6]), np.array([0.0]), 1.0, i_term0=0.02)
     # Re-run rigd.pid on the angles the batch controller saw and compare throttles.
     th = trace.theta[:, 0]
     for k in range(150):
@@ -95,6 +97,8 @@ def test_tune_cli_prints_and_writes(tmp_path, capsys) -> None:  # type: ignore[n
             "--model-from-sim",
             "--maxiter",
             "2",
+            "--restarts",
+            "2",
             "--write",
             "--plot",
             str(png),
@@ -120,17 +124,19 @@ def test_tune_needs_a_complete_model(tmp_path, capsys) -> None:  # type: ignore[
 
 
 def test_full_tune_meets_the_seed_targets() -> None:
-    """`rigd tune`'s whole search (default settings, about 45 s) on the seed's beam
-    with a 30 ms motor lag, 200 Hz ORIENT8: the chosen gains' predicted 0→90° step
-    overshoots ≤ 2 % and settles within 2 % in ≤ 0.6 s; the seed's own gains do
-    not come close (≈ 12 %, ≈ 2 s)."""
+    """`rigd tune`'s whole search (default settings, about 100 s on 2 cores) on the
+    seed's beam with a 30 ms motor lag, 200 Hz ORIENT8: the chosen gains' predicted
+    0→90° step overshoots ≤ 2 % and settles within 2 % in ≤ 0.6 s, and a second
+    restart confirms the best; the seed's own gains do not come close (≈ 12 %, ≈ 2 s)."""
     from rigd.cli.tune import loop_of, plant_of
-    from rigd.tune.tuner import PARAMS, step_metrics, tune
+    from rigd.tune.search import tune
+    from rigd.tune.tuner import PARAMS, step_metrics
 
     cfg = RigConfig()
     plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
-    chosen = tune(plant, loop)
-    after = step_metrics(chosen, plant, loop)
+    result = tune(plant, loop)
+    after = step_metrics(result.gains, plant, loop)
     before = step_metrics({p: float(getattr(cfg.control, p)) for p in PARAMS}, plant, loop)
     assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.6, after
+    assert result.confirmed, result.report()
     assert before["overshoot_pct"] > 10.0 and before["settling_time_s"] > 1.5

@@ -13,7 +13,8 @@ from ..configwrite import update_config
 from ..errors import ConfigError
 from ..runner import EXIT_USAGE
 from ..tune.batch import LoopSpec
-from ..tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics, tune
+from ..tune.search import MAXITER, RESTARTS, TuneResult, tune
+from ..tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,8 +34,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--plot", type=Path, metavar="PNG", help="predicted steps, current vs tuned")
     p.add_argument("--write", action="store_true", help="write the gains into --config")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--maxiter", type=int, default=60)
+    p.add_argument("--seed", type=int, default=1, help="the restarts' seeds derive from it")
+    p.add_argument(
+        "--restarts", type=int, default=RESTARTS, help="independent searches (at least 2)"
+    )
+    p.add_argument("--maxiter", type=int, default=MAXITER, help="generations per restart")
+    p.add_argument("--jobs", type=int, help="restarts at once (default: one per core)")
     return p
 
 
@@ -72,56 +77,31 @@ def loop_of(cfg: RigConfig) -> LoopSpec:
         quant_rad=quant,
         noise_rad=cfg.sim.noise,
         rate_window=cfg.control.rate_window_frames,
+        # the frame-synchronised loop answers each frame at once (frame → command
+        # about 0.13 ms); a fixed-rate one up to a period late
+        delay_frames=1.0 if cfg.loop.mode == "fixed" else 0.0,
     )
 
 
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
+        if args.restarts < 2:
+            raise ConfigError("--restarts", "restarts", "needs at least 2 to check each other")
         cfg = load(args.config)
         plant = plant_of(cfg, args.model_from_sim, str(args.config))
     except ConfigError as exc:
         print(f"rigd tune: {exc}", file=sys.stderr)
         return EXIT_USAGE
     loop = loop_of(cfg)
-    c = cfg.control
-    current = {p: float(getattr(c, p)) for p in PARAMS}
-    from tqdm import tqdm
-
-    with tqdm(
-        total=args.maxiter,
-        unit="gen",
-        leave=False,
-        file=sys.stderr,
-        disable=not sys.stderr.isatty(),
-    ) as bar:
-        chosen = tune(
-            plant,
-            loop,
-            Scenario(max_overshoot_pct=args.max_overshoot_pct),
-            seed=args.seed,
-            maxiter=args.maxiter,
-            on_generation=lambda: bar.update(1),
-        )
+    current = {p: float(getattr(cfg.control, p)) for p in PARAMS}
+    result = _search(args, plant, loop)
+    chosen = result.gains
     before = step_metrics(current, plant, loop, args.target_deg)
     after = step_metrics(chosen, plant, loop, args.target_deg)
-    print(
-        f"model: hover gain {plant.hover_gain:.4f}, motor lag {plant.motor_tau_s * 1e3:.0f} ms,"
-        f" {loop.rate_hz:.0f} Hz loop, {loop.frame_rate_hz:.0f} Hz frames"
-    )
-    print(f"{'':>22}{'current':>12}{'tuned':>12}")
-    for p in PARAMS:
-        print(f"{p:>22}{current[p]:12.4f}{chosen[p]:12.4f}")
-    for key, label in (
-        ("rise_time_s", "rise time (s)"),
-        ("settling_time_s", "settling 2 % (s)"),
-        ("overshoot_pct", "overshoot (%)"),
-    ):
-        print(f"{label:>22}{_fmt(before[key]):>12}{_fmt(after[key]):>12}")
-    print(
-        f"(predicted 0→{args.target_deg:.0f}° step from rest on the nominal model; the tuned "
-        "gains also settle with every model parameter ±20 %)"
-    )
+    _print_table(plant, loop, current, chosen, before, after, args.target_deg)
+    for line in result.report():
+        print(line)
     if args.plot:
         _plot(before, after, args.plot, args.target_deg)
     if args.write:
@@ -132,6 +112,59 @@ def main(argv: Sequence[str]) -> int:
             return EXIT_USAGE
         print(f"wrote [control] in {args.config}")
     return 0
+
+
+def _search(args: argparse.Namespace, plant: Plant, loop: LoopSpec) -> TuneResult:
+    from tqdm import tqdm
+
+    with tqdm(
+        total=args.restarts,
+        unit="restart",
+        leave=False,
+        file=sys.stderr,
+        disable=not sys.stderr.isatty(),
+    ) as bar:
+        return tune(
+            plant,
+            loop,
+            Scenario(max_overshoot_pct=args.max_overshoot_pct),
+            seed=args.seed,
+            restarts=args.restarts,
+            maxiter=args.maxiter,
+            jobs=args.jobs,
+            on_restart=lambda _: bar.update(1),
+        )
+
+
+def _print_table(
+    plant: Plant,
+    loop: LoopSpec,
+    current: dict[str, float],
+    chosen: dict[str, float],
+    before: dict[str, Any],
+    after: dict[str, Any],
+    target_deg: float,
+) -> None:
+    print(
+        f"model: hover gain {plant.hover_gain:.4f}, motor lag {plant.motor_tau_s * 1e3:.0f} ms,"
+        f" {loop.rate_hz:.0f} Hz loop, {loop.frame_rate_hz:.0f} Hz frames"
+    )
+    print(f"{'':>22}{'current':>12}{'tuned':>12}   tuned, over noise draws")
+    for p in PARAMS:
+        print(f"{p:>22}{current[p]:12.4f}{chosen[p]:12.4f}")
+    for key, label in (
+        ("rise_time_s", "rise time (s)"),
+        ("settling_time_s", "settling 2 % (s)"),
+        ("overshoot_pct", "overshoot (%)"),
+    ):
+        lo_hi = after["noise"].get(key)
+        spread = "" if lo_hi is None else f"   {lo_hi[0]:.3f}–{lo_hi[1]:.3f}"
+        print(f"{label:>22}{_fmt(before[key]):>12}{_fmt(after[key]):>12}{spread}")
+    print(
+        f"(predicted 0→{target_deg:.0f}° step from rest on the nominal model: the expected "
+        "step, then its range over 16 runs through the sensor's noise; the tuned gains also "
+        "settle with every model parameter ±20 %)"
+    )
 
 
 def _fmt(x: Any) -> str:

@@ -86,6 +86,7 @@ def replay_cycles(
         "target_rad": None,
         "target_rate_rad_s": None,
         "locked": "",
+        "rest": False,
     }
     exact_late: dict[int, int] = {}  # late cycles' lateness, to the ns
     index = 0
@@ -112,6 +113,7 @@ def replay_cycles(
                 inputs["target_rad"],
                 inputs["target_rate_rad_s"],
                 inputs["locked"],
+                inputs["rest"],
             )
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, compact_cycle(out.record), out.tx)

@@ -7,6 +7,8 @@ carries are the exact wire bytes; only the transport and the clock differ.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from ..clock import SimClock
 from ..config import RigConfig
 from ..experiments import Experiment
@@ -63,8 +65,10 @@ def run_virtual(
     sink: Sink | None = None,
     start_ns: int = 3_000_000,
     experiment: Experiment | None = None,
+    each_cycle: Callable[[SimDevice], None] | None = None,
 ) -> tuple[Runner, SimDevice]:
-    """Run the daemon's runner against the simulated rig for ``duration_s``."""
+    """Run the daemon's runner against the simulated rig for ``duration_s``;
+    ``each_cycle`` sees the device (its true plant state) after every cycle."""
     clock = SimClock(start_ns)
     device = SimDevice(cfg.sim, frame_type_of(cfg), faults)
     link = VirtualLink(device, clock)
@@ -74,6 +78,8 @@ def run_virtual(
         clock.t_ns = deadline
         tx = runner.tick(deadline, 0, link.take_rx(), link.up)
         link.send(tx)
+        if each_cycle is not None:
+            each_cycle(device)
         deadline += runner.period_ns
     runner.finish(deadline - runner.period_ns)
     runner.sink.close()

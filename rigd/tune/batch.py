@@ -3,9 +3,10 @@
 Every array has one entry per simulated loop (a candidate gain set, or a
 candidate on a perturbed model), so one Python step advances them all. The
 loop reproduces what the daemon does (``rigd.pid`` and ``rigd.estimator``):
-frames at the frame rate, quantised and noisy, used one frame late; the rate a
+frames at the frame rate, quantised and noisy, used a frame late; the rate a
 least-squares slope over the last frames; derivative on measurement through a
-first-order filter; conditional integration and an integrator limit; the
+first-order filter; conditional integration that bleeds toward zero outside a band,
+and an integrator limit; the
 output clamped to [0, 1]; the setpoint ramped. The plant is the seed's beam
 with a first-order motor, RK4 at 1 kHz.
 """
@@ -50,7 +51,12 @@ class LoopSpec:
     quant_rad: float = 1.0 / 127.0  # ORIENT8: one step of a matrix element
     noise_rad: float = 0.002
     rate_window: int = 4
-    delay_frames: int = 1  # frames between sampling and use (transport, cycle phase)
+    # How old the newest frame is when a cycle uses it, in frame periods (fractions
+    # interpolate between frames). A fixed-rate loop runs at a phase to the frames
+    # that nothing sets, anywhere from 0 to 1 period plus the transport; the tune
+    # takes the worst (with half a period, it chose gains that the daemon flew with
+    # 1.2–7.9 % overshoot for 1.9 % predicted).
+    delay_frames: float = 1.0
     setpoint_rate_rad_s: float = np.radians(120.0)
     substeps: int = 5  # plant steps per loop period (1 kHz at 200 Hz)
     seed: int = 0
@@ -96,12 +102,16 @@ def simulate(
     setpoint_rate: Arr | None = None,
     i_term0: float = 0.0,
     noise_block: int = 1,
+    exact: Arr | None = None,
 ) -> Trace:
     """Run every loop for ``duration_s``; the target switches to ``targets[k]`` at
     ``step_times[k]`` (seconds, ascending; ``step_times[0]`` = 0). ``setpoint_rate``
     (rad/s, per loop) overrides the loop's ramp rate. Each run of ``noise_block``
     consecutive loops sees the same sensor noise (common random numbers: candidates
-    are then compared on their gains, not on their luck with the noise)."""
+    are then compared on their gains, not on their luck with the noise). Loops where
+    ``exact`` (per loop) is true see the angle without noise or quantisation, and
+    get the throttle that the noise would give on average: a smooth function of
+    the gains, where the noisy loops' outcomes are chaotic in them."""
     n = np.broadcast(model.j_kgm2, gains.kp).shape or (1,)
     dt_loop = 1.0 / loop.rate_hz
     dt = dt_loop / loop.substeps
@@ -118,12 +128,16 @@ def simulate(
     w = loop.rate_window
     tk = np.arange(w) - (w - 1) / 2.0
     slope_w = tk / (np.sum(tk**2) * (1.0 / loop.frame_rate_hz))  # LS slope weights
-    # The last w + delay frames; the controller sees the ones `delay` frames old.
-    delay = loop.delay_frames
-    window = np.full((w + delay, *n), theta0)
+    # The last frames, deep enough for the fit and the delay; the controller sees
+    # the w frames ending `delay` frames ago (between two frames for a fraction).
+    d_int = int(loop.delay_frames)
+    frac = loop.delay_frames - d_int
+    newest = w + (1 if frac > 0 else 0)  # the slot after the newest frame it sees
+    window = np.full((newest + d_int, *n), theta0)
     frames_per_loop = loop.frame_rate_hz / loop.rate_hz
     frame_clock = 0.0
     alpha = dt_loop / (dt_loop + 1.0 / (2 * np.pi * gains.d_filter_hz))
+    sigma_u = _output_noise(gains, loop, slope_w, alpha)
     out_t, out_th, out_u, out_sp = (
         np.empty(steps),
         np.empty((steps, *n)),
@@ -133,7 +147,9 @@ def simulate(
     for k in range(steps):
         t = k * dt_loop
         target = targets[np.searchsorted(step_times, t, side="right") - 1]
-        seen = window[:w] if delay == 0 else window[-w - delay : -delay]
+        seen = window[newest - w : newest]
+        if frac:
+            seen = (1.0 - frac) * seen + frac * window[newest - w - 1 : newest - 1]
         meas = seen[-1]
         rate = np.asarray(seen.T @ slope_w if w > 1 else np.zeros(n), dtype=np.float64).reshape(n)
         sp = sp + np.clip(target - sp, -ramp, ramp)
@@ -141,19 +157,21 @@ def simulate(
         err = sp - meas
         p, d, ff = gains.kp * err, -gains.kd * rate_f, gains.ks * np.sin(sp)
         unclamped = p + i_term + d + ff
-        frozen = (
-            ((unclamped >= 1.0) & (err > 0))
-            | ((unclamped <= 0.0) & (err < 0))
-            | (np.abs(err) >= gains.i_band_rad)
-        )
+        frozen = ((unclamped >= 1.0) & (err > 0)) | ((unclamped <= 0.0) & (err < 0))
+        # as rigd.pid: far from the setpoint the integrator bleeds toward zero
+        bleed_max = gains.ki * gains.i_band_rad * dt_loop
+        bleed = np.clip(i_term, -bleed_max, bleed_max)
+        integrated = np.where(frozen, i_term, i_term + gains.ki * err * dt_loop)
         i_term = np.clip(
-            np.where(frozen, i_term, i_term + gains.ki * err * dt_loop),
+            np.where(np.abs(err) >= gains.i_band_rad, i_term - bleed, integrated),
             -gains.i_limit,
             gains.i_limit,
         )
         # as rigd.pid: I + FF stays inside the output range
         i_term = np.clip(i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
         u = np.clip(p + i_term + d + ff, 0.0, 1.0)
+        if exact is not None:
+            u = np.where(exact, _expected_clip(p + i_term + d + ff, sigma_u), u)
         out_t[k], out_th[k], out_u[k], out_sp[k] = t, theta, u, sp
         decay = np.exp(-dt / np.maximum(model.motor_tau_s, 1e-9))
         for _ in range(loop.substeps):
@@ -163,13 +181,46 @@ def simulate(
         frame_clock += frames_per_loop
         if frame_clock >= 1.0 - 1e-9:  # a new frame this period
             frame_clock -= 1.0
-            if loop.noise_rad:
-                draw = rng.normal(scale=loop.noise_rad, size=n[0] // noise_block)
-                noisy = theta + np.repeat(draw, noise_block)
-            else:
-                noisy = theta
             window = np.roll(window, -1, axis=0)
-            window[-1] = (
-                np.round(noisy / loop.quant_rad) * loop.quant_rad if loop.quant_rad else noisy
-            )
+            window[-1] = _sense(theta, loop, rng, noise_block, exact)
     return Trace(out_t, out_th, out_u, out_sp)
+
+
+def _output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr:
+    """The standard deviation of the PID's output that the sensor's noise and
+    quantisation cause (independent frames; the D term's share through the rate
+    fit's weights and the filter's noise gain α/(2 − α))."""
+    sigma_theta = np.sqrt(loop.noise_rad**2 + loop.quant_rad**2 / 12.0)
+    sigma_rate = sigma_theta * np.sqrt(np.sum(slope_w**2) * alpha / (2.0 - alpha))
+    return np.asarray(np.hypot(gains.kp * sigma_theta, gains.kd * sigma_rate), dtype=np.float64)
+
+
+def _expected_clip(x: Arr, sigma: Arr) -> Arr:
+    """E[clip(x + ε, 0, 1)] for ε ~ N(0, σ²): what a noisy output clamped to the
+    throttle's range gives on average. The beam integrates thrust, so the mean is
+    what moves it, and near the floor it is not the clamp of the mean: noise there
+    is rectified into thrust (during a step's coast, into overshoot)."""
+    from scipy.special import ndtr  # the tune extra's
+
+    sigma = np.maximum(sigma, 1e-12)  # no noise: the plain clamp, in the limit
+
+    def ramp(m: Arr) -> Arr:  # E[max(0, m + ε)]
+        z = m / sigma
+        return np.asarray(m * ndtr(z) + sigma * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi))
+
+    return np.asarray(ramp(x) - ramp(x - 1.0), dtype=np.float64)
+
+
+def _sense(
+    theta: Arr, loop: LoopSpec, rng: np.random.Generator, noise_block: int, exact: Arr | None
+) -> Arr:
+    """The angle as a frame reports it: noisy, then quantised; exactly, where
+    ``exact`` says so (the noise is drawn for those loops too, so every other loop
+    sees the same draws either way)."""
+    noisy = theta
+    if loop.noise_rad:
+        draw = rng.normal(scale=loop.noise_rad, size=theta.shape[0] // noise_block)
+        noisy = theta + np.repeat(draw, noise_block)
+    if loop.quant_rad:
+        noisy = np.round(noisy / loop.quant_rad) * loop.quant_rad
+    return noisy if exact is None else np.where(exact, theta, noisy)
