@@ -258,38 +258,42 @@ class ControlCycle:
         if st is State.LANDING and self.tracker.calibration is None:
             return max(0.0, self.u - self.cfg.calibration.lift_ramp_per_s * dt_s), True
         if st in (State.RUN, State.LANDING):
-            t_run = (t_ns - self.state_since_ns) / NS
-            target = 0.0
-            if st is State.RUN and inp.rest:
-                target = 0.0
-            elif st is State.RUN:
-                target = self.profile.target(t_run) if inp.target_rad is None else inp.target_rad
-                rate = inp.target_rate_rad_s
-                self.ramp.rate = self._setpoint_rate if rate is None else rate
-            if target != self.target:
-                # Replay measures each step against the commanded final value.
-                self.target = target
-                self._events.append(
-                    {
-                        "t": t_ns / NS,
-                        "kind": "setpoint",
-                        "cycle": self.cycles,
-                        "target": target,
-                        "from": self.ramp.value,
-                    }
-                )
-            sp = self.ramp.step(target, dt_s)
-            est = self.tracker.est
-            rest = inp.rest and st is State.RUN
-            ff = self._feed_forward(sp)
-            # Resting, the PID runs with a ceiling of 0, which clears its integrator,
-            # so that the hand-back to it is bumpless.
-            self.terms = self.pid.update(sp, est.theta, est.omega, ff, dt_s, 0.0 if rest else None)
-            if rest:
-                return self.rest_brake.update(t_ns / NS, est.theta), True
-            self.rest_brake.reset()
-            return self.terms.u, True
+            return self._control(inp, st is State.RUN, dt_s), True
         return 0.0, False
+
+    def _control(self, inp: CycleInput, running: bool, dt_s: float) -> float:
+        """RUN and LANDING: ramp toward the target (0° when landing or resting),
+        then the PID, or resting, the rest brake."""
+        t_ns = inp.t_ns
+        rest = running and inp.rest
+        target = 0.0
+        if running and not rest:
+            t_run = (t_ns - self.state_since_ns) / NS
+            target = self.profile.target(t_run) if inp.target_rad is None else inp.target_rad
+            rate = inp.target_rate_rad_s
+            self.ramp.rate = self._setpoint_rate if rate is None else rate
+        if target != self.target:
+            # Replay measures each step against the commanded final value.
+            self.target = target
+            self._events.append(
+                {
+                    "t": t_ns / NS,
+                    "kind": "setpoint",
+                    "cycle": self.cycles,
+                    "target": target,
+                    "from": self.ramp.value,
+                }
+            )
+        sp = self.ramp.step(target, dt_s)
+        est = self.tracker.est
+        ff = self._feed_forward(sp)
+        # Resting, the PID runs with a ceiling of 0, which holds its integrator at
+        # zero at 0° (no feed-forward there), so that the hand-back is bumpless.
+        self.terms = self.pid.update(sp, est.theta, est.omega, ff, dt_s, 0.0 if rest else None)
+        if rest:
+            return self.rest_brake.update(t_ns / NS, est.theta)
+        self.rest_brake.reset()
+        return self.terms.u
 
     def step(self, inp: CycleInput) -> CycleOutput:
         """One whole cycle: the command, its record and its events."""

@@ -1,11 +1,13 @@
-"""Choose the PID gains on the identified model by closed-loop simulation.
+"""Choose the PID gains on the identified model by closed-loop simulation: the
+objective and the search space (:mod:`.search` runs the search).
 
-Objective: integrated time-weighted absolute error (ITAE) and the 2 % settling
-time over a step from rest to the target and steps between angles, subject to overshoot ≤ 2 % on the
-nominal model, no throttle chatter once settled, and robustness: the same
-gains must settle on every model with one parameter off by ±20 %. The search is
-scipy's differential evolution with a vectorised objective, so every
-generation is one batched simulation (:mod:`.batch`).
+Objective: integrated time-weighted absolute error (ITAE) and the time outside
+the 2 % band over a step from rest to the target and steps between angles,
+subject to overshoot ≤ 2 % on the nominal model, no throttle chatter once
+settled, and robustness: the same gains must settle on every model with one
+parameter off by ±20 %. Each evaluation of a population is one batched
+simulation (:mod:`.batch`), and the objective is built to be smooth in the
+gains (docs/identification.md, "The objective").
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ MAX_OVERSHOOT_PCT = 2.0
 NOISY_RUNS = 2
 SMOOTH, NOISY = 0, slice(1, 1 + NOISY_RUNS)  # variant indices
 SETTLE_WEIGHT = 0.1  # per second outside the 2 % band, against ITAE's few hundredths a step
-UNSETTLED_WEIGHT = 1000.0  # per unit of the step still between the models at its end
+UNSETTLED_WEIGHT = 1000.0  # per unit of the step the worst model is still off at its end
 
 
 @dataclass(frozen=True)
@@ -209,8 +211,8 @@ def step_metrics(
     runs through the sensor's noise and quantisation, as the daemon sees it."""
     x = np.array([gains[p] for p in PARAMS])
     n = 1 + draws
-    g = Gains(*(np.full(n, v) for v in (x[0], x[1], x[2], plant.hover_gain, x[3], 0.5)))
-    g.i_band_rad = np.full(n, math.radians(x[5]))
+    values = (x[0], x[1], x[2], plant.hover_gain, x[3], 0.5, math.radians(x[5]))
+    g = Gains(*(np.full(n, v) for v in values))
     model = BeamModel(**{name: np.full(n, getattr(plant, name)) for name in PERTURBED})
     trace = simulate(
         model,
