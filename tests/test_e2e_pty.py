@@ -320,7 +320,7 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_typ
     assert cfg.serial.frame_type == frame_type
     gains = {p: getattr(cfg.control, p) for p in PARAMS}
     plant, loop = plant_of(cfg, True, str(toml)), loop_of(cfg)
-    preds = [step_metrics(gains, plant, replace(loop, delay_frames=d)) for d in (0.0, 1.0)]
+    preds = [step_metrics(gains, plant, replace(loop, delay_frames=d)) for d in (0, 1)]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
     lo = {k: min(p[k] for p in preds) for k in keys}
     hi = {k: max(p[k] for p in preds) for k in keys}

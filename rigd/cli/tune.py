@@ -79,7 +79,7 @@ def loop_of(cfg: RigConfig) -> LoopSpec:
         rate_window=cfg.control.rate_window_frames,
         # the frame-synchronised loop answers each frame at once (frame → command
         # about 0.13 ms); a fixed-rate one up to a period late
-        delay_frames=1.0 if cfg.loop.mode == "fixed" else 0.0,
+        delay_frames=1 if cfg.loop.mode == "fixed" else 0,
     )
 
 

@@ -51,12 +51,12 @@ class LoopSpec:
     quant_rad: float = 1.0 / 127.0  # ORIENT8: one step of a matrix element
     noise_rad: float = 0.002
     rate_window: int = 4
-    # How old the newest frame is when a cycle uses it, in frame periods (fractions
-    # interpolate between frames). A fixed-rate loop runs at a phase to the frames
-    # that nothing sets, anywhere from 0 to 1 period plus the transport; the tune
-    # takes the worst (with half a period, it chose gains that the daemon flew with
-    # 1.2–7.9 % overshoot for 1.9 % predicted).
-    delay_frames: float = 1.0
+    # How old the newest frame is when a cycle uses it, in frame periods. A fixed-rate
+    # loop runs at a phase to the frames that nothing sets, anywhere from 0 to 1
+    # period plus the transport; the tune takes the worst (with half a period, by
+    # interpolation, it chose gains that the daemon flew with 1.2–7.9 % overshoot
+    # for 1.9 % predicted).
+    delay_frames: int = 1
     setpoint_rate_rad_s: float = np.radians(120.0)
     substeps: int = 5  # plant steps per loop period (1 kHz at 200 Hz)
     seed: int = 0
@@ -128,12 +128,9 @@ def simulate(
     w = loop.rate_window
     tk = np.arange(w) - (w - 1) / 2.0
     slope_w = tk / (np.sum(tk**2) * (1.0 / loop.frame_rate_hz))  # LS slope weights
-    # The last frames, deep enough for the fit and the delay; the controller sees
-    # the w frames ending `delay` frames ago (between two frames for a fraction).
-    d_int = int(loop.delay_frames)
-    frac = loop.delay_frames - d_int
-    newest = w + (1 if frac > 0 else 0)  # the slot after the newest frame it sees
-    window = np.full((newest + d_int, *n), theta0)
+    # The last w + delay frames; the controller sees the ones `delay` frames old.
+    delay = loop.delay_frames
+    window = np.full((w + delay, *n), theta0)
     frames_per_loop = loop.frame_rate_hz / loop.rate_hz
     frame_clock = 0.0
     alpha = dt_loop / (dt_loop + 1.0 / (2 * np.pi * gains.d_filter_hz))
@@ -147,9 +144,7 @@ def simulate(
     for k in range(steps):
         t = k * dt_loop
         target = targets[np.searchsorted(step_times, t, side="right") - 1]
-        seen = window[newest - w : newest]
-        if frac:
-            seen = (1.0 - frac) * seen + frac * window[newest - w - 1 : newest - 1]
+        seen = window[:w]
         meas = seen[-1]
         rate = np.asarray(seen.T @ slope_w if w > 1 else np.zeros(n), dtype=np.float64).reshape(n)
         sp = sp + np.clip(target - sp, -ramp, ramp)
@@ -169,9 +164,10 @@ def simulate(
         )
         # as rigd.pid: I + FF stays inside the output range
         i_term = np.clip(i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
-        u = np.clip(p + i_term + d + ff, 0.0, 1.0)
+        total = p + i_term + d + ff
+        u = np.clip(total, 0.0, 1.0)
         if exact is not None:
-            u = np.where(exact, _expected_clip(p + i_term + d + ff, sigma_u), u)
+            u = np.where(exact, _expected_clip(total, sigma_u), u)
         out_t[k], out_th[k], out_u[k], out_sp[k] = t, theta, u, sp
         decay = np.exp(-dt / np.maximum(model.motor_tau_s, 1e-9))
         for _ in range(loop.substeps):
