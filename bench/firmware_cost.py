@@ -10,11 +10,15 @@ STATUS every tenth), and its parts apart. Writes
 bench/results/firmware_cost.json: per part the median over the runs of each
 run's median and p99, and the RP2040 estimate of an iteration.
 
-The estimate scales the unix port's time by the ratio that the same
-int/float loops show between this machine's unix port and an RP2040 at 125 MHz
-(MicroPython 1.23, github.com/shaoziyang/micropython_benchmarks: 48–53×; 50×
-here, and 75× for a margin), and adds the I2C transfer: 17 bytes at 400 kHz,
-9 bits each, ≈ 0.38 ms. It is an estimate until measured on a board.
+The estimate scales the unix port's time by the ratio between the cited
+benchmark's loops on an RP2040 at 125 MHz (MicroPython 1.23,
+github.com/shaoziyang/micropython_benchmarks: 1 M float additions 13.4 s,
+1 M integer additions 8.0 s) and the same loops measured here in the same run
+(the host's speed varies by tens of percent from hour to hour; the ratio
+follows it), and adds the I2C transfer: 17 bytes at 400 kHz, 9 bits each, ≈
+0.38 ms. The stand-in bus's own Python cost (``bus``) is taken out: on the board
+that call is C, and its time is the transfer. It is an estimate until measured
+on a board.
 """
 
 from __future__ import annotations
@@ -30,8 +34,7 @@ from rigd.sim.firmware import interpreter
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "bench" / "results" / "firmware_cost.json"
 RUNS = 5
-RP2040_PER_UNIX = 50.0  # the cited loops' ratio (48–53×)
-RP2040_MARGIN = 75.0  # allocation-heavy code showed 65–76×
+BOARD_S = {"float_add_1m": 13.4, "int_add_1m": 8.0}  # the cited RP2040 times
 I2C_US = 17 * 9 / 400e3 * 1e6  # address, register, 14 data bytes, repeated start
 BUDGET_US = 0.5 * 5000  # half of a 200 Hz period
 
@@ -50,27 +53,38 @@ def one_run() -> dict[str, dict[str, float]]:
 def main() -> None:
     runs = [one_run() for _ in range(RUNS)]
     parts: dict[str, dict[str, float]] = {}
-    for name in runs[0]:
+    for name in (n for n in runs[0] if n != "reference_s"):
         parts[name] = {
             key: statistics.median(r[name][key] for r in runs) for key in ("median_us", "p99_us")
         }
-    per_iter = parts["iteration"]["median_us"]  # Firmware.step, all of it
-    per_iter_p99 = parts["iteration"]["p99_us"]
+    ref = {k: statistics.median(r["reference_s"][k] for r in runs) for k in BOARD_S}
+    ratios = [BOARD_S[k] / ref[k] for k in BOARD_S]
+    factor = statistics.mean(ratios)
+    bus = parts["bus"]["median_us"]  # the stand-in bus: C and the transfer on the board
+    per_iter = parts["iteration"]["median_us"] - bus  # Firmware.step, all of it
+    per_iter_p99 = parts["iteration"]["p99_us"] - bus
+
+    def board_us(unix_us: float, f: float) -> float:
+        return round(unix_us * f + I2C_US, 1)
+
     result = {
         "what": "reference firmware, one loop iteration's parts, MicroPython unix port; "
         f"median over {RUNS} runs of each run's median and p99 over 2000 calls",
         "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, 2 cores",
         "parts_us": parts,
-        "iteration_unix_us": {"median": per_iter, "p99": per_iter_p99},
+        "iteration_unix_us": {"median": per_iter, "p99": per_iter_p99, "bus_taken_out": bus},
+        "reference_loops_s": {"here": ref, "rp2040_125mhz": BOARD_S},
+        "rp2040_per_unix": {"float": round(ratios[0], 1), "int": round(ratios[1], 1)},
         "rp2040_estimate_us": {
-            "at_50x": round(per_iter * RP2040_PER_UNIX + I2C_US, 1),
-            "at_75x": round(per_iter * RP2040_MARGIN + I2C_US, 1),
-            "p99_at_50x": round(per_iter_p99 * RP2040_PER_UNIX + I2C_US, 1),
+            "median": board_us(per_iter, factor),
+            "median_at_the_worse_ratio": board_us(per_iter, max(ratios)),
+            "p99": board_us(per_iter_p99, factor),
             "i2c_us": round(I2C_US, 1),
             "budget_us": BUDGET_US,
         },
-        "estimate_basis": "unix→RP2040 ratio of the same int/float loops (48–53×), "
-        "github.com/shaoziyang/micropython_benchmarks; not measured on a board",
+        "estimate_basis": "the cited benchmark's add loops, RP2040 at 125 MHz against this "
+        "machine in the same run (github.com/shaoziyang/micropython_benchmarks); "
+        "not measured on a board",
     }
     OUT.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))

@@ -24,7 +24,7 @@ from typing import Any
 
 from rigd.cli.tune import loop_of, plant_of
 from rigd.config import RigConfig
-from rigd.tune.search import MAXITER, POLISH_ITER, RESTARTS, tune
+from rigd.tune.search import LOCKSTEP, MAXITER, POLISH_ITER, RESTARTS, tune
 from rigd.tune.tuner import Plant, step_metrics
 
 OUT = Path(__file__).parent / "results" / "tune_reliability.json"
@@ -89,7 +89,12 @@ def main() -> None:
     all_models = models()
     result: dict[str, Any] = {
         "what": "rigd tune's default search, seeds 1..N, predicted 0→90° step (expected step)",
-        "search": {"restarts": RESTARTS, "generations": MAXITER, "polish_generations": POLISH_ITER},
+        "search": {
+            "restarts": RESTARTS,
+            "lockstep": LOCKSTEP,
+            "generations": MAXITER,
+            "polish_generations": POLISH_ITER,
+        },
         "machine": f"{platform.machine()}, Python {platform.python_version()}, 2 cores",
         "models": {},
     }

@@ -57,7 +57,8 @@ class BenchHal:
         pass
 
 
-fusion, enc, parser, gate, m = Mahony(), Encoder(), CommandParser(), MotorGate(0), [0.0] * 9
+fusion, enc, parser, gate = Mahony(), Encoder(), CommandParser(), MotorGate(0)
+m = fusion.m  # the frames encode a real rotation
 imu = MPU6050(QuietBus())
 fw = Firmware(BenchHal(), frame_type=ORIENT16)
 
@@ -78,8 +79,7 @@ def timed(fn):
 
 
 def mahony(k):
-    fusion.update(0.01, -0.02, 0.3, 0.1, 0.7, 0.7, 0.005)
-    fusion.matrix(m)
+    fusion.update(0.01, -0.02, 0.3, 0.1, 0.7, 0.7, 0.005)  # the matrix with it
 
 
 def orient8(k):
@@ -107,8 +107,31 @@ def sensor(k):
     imu.read()
 
 
+_raw = bytearray(14)
+
+
+def bus(k):  # the stand-in bus alone: on the board, C and the transfer (counted apart)
+    imu.i2c.readfrom_mem_into(0x68, 0x3B, _raw)
+
+
 def iteration(k):
     fw.step(time.ticks_us())
+
+
+def add_test(p):  # the cited benchmark's loop, as it is written there
+    for _i in range(p[0]):
+        C = p[1] + p[2]  # noqa: F841
+
+
+def reference_s(args, n=100_000, runs=3):
+    """Seconds for 1 M iterations of the benchmark's add loop (median of runs of
+    ``n``): the yardstick that turns this machine's times into a board's."""
+    out = []
+    for _ in range(runs):
+        t0 = time.ticks_us()
+        add_test([n, args[0], args[1]])
+        out.append(time.ticks_diff(time.ticks_us(), t0))
+    return sorted(out)[runs // 2] * (1_000_000 / n) * 1e-6
 
 
 def main():
@@ -123,8 +146,13 @@ def main():
         "command": timed(command),
         "gate": timed(gate_step),
         "sensor": timed(sensor),
+        "bus": timed(bus),
     }
     assert fw.frames_sent > N and fw.fault is None
+    parts["reference_s"] = {
+        "float_add_1m": reference_s((12345678.1234, 56781234.5678)),
+        "int_add_1m": reference_s((12345678, 56781234)),
+    }
     print(json.dumps(parts))
 
 

@@ -42,6 +42,7 @@ THROTTLE_FULL: Final = 10000
 STATUS_ARMED: Final = 0x01
 STATUS_WATCHDOG: Final = 0x02
 STATUS_SENSOR_FAULT: Final = 0x04
+STATUS_OVERRUN: Final = 0x08  # optional: the device's loop missed a deadline
 COMMAND_ARM: Final = 0x01
 
 _ORIENT8 = struct.Struct("<I9b")
@@ -100,6 +101,10 @@ class Status:
     @property
     def sensor_fault(self) -> bool:
         return bool(self.flags & STATUS_SENSOR_FAULT)
+
+    @property
+    def overrun(self) -> bool:
+        return bool(self.flags & STATUS_OVERRUN)
 
 
 @dataclass(frozen=True, slots=True)

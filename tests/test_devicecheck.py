@@ -62,3 +62,22 @@ def test_it_asks_for_the_propeller_to_be_off() -> None:
         timeout=60,
     )
     assert r.returncode == 2 and "--yes" in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+def test_a_device_that_says_it_overruns_fails_the_overrun_check() -> None:
+    """STATUS bit 3 in more than one STATUS in twenty fails the check; a device that
+    never sets it (rigd sim does not count overruns) passes."""
+    from rigd.devicecheck.checks import device_overruns
+    from rigd.devicecheck.session import Recording
+    from rigd.protocol import Status
+
+    def rec(late_every: int) -> Recording:
+        r = Recording()
+        r.status = [
+            (k * 0.05, Status(k, 0x08 if k % late_every == 0 else 0, 0)) for k in range(1, 101)
+        ]
+        return r
+
+    assert device_overruns(rec(50)).passed  # 2 of 100
+    bad = device_overruns(rec(10))  # 10 of 100
+    assert not bad.passed and bad.figure == "in 10 of 100 STATUS"

@@ -117,3 +117,30 @@ def test_a_sensor_fault_stops_the_frames_raises_the_bit_and_cuts_the_motor() -> 
     assert host.beam.u_cmd == 0 and host.fw.stats()["sensor_fault"].startswith("I2C")
     host.run(0.5, throttle=0, arm=True)  # and no re-arm, ever
     assert not host.armed()
+
+
+class StallOnce(SimHal):  # type: ignore[misc]
+    """A board whose USB read blocks once for 8 ms (longer than a loop period)."""
+
+    stall_at_us = 2_000_000
+
+    def read_link(self) -> bytes | None:
+        if self.stall_at_us is not None and self.clock.now_us >= self.stall_at_us:
+            self.stall_at_us = None
+            self.clock.sleep_us(8000)
+        return super().read_link()  # type: ignore[no-any-return]
+
+
+def test_a_missed_deadline_is_counted_and_reported_in_the_next_status() -> None:
+    """The fixed-rate loop counts an iteration that ends after the next deadline,
+    and the next STATUS carries bit 3 (docs/protocol.md); the one after is clear
+    again, and the loop keeps its deadlines (no drift from the stall)."""
+    clock, link = VirtualClock(), MemoryLink()
+    hal = StallOnce(Beam(beam_params()), clock, link, lambda t, on, quiet: None)
+    fw = Firmware(hal, frame_type=ORIENT16)
+    fw.run(should_stop=lambda: clock.now_us >= 3_000_000)
+    assert fw.overruns == 1
+    status = [f for f in Decoder().feed(bytes(link.from_device)) if isinstance(f, Status)]
+    late = [k for k, s in enumerate(status) if s.overrun]
+    assert len(late) == 1 and not status[late[0] + 1].overrun
+    assert 595 <= fw.iterations <= 601  # 3 s at 200 Hz: the stall cost no iteration

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from rigd.cli.tune import loop_of, plant_of
 from rigd.config import RigConfig
-from rigd.tune.search import Restart, TuneResult, tune
+from rigd.tune.search import Restart, TuneResult, groups_of, tune
 from rigd.tune.tuner import step_metrics
 
 CFG = RigConfig()
@@ -52,3 +54,30 @@ def test_seeds_agree_with_a_reduced_budget() -> None:
         overshoot.append(m["overshoot_pct"])
     assert max(settling) <= 1.05 * min(settling), settling
     assert max(overshoot) <= 2.0, overshoot
+
+
+def test_restarts_run_in_lockstep_groups_of_at_most_four() -> None:
+    """A group is one process and one batch: at least one group a job, none over
+    four restarts; consecutive seeds, every seed once."""
+    seeds = list(range(8))
+    assert groups_of(seeds, 2) == [[0, 1, 2, 3], [4, 5, 6, 7]]
+    assert groups_of(seeds, 1) == [[0, 1, 2, 3], [4, 5, 6, 7]]
+    assert groups_of(seeds, 4) == [[0, 1], [2, 3], [4, 5], [6, 7]]
+    assert groups_of(seeds[:3], 8) == [[0], [1], [2]]
+
+
+def test_the_light_beam_tunes_alike_from_two_seeds() -> None:
+    """The light beam of bench/tune_reliability.py (J ×0.75, thrust ÷0.75, 20 ms
+    motor lag), seeds 6 and 10, the default search: the predicted settling within
+    5 %, the overshoot bound held. That beam has two basins of the gains 1–4 %
+    apart in cost; with four restarts (the search before they ran in lockstep),
+    all four of seed 10 ended in the worse one: 0.445 and 0.48 s, 7.9 %. Eight
+    restarts in two lockstep groups (about the time four took) settle 0.445 and
+    0.46 s. About four minutes on two cores."""
+    light = replace(
+        PLANT, j_kgm2=PLANT.j_kgm2 * 0.75, thrust_nm=PLANT.thrust_nm / 0.75, motor_tau_s=0.02
+    )
+    runs = [step_metrics(tune(light, LOOP, seed=seed).gains, light, LOOP) for seed in (6, 10)]
+    settling = [m["settling_time_s"] for m in runs]
+    assert max(settling) <= 1.05 * min(settling), settling
+    assert max(m["overshoot_pct"] for m in runs) <= 2.0, runs

@@ -10,6 +10,7 @@ from rigfw.mpu6050 import MPU6050, SensorFault
 from rigfw.proto import (
     CMD_ARM,
     FLAG_ARMED,
+    FLAG_OVERRUN,
     FLAG_SENSOR_FAULT,
     FLAG_WATCHDOG,
     ORIENT16,
@@ -48,8 +49,8 @@ class Firmware:
         self.fault = None  # the sensor's failure, once it failed
         self.iterations = 0
         self.overruns = 0  # iterations that ended after the next one's deadline
+        self._overruns_sent = 0  # as of the last STATUS (its overrun bit: any since)
         self.frames_sent = 0
-        self._m = [0.0] * 9
         self._last_read_us = now
         # The frames' t_us wraps at 2³² (protocol v1); MicroPython's ticks wrap
         # at 2³⁰ on the board, so the frames carry a 32-bit count of our own.
@@ -79,14 +80,17 @@ class Firmware:
                 gate.command(throttle, flags & CMD_ARM, now_us)
         hal.set_motor(gate.applied())
         if self.fault is None and self._sense(now_us):
-            self.fusion.matrix(self._m)
-            hal.write_link(self.encoder.orientation(self.frame_type, self._t32, self._m))
+            m = self.fusion.m  # the update's own matrix, not a copy
+            hal.write_link(self.encoder.orientation(self.frame_type, self._t32, m))
             self.frames_sent += 1
         # STATUS at its rate, and at once when the motor's state changes (a cut by
         # the watchdog is seen in one loop period, not in up to one STATUS period)
         state = self._flags()
         if self.iterations % self.status_every == 0 or state != self._sent_state:
-            hal.write_link(self.encoder.status(state, gate.applied()))
+            # an overrun is reported in the next STATUS, not one of its own
+            late = FLAG_OVERRUN if self.overruns != self._overruns_sent else 0
+            self._overruns_sent = self.overruns
+            hal.write_link(self.encoder.status(state | late, gate.applied()))
             self._sent_state = state
         self.iterations += 1
 

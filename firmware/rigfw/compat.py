@@ -1,4 +1,5 @@
-# What MicroPython has and CPython has not: const(), and the code emitters.
+# What MicroPython has and CPython has not: const(), the code emitters, and the
+# names of viper's types.
 # MicroPython's compiler reads the decorator @micropython.native by its name, so
 # under MicroPython this module only re-exports the real module; under CPython
 # the decorators do nothing and const() is the identity.
@@ -25,4 +26,8 @@ except ImportError:  # CPython
         return x
 
 
-__all__ = ["const", "micropython"]
+# viper's pointer types are names its compiler reads in annotations; CPython
+# evaluates annotations, so the names must exist (MicroPython ignores them)
+ptr8 = ptr16 = object
+
+__all__ = ["const", "micropython", "ptr8", "ptr16"]

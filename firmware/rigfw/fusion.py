@@ -56,13 +56,22 @@ class GyroBias:
 
 
 class Mahony:
-    """Attitude from gyro (rad/s, bias removed) and accelerometer (any unit)."""
+    """Attitude from gyro (rad/s, bias removed) and accelerometer (any unit).
 
-    def __init__(self, kp=1.0, ki=0.02):
+    The matrix is computed once per update and kept (``m``): the frames need it,
+    and its third row is the "up" that the next update compares with gravity, so
+    the update does not compute it again from the quaternion."""
+
+    # No integral term by default: the bias is measured at boot, and what is left
+    # of it (≈ 0.001 rad/s) tilts "up" by only bias/kp ≈ 0.06°; the term's nine
+    # float operations a step are 10 % of the update on the board's budget.
+    def __init__(self, kp=1.0, ki=0.0):
         self.kp = kp
         self.ki = ki
         self.q = [1.0, 0.0, 0.0, 0.0]
         self._ie = [0.0, 0.0, 0.0]  # the integral of the error (a slow bias trim)
+        self.m = [0.0] * 9
+        self._refresh()
 
     def align(self, ax, ay, az):
         """Start from the attitude that gravity gives alone, heading zero: the
@@ -76,21 +85,20 @@ class Mahony:
         s = math.sqrt(cx * cx + cy * cy)
         if s < 1e-9:  # already up, or upside down (a turn about x)
             self.q = [1.0, 0.0, 0.0, 0.0] if az > 0 else [0.0, 1.0, 0.0, 0.0]
-            return
-        half = 0.5 * math.atan2(s, az)
-        k = math.sin(half) / s
-        self.q = [math.cos(half), cx * k, cy * k, 0.0]
+        else:
+            half = 0.5 * math.atan2(s, az)
+            k = math.sin(half) / s
+            self.q = [math.cos(half), cx * k, cy * k, 0.0]
+        self._refresh()
 
     @micropython.native
     def update(self, gx, gy, gz, ax, ay, az, dt_s):
-        q0, q1, q2, q3 = self.q
         n = math.sqrt(ax * ax + ay * ay + az * az)
         if n > 0.0:
             ax, ay, az = ax / n, ay / n, az / n
             # "up" as the attitude predicts it, in sensor coordinates: M's third row
-            vx = 2.0 * (q1 * q3 - q0 * q2)
-            vy = 2.0 * (q0 * q1 + q2 * q3)
-            vz = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+            m = self.m
+            vx, vy, vz = m[6], m[7], m[8]
             ex = ay * vz - az * vy
             ey = az * vx - ax * vz
             ez = ax * vy - ay * vx
@@ -102,6 +110,7 @@ class Mahony:
             gx += self.kp * ex + ie[0]
             gy += self.kp * ey + ie[1]
             gz += self.kp * ez + ie[2]
+        q0, q1, q2, q3 = self.q
         h = 0.5 * dt_s
         gx, gy, gz = gx * h, gy * h, gz * h
         r0 = q0 - q1 * gx - q2 * gy - q3 * gz
@@ -110,19 +119,30 @@ class Mahony:
         r3 = q3 + q0 * gz + q1 * gy - q2 * gx
         inv = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
         self.q = [r0 * inv, r1 * inv, r2 * inv, r3 * inv]
+        self._refresh()
 
     @micropython.native
+    def _refresh(self):
+        # M from the unit quaternion with the doubled components shared (24 float
+        # operations, not 45: each one allocates under MicroPython)
+        q0, q1, q2, q3 = self.q
+        x2, y2, z2 = q1 + q1, q2 + q2, q3 + q3
+        xx, yy, zz = q1 * x2, q2 * y2, q3 * z2
+        xy, xz, yz = q1 * y2, q1 * z2, q2 * z2
+        wx, wy, wz = q0 * x2, q0 * y2, q0 * z2
+        m = self.m
+        m[0] = 1.0 - (yy + zz)
+        m[1] = xy - wz
+        m[2] = xz + wy
+        m[3] = xy + wz
+        m[4] = 1.0 - (xx + zz)
+        m[5] = yz - wx
+        m[6] = xz - wy
+        m[7] = yz + wx
+        m[8] = 1.0 - (xx + yy)
+
     def matrix(self, out=None):
         """M, nine floats row-major (into ``out`` when given: no allocation)."""
-        q0, q1, q2, q3 = self.q
         m = out if out is not None else [0.0] * 9
-        m[0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
-        m[1] = 2.0 * (q1 * q2 - q0 * q3)
-        m[2] = 2.0 * (q1 * q3 + q0 * q2)
-        m[3] = 2.0 * (q1 * q2 + q0 * q3)
-        m[4] = 1.0 - 2.0 * (q1 * q1 + q3 * q3)
-        m[5] = 2.0 * (q2 * q3 - q0 * q1)
-        m[6] = 2.0 * (q1 * q3 - q0 * q2)
-        m[7] = 2.0 * (q2 * q3 + q0 * q1)
-        m[8] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
+        m[:] = self.m
         return m

@@ -36,7 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--write", action="store_true", help="write the gains into --config")
     p.add_argument("--seed", type=int, default=1, help="the restarts' seeds derive from it")
     p.add_argument(
-        "--restarts", type=int, default=RESTARTS, help="independent searches (at least 2)"
+        "--restarts",
+        type=int,
+        default=RESTARTS,
+        help="independent searches (at least 2; up to four share a batch)",
     )
     p.add_argument("--maxiter", type=int, default=MAXITER, help="generations per restart")
     p.add_argument("--jobs", type=int, help="restarts at once (default: one per core)")

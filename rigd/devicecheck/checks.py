@@ -21,6 +21,9 @@ MIN_FRAME_HZ = 50.0
 MAX_JITTER_SHARE = 0.25
 MAX_DRIFT_PPM = 500.0  # a crystal is within ±50; an RC oscillator is not
 MIN_STATUS_HZ = 10.0
+# STATUS periods in which the device's loop missed a deadline (bit 3, optional). A
+# board that misses in more than one in twenty does not keep its rate.
+MAX_OVERRUN_SHARE = 0.05
 WATCHDOG_S = 0.100
 TRANSPORT_S = 0.005  # USB-CDC and the host's scheduling, on top of the device's bound
 # What rigd itself accepts as a rotation (safety.rotation_tol's default): the
@@ -114,6 +117,19 @@ def status_consistent(rec: Recording) -> Check:
     """Never a throttle applied while disarmed, never the sensor-fault bit."""
     bad = [s for _, s in rec.status if (not s.armed and s.throttle_applied) or s.sensor_fault]
     return Check("STATUS flags consistent", f"{len(bad)} inconsistent", "0", not bad)
+
+
+def device_overruns(rec: Recording) -> Check:
+    """How often the device said its own loop missed a deadline (STATUS bit 3; a
+    device that does not count overruns never sets it, and passes)."""
+    n = len(rec.status)
+    late = sum(1 for _, s in rec.status if s.overrun)
+    return Check(
+        "device loop overruns (STATUS bit 3)",
+        f"in {late} of {n} STATUS",
+        f"≤ {MAX_OVERRUN_SHARE * 100:.0f} % of them",
+        late <= MAX_OVERRUN_SHARE * n,
+    )
 
 
 def never_armed(name: str, status: list[tuple[float, Status]]) -> Check:

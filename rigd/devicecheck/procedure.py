@@ -44,6 +44,7 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     out += checks.frame_timing(rec)
     out += checks.link_integrity(rec, session.decoder.stats)
     out.append(checks.status_consistent(rec))
+    out.append(checks.device_overruns(rec))
     return out
 
 

@@ -170,7 +170,9 @@ def simulate(
         target = targets[np.searchsorted(step_times, t, side="right") - 1]
         seen = window[:w]
         meas = seen[-1]
-        rate = np.asarray(seen.T @ slope_w if w > 1 else np.zeros(n), dtype=np.float64).reshape(n)
+        # element-wise, not a matrix product: a loop's result must not depend on how
+        # many others share its batch (BLAS may block a product by its size)
+        rate = sum((slope_w[i] * seen[i] for i in range(w)), np.zeros(n))
         sp = sp + np.clip(target - sp, -ramp, ramp)
         rate_f = rate_f + alpha * (rate - rate_f)
         err = sp - meas

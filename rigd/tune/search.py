@@ -2,26 +2,30 @@
 they agree.
 
 One search of a rugged objective can stop in a local optimum and not know it,
-so ``rigd tune`` runs several from independent seeds (in parallel processes,
-one per core) and keeps the best. Their agreement is the tune's own measure of
+so ``rigd tune`` runs several from independent seeds and keeps the best: up to
+:data:`LOCKSTEP` of them in lockstep in one process (:mod:`.lockstep`), the
+groups in parallel processes, one per core. Their agreement is the tune's own measure of
 its reliability: the best is *confirmed* when a second restart comes within
 :data:`AGREE_PCT` of its cost.
 """
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .batch import Arr, LoopSpec
+from .lockstep import run_lockstep
 from .tuner import PARAMS, SEARCH, Plant, Scenario, cost, gains_of
 
 AGREE_PCT = 5.0
-RESTARTS = 4
+RESTARTS = 8
+LOCKSTEP = 4  # restarts a batch at most: 288 candidates, 1.7x the throughput of 72
 MAXITER = 30  # generations of the global search, each restart
 POPSIZE = 12  # × 6 parameters: 72 candidates a generation
 POLISH_BOX = 0.15  # the polish's half-width in log coordinates (±16 %)
@@ -35,6 +39,7 @@ class Restart:
     gains: dict[str, float]
     cost: float
     generations: int
+    z: Arr | None = field(default=None, compare=False, repr=False)  # search coordinates
 
 
 @dataclass(frozen=True)
@@ -74,42 +79,71 @@ class TuneResult:
         return lines
 
 
-def search_once(
-    plant: Plant,
-    loop: LoopSpec,
-    sc: Scenario,
-    seed: int,
-    maxiter: int = MAXITER,
-    popsize: int = POPSIZE,
-    polish_iter: int = POLISH_ITER,
-) -> Restart:
+@dataclass(frozen=True)
+class Budget:
+    maxiter: int = MAXITER
+    popsize: int = POPSIZE
+    polish_iter: int = POLISH_ITER
+
+
+def search_once(cost_z: Callable[[Arr], Arr], seed: int, budget: Budget) -> Restart:
     """One differential evolution over SEARCH's log coordinates, then a second one
     in a box of ±:data:`POLISH_BOX` around its best (starting from it): the global
-    search finds the basin in a few dozen generations but creeps within it."""
+    search finds the basin in a few dozen generations but creeps within it.
+    ``cost_z`` costs candidates (S, 6) in those coordinates."""
     from scipy.optimize import differential_evolution
 
     def objective(z: Arr) -> Arr:  # scipy hands (parameters, candidates)
-        return cost(gains_of(np.asarray(z).T, plant), plant, loop, sc)
+        return cost_z(np.ascontiguousarray(np.asarray(z).T))
 
     bounds = np.log([(lo, hi) for _, lo, hi in SEARCH])
     common = {"vectorized": True, "updating": "deferred", "polish": False, "seed": seed}
     found = differential_evolution(
-        objective, bounds, maxiter=maxiter, popsize=popsize, tol=1e-3, recombination=0.9, **common
+        objective,
+        bounds,
+        maxiter=budget.maxiter,
+        popsize=budget.popsize,
+        tol=1e-3,
+        recombination=0.9,
+        **common,
     )
     box = np.clip(found.x[:, None] + [-POLISH_BOX, POLISH_BOX], bounds[:, :1], bounds[:, 1:])
     polished = differential_evolution(
         objective,
         box,
-        maxiter=polish_iter,
+        maxiter=budget.polish_iter,
         popsize=POLISH_POPSIZE,
         tol=1e-4,
         recombination=0.9,
         x0=found.x,
         **common,
     )
-    x = gains_of(polished.x[None, :], plant)[0]
-    gains = dict(zip(PARAMS, (float(v) for v in x), strict=True))
-    return Restart(seed, gains, float(polished.fun), int(found.nit + polished.nit))
+    return Restart(seed, {}, float(polished.fun), int(found.nit + polished.nit), polished.x)
+
+
+def search_group(
+    plant: Plant, loop: LoopSpec, sc: Scenario, seeds: Sequence[int], budget: Budget
+) -> list[Restart]:
+    """The restarts ``seeds`` in lockstep (:mod:`.lockstep`): one batched simulation
+    a generation for all of them."""
+
+    def evaluate(z: Arr) -> Arr:
+        return cost(gains_of(z, plant), plant, loop, sc)
+
+    found = run_lockstep(lambda cost_z, s: search_once(cost_z, s, budget), evaluate, seeds)
+    return [replace(r, gains=_gains(r.z, plant), z=None) for r in found]
+
+
+def _gains(z: Arr | None, plant: Plant) -> dict[str, float]:
+    x = gains_of(np.asarray(z)[None, :], plant)[0]
+    return dict(zip(PARAMS, (float(v) for v in x), strict=True))
+
+
+def groups_of(seeds: Sequence[int], jobs: int) -> list[list[int]]:
+    """Consecutive seeds in groups of at most :data:`LOCKSTEP`, at least one group a
+    job: a group is one process, its restarts one batch."""
+    n = max(min(jobs, len(seeds)), math.ceil(len(seeds) / LOCKSTEP))
+    return [list(part) for part in np.array_split(np.asarray(seeds), n) if len(part)]
 
 
 def tune(
@@ -124,25 +158,28 @@ def tune(
     on_restart: Callable[[Restart], None] | None = None,
     polish_iter: int = POLISH_ITER,
 ) -> TuneResult:
-    """``restarts`` searches from seeds derived from ``seed``, ``jobs`` at a time
-    (default: one per core); the same seed gives the same result, however many jobs."""
+    """``restarts`` searches from seeds derived from ``seed``, in lockstep groups
+    spread over ``jobs`` processes (default: one per core); the same seed gives the
+    same result, however many jobs."""
     sc = sc or Scenario()
+    budget = Budget(maxiter, popsize, polish_iter)
     seeds = [seed * 1000 + k for k in range(restarts)]
-    jobs = max(1, min(restarts, jobs or os.cpu_count() or 1))
+    jobs = max(1, jobs or os.cpu_count() or 1)
+    groups = groups_of(seeds, jobs)
     done: list[Restart] = []
-    if jobs == 1:
-        for s in seeds:
-            done.append(search_once(plant, loop, sc, s, maxiter, popsize, polish_iter))
+
+    def collect(found: list[Restart]) -> None:
+        for r in found:
+            done.append(r)
             if on_restart is not None:
-                on_restart(done[-1])
+                on_restart(r)
+
+    if jobs == 1 or len(groups) == 1:
+        for g in groups:
+            collect(search_group(plant, loop, sc, g, budget))
     else:
-        with ProcessPoolExecutor(jobs) as pool:
-            futures = [
-                pool.submit(search_once, plant, loop, sc, s, maxiter, popsize, polish_iter)
-                for s in seeds
-            ]
+        with ProcessPoolExecutor(min(jobs, len(groups))) as pool:
+            futures = [pool.submit(search_group, plant, loop, sc, g, budget) for g in groups]
             for fut in as_completed(futures):
-                done.append(fut.result())
-                if on_restart is not None:
-                    on_restart(done[-1])
+                collect(fut.result())
     return TuneResult(tuple(sorted(done, key=lambda r: (r.cost, r.seed))))
