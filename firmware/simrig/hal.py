@@ -12,47 +12,58 @@ from simrig.mpu6050 import ACCEL_XOUT_H, SimI2C, SimMPU6050
 MICROPYTHON = sys.implementation.name == "micropython"
 
 
-class RealClock:
-    """The host's µs clock (MicroPython's ticks, or CPython's monotonic clock),
-    less the simulator's own stalls: a sleep that ends over 20 ms late is the
-    host (or its virtual machine) stopping us, not an event of the simulated
-    world, so neither the beam nor the firmware's watchdog lives through it. A
-    board never stalls so; a stall of the daemon alone still trips the watchdog,
-    as it must."""
+class BoardClock:
+    """The simulated MCU's clock: the firmware's own schedule, paced to the host's
+    real time. It advances by what the firmware sleeps, so each iteration starts
+    on its deadline, as a board's timer-driven loop does within microseconds; the
+    host's scheduling delays (milliseconds on a loaded machine, which a board does
+    not have) become the link's latency, not jitter or drift of the MCU's clock.
+    The pacing catches up after a late wake-up, so the clock keeps real time. A
+    wake-up over 20 ms late is the host (or its virtual machine) stopping us, not
+    an event of the simulated world: neither the beam nor the firmware's watchdog
+    lives through it. A stall of the daemon alone still trips the watchdog, as it
+    must. The firmware's own cost is not modelled here (it is
+    bench/firmware_cost.py's), so this board never overruns."""
 
     STALL_US = 20_000
     SPIN_US = 300
 
     def __init__(self):
-        self.paused_us = 0
         if MICROPYTHON:
             self._now, self._diff = time.ticks_us, time.ticks_diff
-            self._sleep = time.sleep_us
+            self._add, self._sleep = time.ticks_add, time.sleep_us
         else:
             self._now = lambda: time.monotonic_ns() // 1000
             self._diff = lambda a, b: a - b
+            self._add = lambda a, d: a + d
             self._sleep = lambda n: time.sleep(n / 1e6)
+        self.now_us = 0
+        self._origin = self._now()  # the host's time at which the board's is 0
+        self.paused_us = 0
 
     def ticks_us(self):
-        return self._now() - self.paused_us
+        return self.now_us
 
     def ticks_diff(self, a, b):
-        return self._diff(a, b)
+        return a - b
 
     def ticks_add(self, a, d):
         return a + d
 
     def sleep_us(self, n):
-        # Sleep to just short of the end, then spin: a host's sleep wakes up late
-        # by its scheduler's jitter, a board's time.sleep_us does not.
-        t0 = self._now()
-        if n > self.SPIN_US:
-            self._sleep(n - self.SPIN_US)
-        while self._diff(self._now(), t0) < n:
+        self.now_us += max(0, int(n))
+        target = self._add(self._origin, self.now_us)
+        # sleep to just short of the target, then spin: a host's sleep wakes up
+        # late by its scheduler's jitter
+        ahead = self._diff(target, self._now())
+        if ahead > self.SPIN_US:
+            self._sleep(ahead - self.SPIN_US)
+        while self._diff(target, self._now()) > 0:
             pass
-        over = self._diff(self._now(), t0) - n
-        if over > self.STALL_US:
-            self.paused_us += over
+        late = self._diff(self._now(), target)
+        if late > self.STALL_US:
+            self._origin = self._add(self._origin, late)
+            self.paused_us += late
 
 
 class VirtualClock:

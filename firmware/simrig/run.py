@@ -13,7 +13,7 @@ import sys
 from rigfw.app import Firmware
 from rigfw.proto import ORIENT8, ORIENT16
 from simrig.beam import Beam
-from simrig.hal import MICROPYTHON, RealClock, SimHal
+from simrig.hal import MICROPYTHON, BoardClock, SimHal
 
 
 class StdioLink:
@@ -75,7 +75,7 @@ def main(argv):
     params = json.loads(argv[1]) if len(argv) > 1 else {}
     frame_type = ORIENT8 if params.get("frame_type") == "orient8" else ORIENT16
     link = StdioLink()
-    hal = SimHal(Beam(params), RealClock(), link, motor_event)
+    hal = SimHal(Beam(params), BoardClock(), link, motor_event)
     fw = Firmware(hal, frame_type=frame_type, rate_hz=params.get("rate_hz", 200))
     fw.run(lambda: link.closed)
     sys.stderr.write("FIRMWARE " + json.dumps(fw.stats()) + "\n")

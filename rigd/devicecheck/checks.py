@@ -15,9 +15,8 @@ from .session import Recording
 
 MIN_FRAME_HZ = 50.0
 # of the frame period, p99, on the MCU's own clock. rigd dates every frame by its
-# own t_us, so jitter costs it only uneven sample spacing; a quarter period lets the
-# reference firmware pass on a shared host (p99 0.12 ms quiet, 1.0 ms with other
-# work running), where a board's timer would give microseconds.
+# own t_us, so jitter costs it only uneven sample spacing; a board's timer-driven
+# loop gives microseconds, a loop that a quarter period does not hold is late.
 MAX_JITTER_SHARE = 0.25
 MAX_DRIFT_PPM = 500.0  # a crystal is within ±50; an RC oscillator is not
 MIN_STATUS_HZ = 10.0

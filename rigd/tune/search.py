@@ -15,7 +15,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,7 +39,6 @@ class Restart:
     gains: dict[str, float]
     cost: float
     generations: int
-    z: Arr | None = field(default=None, compare=False, repr=False)  # search coordinates
 
 
 @dataclass(frozen=True)
@@ -86,11 +85,17 @@ class Budget:
     polish_iter: int = POLISH_ITER
 
 
-def search_once(cost_z: Callable[[Arr], Arr], seed: int, budget: Budget) -> Restart:
+def search_once(
+    cost_z: Callable[[Arr], Arr],
+    seed: int,
+    budget: Budget,
+    gains_at: Callable[[Arr], dict[str, float]],
+) -> Restart:
     """One differential evolution over SEARCH's log coordinates, then a second one
     in a box of ±:data:`POLISH_BOX` around its best (starting from it): the global
     search finds the basin in a few dozen generations but creeps within it.
-    ``cost_z`` costs candidates (S, 6) in those coordinates."""
+    ``cost_z`` costs candidates (S, 6) in those coordinates; ``gains_at`` turns
+    one point of them into gains."""
     from scipy.optimize import differential_evolution
 
     def objective(z: Arr) -> Arr:  # scipy hands (parameters, candidates)
@@ -118,7 +123,8 @@ def search_once(cost_z: Callable[[Arr], Arr], seed: int, budget: Budget) -> Rest
         x0=found.x,
         **common,
     )
-    return Restart(seed, {}, float(polished.fun), int(found.nit + polished.nit), polished.x)
+    generations = int(found.nit + polished.nit)
+    return Restart(seed, gains_at(polished.x), float(polished.fun), generations)
 
 
 def search_group(
@@ -130,20 +136,19 @@ def search_group(
     def evaluate(z: Arr) -> Arr:
         return cost(gains_of(z, plant), plant, loop, sc)
 
-    found = run_lockstep(lambda cost_z, s: search_once(cost_z, s, budget), evaluate, seeds)
-    return [replace(r, gains=_gains(r.z, plant), z=None) for r in found]
+    def gains_at(z: Arr) -> dict[str, float]:
+        x = gains_of(np.asarray(z)[None, :], plant)[0]
+        return dict(zip(PARAMS, (float(v) for v in x), strict=True))
 
-
-def _gains(z: Arr | None, plant: Plant) -> dict[str, float]:
-    x = gains_of(np.asarray(z)[None, :], plant)[0]
-    return dict(zip(PARAMS, (float(v) for v in x), strict=True))
+    return run_lockstep(lambda cost_z, s: search_once(cost_z, s, budget, gains_at), evaluate, seeds)
 
 
 def groups_of(seeds: Sequence[int], jobs: int) -> list[list[int]]:
     """Consecutive seeds in groups of at most :data:`LOCKSTEP`, at least one group a
     job: a group is one process, its restarts one batch."""
     n = max(min(jobs, len(seeds)), math.ceil(len(seeds) / LOCKSTEP))
-    return [list(part) for part in np.array_split(np.asarray(seeds), n) if len(part)]
+    parts = np.array_split(np.asarray(seeds), n)
+    return [[int(s) for s in part] for part in parts if len(part)]
 
 
 def tune(

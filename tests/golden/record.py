@@ -1,0 +1,99 @@
+"""Record the golden logs: real runs of the daemon against `rigd sim` over a pty,
+with the raw bytes (`--raw`), made once with the code before issue 16's
+restructuring and committed beside this file. tests/test_golden.py has `rigd
+replay --verify` re-execute each of them: the restructured code must give the
+same commands, states and records from the same bytes and inputs.
+
+Plain command, not a test: `python tests/golden/record.py` (about a minute).
+It overwrites the logs; only do that on purpose, with the behaviour change that
+makes it necessary named in the commit.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from ptykit import RIGD, Daemon, device, rigd, sim  # noqa: E402
+
+PROFILE = (
+    "[control]\nprofile = [{ t_s = 0.0, setpoint_deg = 90.0 }, "
+    "{ t_s = 6.0, setpoint_deg = 60.0 }, { t_s = 10.0, setpoint_deg = 120.0 }]\n"
+)
+
+
+def keep(log_dir: Path, name: str) -> None:
+    (log,) = log_dir.glob("*.mcap")
+    shutil.copyfile(log, HERE / f"{name}.mcap")
+    print(f"{name}.mcap: {log.stat().st_size / 1e3:.0f} kB", flush=True)
+
+
+def bounded(name: str, sim_flags: list[str], seconds: float, toml: str = "") -> None:
+    """A run of ``seconds`` against `rigd sim` with ``sim_flags``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "rig.toml"
+        cfg.write_text(toml)
+        with device(sim(*sim_flags)) as dev:
+            r = rigd("--port", dev.port, "--config", str(cfg), "--duration", str(seconds),
+                     "--log-dir", tmp, "--raw")  # fmt: skip
+        print(f"{name}: exit {r.returncode}", flush=True)
+        keep(Path(tmp), name)
+
+
+def ctl(sock: Path, *words: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*RIGD, "ctl", "--socket", str(sock), *words],
+                          capture_output=True, text=True, timeout=30)  # fmt: skip
+
+
+def until(sock: Path, ok: Callable[[dict[str, Any]], bool], timeout_s: float = 30.0) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        r = ctl(sock, "status")
+        if r.returncode == 0 and ok(json.loads(r.stdout)):
+            return
+        time.sleep(0.2)
+    raise TimeoutError("the daemon never got there")
+
+
+def steered() -> None:
+    """A run steered over `rigd ctl`: a setpoint, a profile, a landing, a stop."""
+    with tempfile.TemporaryDirectory(dir="/tmp") as tmp:
+        sock = Path(tmp) / "rigd.sock"
+        steps = Path(tmp) / "steps.toml"
+        steps.write_text("profile = [{ t_s = 0.0, setpoint_deg = 75.0 }]\n")
+        args = ["--port", "", "--log-dir", tmp, "--raw", "--ctl-socket", str(sock)]
+        with device(sim()) as dev:
+            args[1] = dev.port
+            with Daemon(args) as daemon:
+                daemon.wait_for(lambda rec: rec.get("event") == "ctl listening")
+                until(sock, lambda s: s["state"] == "RUN")
+                ctl(sock, "setpoint", "60")
+                until(sock, lambda s: abs(s["theta_deg"] - 60.0) < 1.0)
+                ctl(sock, "profile", str(steps))
+                until(sock, lambda s: abs(s["theta_deg"] - 75.0) < 1.0)
+                ctl(sock, "land")
+                until(sock, lambda s: s["state"] == "DONE")
+                ctl(sock, "stop")
+                print(f"steered: exit {daemon.wait()}", flush=True)
+        keep(Path(tmp), "steered")
+
+
+def main() -> None:
+    bounded("profile", [], 14.0, PROFILE)
+    bounded("tip_over", ["--tip-at", "9"], 14.0)
+    bounded("corrupted_link", ["--corrupt-rate", "0.0005", "--drop-rate", "0.01"], 12.0)
+    steered()
+
+
+if __name__ == "__main__":
+    main()
