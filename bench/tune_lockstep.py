@@ -21,7 +21,7 @@ from typing import Any
 
 from rigd.cli.tune import loop_of, plant_of
 from rigd.config import RigConfig
-from rigd.tune import search
+from rigd.tune.search import tune
 
 OUT = Path(__file__).parent / "results" / "tune_lockstep.json"
 RUNS = 3
@@ -31,14 +31,9 @@ BUDGET = {"maxiter": 5, "polish_iter": 3}
 def timed(restarts: int, lockstep: int) -> float:
     cfg = RigConfig()
     plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
-    saved = search.LOCKSTEP
-    search.LOCKSTEP = lockstep  # groups_of reads it: one restart a group is the old search
-    try:
-        t0 = time.perf_counter()
-        search.tune(plant, loop, seed=1, restarts=restarts, jobs=2, **BUDGET)
-        return time.perf_counter() - t0
-    finally:
-        search.LOCKSTEP = saved
+    t0 = time.perf_counter()  # one restart a group is the search before the lockstep
+    tune(plant, loop, seed=1, restarts=restarts, jobs=2, lockstep=lockstep, **BUDGET)
+    return time.perf_counter() - t0
 
 
 def main() -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -229,3 +230,28 @@ class Daemon:
         if self.proc.poll() is None:
             self.proc.kill()
         self.wait()
+
+
+# The control socket of a running daemon (`rigd ctl`), as a user and a viewer reach it.
+def ctl(sock: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*RIGD, "ctl", "--socket", str(sock), *args], capture_output=True, text=True, timeout=30
+    )
+
+
+def watch(sock: Path) -> Iterator[dict[str, Any]]:
+    """The daemon's status stream, 10 a second, until it closes."""
+    with socket.socket(socket.AF_UNIX) as s:
+        s.connect(str(sock))
+        s.sendall(b'{"cmd": "watch"}\n')
+        with s.makefile("rb") as lines:
+            for line in lines:
+                yield json.loads(line)["status"]
+
+
+def first(stream: Iterator[dict[str, Any]], what: Any, within: int = 300) -> dict[str, Any]:
+    """The first status for which ``what`` holds, within ``within`` statuses."""
+    for _, status in zip(range(within), stream, strict=False):
+        if what(status):
+            return status
+    raise AssertionError("not seen in the status stream")

@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from ptykit import RIGD, Daemon, device, sim
+from ptykit import RIGD, Daemon, ctl, device, first, sim, watch
 from rich.console import Console
 
 from logcheck import only_log, read_log
@@ -465,30 +465,6 @@ async def _answers_status(server: CtlServer) -> None:
 
 
 # -- end to end: the daemon against `rigd sim`, steered by `rigd ctl` ---------------------
-
-
-def ctl(sock: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*RIGD, "ctl", "--socket", str(sock), *args], capture_output=True, text=True, timeout=30
-    )
-
-
-def watch(sock: Path) -> Iterator[dict[str, Any]]:
-    """The daemon's status stream, 10 a second, until it closes."""
-    with socket.socket(socket.AF_UNIX) as s:
-        s.connect(str(sock))
-        s.sendall(b'{"cmd": "watch"}\n')
-        with s.makefile("rb") as lines:
-            for line in lines:
-                yield json.loads(line)["status"]
-
-
-def first(stream: Iterator[dict[str, Any]], what: Any, within: int = 300) -> dict[str, Any]:
-    """The first status for which ``what`` holds, within ``within`` statuses."""
-    for _, status in zip(range(within), stream, strict=False):
-        if what(status):
-            return status
-    raise AssertionError("not seen in the status stream")
 
 
 def test_ctl_steers_a_running_daemon_end_to_end(tmp_path: Path) -> None:

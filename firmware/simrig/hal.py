@@ -12,7 +12,27 @@ from simrig.mpu6050 import ACCEL_XOUT_H, SimI2C, SimMPU6050
 MICROPYTHON = sys.implementation.name == "micropython"
 
 
-class BoardClock:
+class VirtualClock:
+    """Time that passes only when the firmware sleeps (tests: faster than real
+    time, and the same every run)."""
+
+    def __init__(self, start_us=0):
+        self.now_us = start_us
+
+    def ticks_us(self):
+        return self.now_us
+
+    def ticks_diff(self, a, b):
+        return a - b
+
+    def ticks_add(self, a, d):
+        return a + d
+
+    def sleep_us(self, n):
+        self.now_us += max(0, int(n))
+
+
+class BoardClock(VirtualClock):
     """The simulated MCU's clock: the firmware's own schedule, paced to the host's
     real time. It advances by what the firmware sleeps, so each iteration starts
     on its deadline, as a board's timer-driven loop does within microseconds; the
@@ -37,21 +57,11 @@ class BoardClock:
             self._diff = lambda a, b: a - b
             self._add = lambda a, d: a + d
             self._sleep = lambda n: time.sleep(n / 1e6)
-        self.now_us = 0
+        super().__init__(0)
         self._origin = self._now()  # the host's time at which the board's is 0
-        self.paused_us = 0
-
-    def ticks_us(self):
-        return self.now_us
-
-    def ticks_diff(self, a, b):
-        return a - b
-
-    def ticks_add(self, a, d):
-        return a + d
 
     def sleep_us(self, n):
-        self.now_us += max(0, int(n))
+        super().sleep_us(n)
         target = self._add(self._origin, self.now_us)
         # sleep to just short of the target, then spin: a host's sleep wakes up
         # late by its scheduler's jitter
@@ -63,27 +73,6 @@ class BoardClock:
         late = self._diff(self._now(), target)
         if late > self.STALL_US:
             self._origin = self._add(self._origin, late)
-            self.paused_us += late
-
-
-class VirtualClock:
-    """Time that passes only when the firmware sleeps (tests: faster than real
-    time, and the same every run)."""
-
-    def __init__(self, start_us=0):
-        self.now_us = start_us
-
-    def ticks_us(self):
-        return self.now_us
-
-    def ticks_diff(self, a, b):
-        return a - b
-
-    def ticks_add(self, a, d):
-        return a + d
-
-    def sleep_us(self, n):
-        self.now_us += max(0, int(n))
 
 
 class _BeamBus(SimI2C):

@@ -143,10 +143,10 @@ def search_group(
     return run_lockstep(lambda cost_z, s: search_once(cost_z, s, budget, gains_at), evaluate, seeds)
 
 
-def groups_of(seeds: Sequence[int], jobs: int) -> list[list[int]]:
-    """Consecutive seeds in groups of at most :data:`LOCKSTEP`, at least one group a
+def groups_of(seeds: Sequence[int], jobs: int, lockstep: int = LOCKSTEP) -> list[list[int]]:
+    """Consecutive seeds in groups of at most ``lockstep``, at least one group a
     job: a group is one process, its restarts one batch."""
-    n = max(min(jobs, len(seeds)), math.ceil(len(seeds) / LOCKSTEP))
+    n = max(min(jobs, len(seeds)), math.ceil(len(seeds) / lockstep))
     parts = np.array_split(np.asarray(seeds), n)
     return [[int(s) for s in part] for part in parts if len(part)]
 
@@ -162,6 +162,7 @@ def tune(
     jobs: int | None = None,
     on_restart: Callable[[Restart], None] | None = None,
     polish_iter: int = POLISH_ITER,
+    lockstep: int = LOCKSTEP,
 ) -> TuneResult:
     """``restarts`` searches from seeds derived from ``seed``, in lockstep groups
     spread over ``jobs`` processes (default: one per core); the same seed gives the
@@ -170,7 +171,7 @@ def tune(
     budget = Budget(maxiter, popsize, polish_iter)
     seeds = [seed * 1000 + k for k in range(restarts)]
     jobs = max(1, jobs or os.cpu_count() or 1)
-    groups = groups_of(seeds, jobs)
+    groups = groups_of(seeds, jobs, lockstep)
     done: list[Restart] = []
 
     def collect(found: list[Restart]) -> None:

@@ -11,20 +11,15 @@ makes it necessary named in the commit.
 
 from __future__ import annotations
 
-import json
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from ptykit import RIGD, Daemon, device, rigd, sim  # noqa: E402
+from ptykit import Daemon, ctl, device, first, rigd, sim, watch  # noqa: E402
 
 PROFILE = (
     "[control]\nprofile = [{ t_s = 0.0, setpoint_deg = 90.0 }, "
@@ -50,21 +45,6 @@ def bounded(name: str, sim_flags: list[str], seconds: float, toml: str = "") -> 
         keep(Path(tmp), name)
 
 
-def ctl(sock: Path, *words: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*RIGD, "ctl", "--socket", str(sock), *words],
-                          capture_output=True, text=True, timeout=30)  # fmt: skip
-
-
-def until(sock: Path, ok: Callable[[dict[str, Any]], bool], timeout_s: float = 30.0) -> None:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        r = ctl(sock, "status")
-        if r.returncode == 0 and ok(json.loads(r.stdout)):
-            return
-        time.sleep(0.2)
-    raise TimeoutError("the daemon never got there")
-
-
 def steered() -> None:
     """A run steered over `rigd ctl`: a setpoint, a profile, a landing, a stop."""
     with tempfile.TemporaryDirectory(dir="/tmp") as tmp:
@@ -76,13 +56,14 @@ def steered() -> None:
             args[1] = dev.port
             with Daemon(args) as daemon:
                 daemon.wait_for(lambda rec: rec.get("event") == "ctl listening")
-                until(sock, lambda s: s["state"] == "RUN")
+                stream = watch(sock)
+                first(stream, lambda s: s["state"] == "RUN")
                 ctl(sock, "setpoint", "60")
-                until(sock, lambda s: abs(s["theta_deg"] - 60.0) < 1.0)
+                first(stream, lambda s: abs(s["theta_deg"] - 60.0) < 1.0)
                 ctl(sock, "profile", str(steps))
-                until(sock, lambda s: abs(s["theta_deg"] - 75.0) < 1.0)
+                first(stream, lambda s: abs(s["theta_deg"] - 75.0) < 1.0)
                 ctl(sock, "land")
-                until(sock, lambda s: s["state"] == "DONE")
+                first(stream, lambda s: s["state"] == "DONE")
                 ctl(sock, "stop")
                 print(f"steered: exit {daemon.wait()}", flush=True)
         keep(Path(tmp), "steered")
