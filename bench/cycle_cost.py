@@ -13,13 +13,13 @@ import statistics
 import time
 from pathlib import Path
 
-from rigd.clock import SimClock
 from rigd.config import RigConfig
-from rigd.protocol import FrameType
-from rigd.runner import Runner
+from rigd.core.clock import SimClock
+from rigd.core.protocol import FrameType
+from rigd.core.runner import Runner
+from rigd.core.sink import MemorySink
 from rigd.sim.device import SimDevice
 from rigd.sim.virtual import VirtualLink
-from rigd.sink import MemorySink
 
 
 def one_run(duration_s: float = 20.0) -> list[float]:

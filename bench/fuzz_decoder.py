@@ -36,7 +36,7 @@ def harness() -> None:
     import atheris
 
     with atheris.instrument_imports():
-        from rigd.protocol import (
+        from rigd.core.protocol import (
             Decoder,
             Orientation,
             Status,
@@ -77,7 +77,7 @@ def harness() -> None:
 
 
 def seed_corpus(where: Path) -> None:
-    from rigd.protocol import FrameType, encode_orientation, encode_status
+    from rigd.core.protocol import FrameType, encode_orientation, encode_status
 
     streams = [
         b"".join(encode_orientation(k, 1000 * k, [k] * 9, FrameType.ORIENT8) for k in range(5)),
@@ -122,7 +122,7 @@ def main() -> None:
     done = re.findall(r"Done (\d+) runs in (\d+) second", log)
     cov = re.findall(r"cov: (\d+) ft: (\d+)", log)
     result = {
-        "what": "atheris on rigd.protocol.Decoder: no exception, chunking-invariant, "
+        "what": "atheris on rigd.core.protocol.Decoder: no exception, chunking-invariant, "
         "only CRC-valid spans of the input, every byte accounted for",
         "machine": f"{platform.machine()}, Python {platform.python_version()}",
         "command": f"python bench/fuzz_decoder.py --seconds {args.seconds}",

@@ -57,7 +57,7 @@ async def sleep_paced(runner: Any, link: Any, clock: Any, pacer: Any, observe: A
     """The naive baseline, as a user would write it: the work, then
     ``await asyncio.sleep(period)``. It aims one period after it was called, so
     its lateness is each sleep's overshoot (its drift shows in the achieved rate)."""
-    from rigd.loops import Cycler
+    from rigd.runtime.loops import Cycler
 
     cycler = Cycler(runner, link, clock, observe)
     period = runner.period_ns
@@ -116,11 +116,11 @@ async def _serve(
 ) -> dict[str, Any]:
     from rigd.cli.embedded import EmbeddedSim
     from rigd.config import load
-    from rigd.daemon import serve, wall_and_clock
-    from rigd.logproc import ProcessMcapSink
-    from rigd.logsetup import configure
-    from rigd.mcaplog import run_metadata
-    from rigd.pacing import CallAtPacer, make_pacer
+    from rigd.recording.mcapfile import run_metadata
+    from rigd.recording.writer import ProcessMcapSink
+    from rigd.runtime.daemon import serve, wall_and_clock
+    from rigd.runtime.diagnostics import configure
+    from rigd.runtime.pacing import CallAtPacer, make_pacer
 
     configure("json")
     toml = work / "rig.toml"

@@ -1,4 +1,4 @@
-"""One PID step: rigd.pid against simple-pid, in the same run.
+"""One PID step: rigd.core.pid against simple-pid, in the same run.
 
 Plain command, not a test: `python bench/pid_step.py` (needs the `bench`
 extra: `pip install -e '.[bench]'`). Both controllers get the same inputs and
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from simple_pid import PID
 
-from rigd.pid import Pid, PidGains
+from rigd.core.pid import Pid, PidGains
 
 N = 200_000
 REPEATS = 7

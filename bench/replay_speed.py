@@ -29,7 +29,7 @@ PROFILE = [
 
 def generate(path: Path, duration_s: float) -> None:
     from rigd.config import RigConfig
-    from rigd.mcaplog import McapSink, run_metadata
+    from rigd.recording.mcapfile import McapSink, run_metadata
     from rigd.sim.virtual import run_virtual
 
     profile = [p for p in PROFILE if p["t_s"] < duration_s]

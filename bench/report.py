@@ -99,7 +99,7 @@ def main() -> None:
     if pid.exists():
         p = json.loads(pid.read_text())
         print(
-            f"PID step (`python bench/pid_step.py`): rigd.pid {p['rigd_us']:.2f} µs, "
+            f"PID step (`python bench/pid_step.py`): rigd.core.pid {p['rigd_us']:.2f} µs, "
             f"simple-pid {p['simple_pid_us']:.2f} µs (median of {p['repeats']} runs)."
         )
 

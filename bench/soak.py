@@ -59,7 +59,7 @@ def writer_pid(pid: int) -> int | None:
             cmd = Path(f"/proc/{child}/cmdline").read_bytes()
         except OSError:
             continue
-        if b"rigd.logproc" in cmd:
+        if b"rigd.recording.writer" in cmd:
             return child
     return None
 

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from rigd.config import RigConfig
-from rigd.pid import Pid, PidGains
+from rigd.core.pid import Pid, PidGains
 from rigd.tune.batch import BeamModel, Gains, LoopSpec, simulate
 
 DURATION_S = 10.0

@@ -18,7 +18,7 @@ import statistics
 import time
 from pathlib import Path
 
-from rigd.pacing import make_pacer
+from rigd.runtime.pacing import make_pacer
 
 
 async def one_run(rate_hz: float, duration_s: float) -> float:

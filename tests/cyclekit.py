@@ -11,9 +11,9 @@ import math
 import numpy as np
 
 from rigd.config import RigConfig
-from rigd.cycle import ControlCycle, CycleInput, CycleOutput
-from rigd.orientation import rot
-from rigd.protocol import (
+from rigd.core.cycle import ControlCycle, CycleInput, CycleOutput
+from rigd.core.orientation import rot
+from rigd.core.protocol import (
     PC_TO_MCU,
     STATUS_ARMED,
     Command,
@@ -22,7 +22,7 @@ from rigd.protocol import (
     encode_orientation,
     encode_status,
 )
-from rigd.safety import State
+from rigd.core.safety import State
 from rigd.sim.device import random_rotation
 
 UP = np.array([0.0, 0.0, 1.0])

@@ -11,15 +11,15 @@ import math
 import pytest
 
 from cyclekit import Driver
-from rigd.clock import SimClock
 from rigd.config import RigConfig
-from rigd.protocol import PC_TO_MCU, STATUS_ARMED, Command, Decoder, FrameType
-from rigd.runner import Runner
-from rigd.safety import FaultCode, State
+from rigd.core.clock import SimClock
+from rigd.core.protocol import PC_TO_MCU, STATUS_ARMED, Command, Decoder, FrameType
+from rigd.core.runner import Runner
+from rigd.core.safety import FaultCode, State
+from rigd.core.sink import MemorySink
 from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import VirtualLink, run_virtual
-from rigd.sink import MemorySink
 
 
 def run(duration_s: float, faults: FaultPlan | None = None, **sections: dict[str, object]):

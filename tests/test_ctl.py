@@ -1,6 +1,6 @@
 """`rigd ctl`: the control socket's requests, what they do to a run, and the server.
 
-The language (:mod:`rigd.ctlproto`) is tested pure; its commands against the
+The language (:mod:`rigd.service.ctl_requests`) is tested pure; its commands against the
 runner and the simulated rig on a simulated clock; the server in an event loop
 of the test's own; and the whole of it end to end: the real daemon against
 `rigd sim` over a pty, steered by the real `rigd ctl`.
@@ -28,10 +28,14 @@ from rich.console import Console
 
 from logcheck import only_log, read_log
 from rigd.cli.watchview import render
-from rigd.clock import SimClock
 from rigd.config import RigConfig, StepConfig
-from rigd.ctl import CtlError, CtlServer, _Bucket
-from rigd.ctlproto import (
+from rigd.core.clock import SimClock
+from rigd.core.experiments import FreeSwing
+from rigd.core.runner import Runner
+from rigd.core.safety import State
+from rigd.core.setpoint import RemoteSetpoint
+from rigd.core.sink import MemorySink
+from rigd.service.ctl_requests import (
     MAX_PROFILE_STEPS,
     MAX_REQUEST_BYTES,
     LandRequest,
@@ -44,14 +48,10 @@ from rigd.ctlproto import (
     apply,
     parse_request,
 )
-from rigd.experiments import FreeSwing
-from rigd.runner import Runner
-from rigd.safety import State
-from rigd.setpoint import RemoteSetpoint
+from rigd.service.ctl_socket import CtlError, CtlServer, _Bucket
 from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import VirtualLink, frame_type_of
-from rigd.sink import MemorySink
 
 # -- the language ---------------------------------------------------------------------
 

@@ -67,9 +67,9 @@ def test_it_asks_for_the_propeller_to_be_off() -> None:
 def test_a_device_that_says_it_overruns_fails_the_overrun_check() -> None:
     """STATUS bit 3 in more than one STATUS in twenty fails the check; a device that
     never sets it (rigd sim does not count overruns) passes."""
+    from rigd.core.protocol import Status
     from rigd.devicecheck.checks import device_overruns
     from rigd.devicecheck.session import Recording
-    from rigd.protocol import Status
 
     def rec(late_every: int) -> Recording:
         r = Recording()

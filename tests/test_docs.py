@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from conftest import ROOT
-from rigd.safety import TRANSITIONS, Event, FaultCode, State
+from rigd.core.safety import TRANSITIONS, Event, FaultCode, State
 
 
 def test_safety_doc_lists_every_state_event_and_fault() -> None:

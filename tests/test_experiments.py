@@ -9,13 +9,13 @@ import pytest
 
 from conftest import ROOT
 from rigd.config import RigConfig, load
-from rigd.experiments import FreeSwing, StepFromRest
-from rigd.mcaplog import McapSink, run_metadata
-from rigd.protocol import PC_TO_MCU, Command, Decoder
+from rigd.core.experiments import FreeSwing, StepFromRest
+from rigd.core.protocol import PC_TO_MCU, Command, Decoder
+from rigd.core.sink import MemorySink
+from rigd.recording.mcapfile import McapSink, run_metadata
 from rigd.replay.verify import verify
 from rigd.sim.device import SimDevice
 from rigd.sim.virtual import run_virtual
-from rigd.sink import MemorySink
 
 WALL0 = 1_765_500_000 * 10**9
 

@@ -23,7 +23,7 @@ from ptykit import RIGD, device, faulted_run, one_cpu, rigd, run_until, send, si
 from conftest import ROOT
 from logcheck import RunLog, only_log, read_log
 from rigd.config import RigConfig
-from rigd.protocol import (
+from rigd.core.protocol import (
     MCU_TO_PC,
     PC_TO_MCU,
     Command,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rigd.config import SimConfig
-from rigd.protocol import Decoder, FrameType, Orientation, Status, encode_command
+from rigd.core.protocol import Decoder, FrameType, Orientation, Status, encode_command
 from rigd.sim import firmware
 from rigfw.app import Firmware
 from rigfw.proto import ORIENT16

@@ -18,7 +18,7 @@ from ptykit import Daemon, device, rigd, sim, state_is
 
 from conftest import ROOT
 from logcheck import only_log, read_log
-from rigd.protocol import Decoder, Status, encode_command
+from rigd.core.protocol import Decoder, Status, encode_command
 
 SIM = sim("--firmware", "--frame-type", "orient16")
 

@@ -9,10 +9,10 @@ import pytest
 
 from rigd.cli import main
 from rigd.config import RigConfig
-from rigd.experiments import FreeSwing
+from rigd.core.experiments import FreeSwing
 from rigd.identify.freeswing import identify
 from rigd.identify.fromlog import free_swing
-from rigd.mcaplog import McapSink, run_metadata
+from rigd.recording.mcapfile import McapSink, run_metadata
 from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9

@@ -13,10 +13,11 @@ from typing import Protocol
 
 import pytest
 
-from rigd.clock import MonotonicClock, SimClock
 from rigd.config import RigConfig
-from rigd.link import SerialLink
-from rigd.protocol import Decoder, FrameType, Orientation, Status, encode_command
+from rigd.core.clock import SimClock
+from rigd.core.protocol import Decoder, FrameType, Orientation, Status, encode_command
+from rigd.runtime.hostclock import MonotonicClock
+from rigd.runtime.link import SerialLink
 from rigd.sim.device import SimDevice
 from rigd.sim.virtual import VirtualLink
 

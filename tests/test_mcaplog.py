@@ -14,8 +14,8 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
-from rigd.logproc import ProcessMcapSink
-from rigd.mcaplog import McapSink
+from rigd.recording.mcapfile import McapSink
+from rigd.recording.writer import ProcessMcapSink
 
 BACKENDS: dict[str, Callable[..., Any]] = {"thread": McapSink, "process": ProcessMcapSink}
 backend = pytest.mark.parametrize("make", BACKENDS.values(), ids=BACKENDS.keys())
@@ -65,7 +65,7 @@ def test_cycle_records_are_logged_to_the_precision_they_have(
     """Times to 1 µs, the angle to 6 significant digits, the values derived from it
     to 5; the replay's comparison uses the same rounding, so re-execution still
     matches bit for bit."""
-    from rigd.mcaplog import compact_cycle
+    from rigd.recording.mcapfile import compact_cycle
 
     rec = {
         "t": 1.23456789,
@@ -98,7 +98,7 @@ def test_chunk_compression_caps_the_search_depth_and_keeps_the_level() -> None:
     (level 1) is used as zstd defines it."""
     import zstandard
 
-    from rigd.mcaplog import ZSTD_MAX_SEARCH_LOG, _LevelledZstd
+    from rigd.recording.mcapfile import ZSTD_MAX_SEARCH_LOG, _LevelledZstd
 
     data = b"".join(
         json.dumps({"t": k / 500, "theta": math.sin(k / 50), "state": "RUN"}).encode()
@@ -198,7 +198,7 @@ def test_process_hand_off_makes_no_syscall_only_pump_writes(
 ABANDON_ON_A_FULL_DISK = """
 import resource, signal, sys
 from pathlib import Path
-from rigd.mcaplog import McapFile
+from rigd.recording.mcapfile import McapFile
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 log = McapFile(Path(sys.argv[1]), {}, 0, chunk_kib=1, raw=False)
 resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, resource.RLIM_INFINITY))

@@ -8,10 +8,10 @@ import pytest
 
 from cyclekit import ACROSS, AXIS, Driver
 from rigd.config import RigConfig
-from rigd.cycle import STOP_KILL, STOP_LAND
-from rigd.orientation import rot
-from rigd.protocol import STATUS_ARMED, STATUS_WATCHDOG
-from rigd.safety import FaultCode, State
+from rigd.core.cycle import STOP_KILL, STOP_LAND
+from rigd.core.orientation import rot
+from rigd.core.protocol import STATUS_ARMED, STATUS_WATCHDOG
+from rigd.core.safety import FaultCode, State
 
 
 def cfg(**sections: dict[str, object]) -> RigConfig:

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rigd.orientation import (
+from rigd.core.orientation import (
     angle_between,
     axis_tilt,
     beam_angle,

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rigd.pid import Pid, PidGains
+from rigd.core.pid import Pid, PidGains
 
 G = PidGains(kp=0.3, ki=0.5, kd=0.05, d_filter_hz=1e6, i_limit=0.5)
 

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from protocol_doc import doc_example
 
-from rigd.protocol import (
+from rigd.core.protocol import (
     BODY_LEN,
     MCU_TO_PC,
     PC_TO_MCU,

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from cyclekit import Driver
-from rigd.protocol import STATUS_ARMED
+from rigd.core.protocol import STATUS_ARMED
 
 
 class IOInCycle(AssertionError):
@@ -77,7 +77,7 @@ def test_log_lines_never_block_when_nobody_reads_stderr() -> None:
     counted. Written directly, the first full pipe would have blocked the loop."""
     import os
 
-    from rigd.logsetup import BackgroundStream
+    from rigd.runtime.diagnostics import BackgroundStream
 
     r, w = os.pipe()
     out = os.fdopen(w, "w")
@@ -94,7 +94,7 @@ def test_log_lines_never_block_when_nobody_reads_stderr() -> None:
 
 STDLIB_RECORD = """
 import logging
-from rigd.logsetup import configure
+from rigd.runtime.diagnostics import configure
 stream = configure("json")
 lost = OSError(5, "EIO")
 logging.getLogger("asyncio").error("Fatal write error on serial transport", exc_info=lost)

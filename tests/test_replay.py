@@ -19,13 +19,13 @@ from conftest import ROOT
 from cyclekit import Driver
 from rigd.cli import main
 from rigd.config import RigConfig
-from rigd.mcaplog import McapSink, run_metadata
+from rigd.core.runner import Runner
+from rigd.recording.mcapfile import McapSink, run_metadata
 from rigd.replay.mcapscan import McapScan
 from rigd.replay.report import to_dict
 from rigd.replay.salvage import salvage
 from rigd.replay.summary import Summarizer
 from rigd.replay.verify import recorded_config, verify
-from rigd.runner import Runner
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import run_virtual
 

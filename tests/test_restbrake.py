@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from rigd.restbrake import DEADBAND_RAD_S, RestBrake
+from rigd.core.restbrake import DEADBAND_RAD_S, RestBrake
 
 RATE_HZ = 200.0
 WN = 6.7  # the seed's beam: √(m·g·l_m / J), rad/s

@@ -6,7 +6,7 @@ import itertools
 
 import pytest
 
-from rigd.safety import TRANSITIONS, Event, Fault, FaultCode, State, step
+from rigd.core.safety import TRANSITIONS, Event, Fault, FaultCode, State, step
 
 ALL_PAIRS = list(itertools.product(State, Event))
 

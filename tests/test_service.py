@@ -1,6 +1,6 @@
 """The service on the bench PC: systemd notifications, the fault latch, the unit.
 
-The notification logic (:class:`rigd.notify.Supervisor`) is driven cycle by
+The notification logic (:class:`rigd.service.supervisor.Supervisor`) is driven cycle by
 cycle with hand-made frames; the daemon itself runs against `rigd sim` over a
 pty with a fake ``$NOTIFY_SOCKET``, a datagram socket the test binds, as
 systemd would.
@@ -26,10 +26,10 @@ from ptykit import RIGD, device, rigd, sim
 
 from cyclekit import Driver
 from logcheck import only_log, read_log
-from rigd import latch
-from rigd.notify import Supervisor
-from rigd.protocol import STATUS_ARMED
-from rigd.safety import State
+from rigd.core.protocol import STATUS_ARMED
+from rigd.core.safety import State
+from rigd.service import latch
+from rigd.service.supervisor import Supervisor
 
 ROOT = Path(__file__).resolve().parent.parent
 WATCHDOG_NS = 200_000_000

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from rigd.config import PlantConfig, RigConfig, SimConfig
-from rigd.protocol import Decoder, FrameType, Orientation, Status, encode_command
+from rigd.core.protocol import Decoder, FrameType, Orientation, Status, encode_command
 from rigd.sim.device import SimDevice
 from rigd.sim.plant import BeamPlant, PlantState
 

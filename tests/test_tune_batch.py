@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rigd.config import RigConfig
-from rigd.pid import Pid, PidGains
+from rigd.core.pid import Pid, PidGains
 from rigd.replay.steps import StepTracker
 from rigd.sim.virtual import run_virtual
 from rigd.tune.batch import BeamModel, Gains, LoopSpec, simulate
@@ -57,7 +57,7 @@ def test_batch_predicts_the_daemons_step() -> None:
 
 
 def test_batch_pid_matches_the_daemons_pid_term_by_term() -> None:
-    """Fed the same measurements, the vectorised PID and rigd.pid.Pid agree, the
+    """Fed the same measurements, the vectorised PID and rigd.core.pid.Pid agree, the
     integrator's bleed outside the band included (it starts with a trim to bleed)."""
     gains = PidGains(0.4, 0.6, 0.05, 30.0, 0.5, i_band=math.radians(5))
     pid = Pid(gains)
@@ -68,7 +68,7 @@ def test_batch_pid_matches_the_daemons_pid_term_by_term() -> None:
         noise_rad=0.0, quant_rad=0.0, rate_window=2, delay_frames=0, setpoint_rate_rad_s=1e9
     )
     trace = simulate(model, g, loop, np.array([0.6]), np.array([0.0]), 1.0, i_term0=0.02)
-    # Re-run rigd.pid on the angles the batch controller saw and compare throttles.
+    # Re-run rigd.core.pid on the angles the batch controller saw and compare throttles.
     th = trace.theta[:, 0]
     for k in range(150):
         rate = (th[k] - th[k - 1]) * 200.0 if k > 0 else 0.0

@@ -5,7 +5,18 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from . import clearfault, ctl, devicecheck, disarm, experiment, identify, replay, run, sim, tune
+from rigd.cli import (
+    clearfault,
+    ctl,
+    devicecheck,
+    disarm,
+    experiment,
+    identify,
+    replay,
+    run,
+    sim,
+    tune,
+)
 
 VERBS: dict[str, Callable[[Sequence[str]], int]] = {
     "run": run.main,
@@ -26,7 +37,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args and args[0] in VERBS:
         return VERBS[args[0]](args[1:])
     if args and args[0] in ("-V", "--version"):
-        from .. import __version__
+        from rigd import __version__
 
         print(f"rigd {__version__}")
         return 0

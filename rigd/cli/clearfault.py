@@ -11,10 +11,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from .. import latch
-from ..config import load
-from ..errors import ConfigError
-from ..runner import EXIT_USAGE
+from rigd.config import load
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
+from rigd.service import latch
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -24,8 +24,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from ..ctlproto import MAX_REQUEST_BYTES, ProfileRequest
-from ..runner import EXIT_USAGE
+from rigd.core.runner import EXIT_USAGE
+from rigd.service.ctl_requests import MAX_REQUEST_BYTES, ProfileRequest
 
 DEFAULT_SOCKET = "/run/rigd/rigd.sock"  # the unit's RuntimeDirectory=rigd
 
@@ -119,7 +119,7 @@ def main(argv: Sequence[str]) -> int:
         print(f"rigd ctl: refused: {first.get('error')}", file=sys.stderr)
         return 1
     if args.cmd == "watch":
-        from .watchview import watch_view  # rich: not imported by every daemon start
+        from rigd.cli.watchview import watch_view
 
         as_json = args.json or not sys.stdout.isatty()
         return watch_view(first, replies, as_json)

@@ -9,8 +9,8 @@ import json
 import sys
 from collections.abc import Sequence
 
-from ..devicecheck.checks import Check
-from ..runner import EXIT_USAGE
+from rigd.core.runner import EXIT_USAGE
+from rigd.devicecheck.checks import Check
 
 EXIT_FAILED = 1
 
@@ -37,8 +37,8 @@ def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     if not _confirmed(args.yes):
         return EXIT_USAGE
-    from ..devicecheck import procedure
-    from ..devicecheck.session import Session
+    from rigd.devicecheck import procedure
+    from rigd.devicecheck.session import Session
 
     try:
         session = Session(args.port)

@@ -13,10 +13,10 @@ from collections.abc import Sequence
 
 import serial
 
-from ..config import SIM_PORT, load
-from ..errors import ConfigError
-from ..protocol import encode_command
-from ..runner import EXIT_USAGE
+from rigd.config import SIM_PORT, load
+from rigd.core.protocol import encode_command
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
 
 
 def build_parser() -> argparse.ArgumentParser:

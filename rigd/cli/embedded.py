@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import sys
 
-from ..errors import LinkError
+from rigd.errors import LinkError
 
 START_TIMEOUT_S = 15.0
 

@@ -14,12 +14,12 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from ..errors import ConfigError
-from ..experiments import Experiment, FreeSwing, StepFromRest
-from ..logsetup import configure
-from ..runner import EXIT_USAGE
-from .run import _run, load_config
-from .run import build_parser as run_parser
+from rigd.cli.run import _run, load_config
+from rigd.cli.run import build_parser as run_parser
+from rigd.core.experiments import Experiment, FreeSwing, StepFromRest
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
+from rigd.runtime.diagnostics import configure
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,10 +14,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config import ModelConfig, load
-from ..configwrite import update_config
-from ..errors import ConfigError
-from ..runner import EXIT_USAGE
+from rigd.config import ModelConfig, load
+from rigd.config.write import update_config
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
 
 KINDS = ("free-swing", "staircase", "steps")
 
@@ -48,7 +48,7 @@ def log_kind(path: Path) -> str:
     """The experiment that wrote the log (its metadata), else guessed from its events."""
     import orjson
 
-    from ..replay.mcapscan import McapScan
+    from rigd.replay.mcapscan import McapScan
 
     scan = McapScan(path, ["/rigd/event"])
     released = False
@@ -64,8 +64,8 @@ def log_kind(path: Path) -> str:
 
 
 def _free_swing(args: argparse.Namespace, model: ModelConfig | None) -> Found:
-    from ..identify.freeswing import identify, plot
-    from ..identify.fromlog import free_swing
+    from rigd.identify.freeswing import identify, plot
+    from rigd.identify.fromlog import free_swing
 
     mass = args.mass_kg or (model.mass_kg if model else None)
     l_m = args.l_m_m or (model.l_m_m if model else None)
@@ -102,7 +102,7 @@ def _free_swing(args: argparse.Namespace, model: ModelConfig | None) -> Found:
 
 
 def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
-    from ..identify import staircase
+    from rigd.identify import staircase
 
     points = staircase.plateaus(args.log)
     res = staircase.identify(points)
@@ -122,7 +122,7 @@ def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
 
 
 def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
-    from ..identify import motorlag
+    from rigd.identify import motorlag
 
     if model is None or model.j_kgm2 is None or model.k_v is None or model.k_a is None:
         where = str(args.config or args.write or "command line")

@@ -9,14 +9,14 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..config import RigConfig, load
-from ..errors import ConfigError
-from ..replay.mcapscan import McapScan
-from ..replay.report import render_text, to_dict
-from ..replay.salvage import salvage
-from ..replay.summary import Summarizer, Summary
-from ..replay.verify import recorded_config, verify, what_if
-from ..runner import EXIT_USAGE
+from rigd.config import RigConfig, load
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
+from rigd.replay.mcapscan import McapScan
+from rigd.replay.report import render_text, to_dict
+from rigd.replay.salvage import salvage
+from rigd.replay.summary import Summarizer, Summary
+from rigd.replay.verify import recorded_config, verify, what_if
 
 SUMMARY_TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/stats", "/rigd/rx", "/rigd/tx")
 
@@ -95,7 +95,7 @@ def main(argv: Sequence[str]) -> int:
         d = to_dict(summary, against)
         print(json.dumps(d, indent=2) if args.json else render_text(d))
         if args.plot:
-            from ..replay.plot import plot
+            from rigd.replay.plot import plot
 
             plot(summary, d, args.plot)
             if not args.json:
@@ -128,7 +128,7 @@ def _verify(path: Path, interactive: bool) -> int:
 def _what_if(path: Path, other: RigConfig, as_json: bool, png: Path | None) -> int:
     rows = what_if(path, other)
     if png is not None:
-        from ..replay.plot import plot_what_if
+        from rigd.replay.plot import plot_what_if
 
         plot_what_if(rows, png)
     diffs = [abs(b - a) for _, a, b, _ in rows]

@@ -11,18 +11,19 @@ from typing import Any
 
 import structlog
 
-from .. import ctl, latch
-from ..config import SIM_PORT, RigConfig, load, validate
-from ..daemon import serve, wall_and_clock
-from ..errors import ConfigError, LinkError, LogError
-from ..experiments import Experiment
-from ..link import check_port
-from ..live import DEFAULT_PORT
-from ..logproc import ProcessMcapSink
-from ..logsetup import configure
-from ..mcaplog import log_path, run_metadata
-from ..runner import EXIT_USAGE, Runner
-from .embedded import EmbeddedSim
+from rigd.cli.embedded import EmbeddedSim
+from rigd.config import SIM_PORT, RigConfig, load, validate
+from rigd.core.experiments import Experiment
+from rigd.core.runner import EXIT_USAGE, Runner
+from rigd.errors import ConfigError, LinkError, LogError
+from rigd.recording.live import DEFAULT_PORT
+from rigd.recording.mcapfile import log_path, run_metadata
+from rigd.recording.writer import ProcessMcapSink
+from rigd.runtime.daemon import serve, wall_and_clock
+from rigd.runtime.diagnostics import configure
+from rigd.runtime.link import check_port
+from rigd.service import ctl_socket as ctl
+from rigd.service import latch
 
 log = structlog.get_logger("rigd")
 

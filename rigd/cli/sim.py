@@ -12,13 +12,13 @@ from pathlib import Path
 from types import FrameType as PyFrame
 from typing import Any
 
-from ..config import RigConfig, load
-from ..errors import ConfigError
-from ..protocol import FrameType
-from ..runner import EXIT_USAGE
-from ..sim.device import SimDevice
-from ..sim.faults import FaultPlan
-from ..sim.pty import PtyRig
+from rigd.config import RigConfig, load
+from rigd.core.protocol import FrameType
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
+from rigd.sim.device import SimDevice
+from rigd.sim.faults import FaultPlan
+from rigd.sim.pty import PtyRig
 
 _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--tip-at": ("tip_at_s", float, "start tipping the stand over at SECONDS"),
@@ -91,7 +91,7 @@ def _stop_on_signals() -> Callable[[], bool]:
 def _serve_firmware(cfg: RigConfig, frame_type: FrameType, interp: str, lifeline: bool) -> int:
     """The reference firmware on its simulated board, relayed to a pty; its motor
     lines as they come (``MOTOR {…}``), its counters at exit (``DEVICE {…}``)."""
-    from ..sim.firmware import FirmwareMissing, FirmwareRig, beam_params, interpreter
+    from rigd.sim.firmware import FirmwareMissing, FirmwareRig, beam_params, interpreter
 
     try:
         rig = FirmwareRig(beam_params(cfg.sim, frame_type), interpreter(interp))

@@ -8,13 +8,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..config import RigConfig, load
-from ..configwrite import update_config
-from ..errors import ConfigError
-from ..runner import EXIT_USAGE
-from ..tune.batch import LoopSpec
-from ..tune.search import MAXITER, RESTARTS, TuneResult, tune
-from ..tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics
+from rigd.config import RigConfig, load
+from rigd.config.write import update_config
+from rigd.core.runner import EXIT_USAGE
+from rigd.errors import ConfigError
+from rigd.tune.batch import LoopSpec
+from rigd.tune.search import MAXITER, RESTARTS, TuneResult, tune
+from rigd.tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics
 
 
 def build_parser() -> argparse.ArgumentParser:

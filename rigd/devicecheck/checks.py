@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from ..config import SafetyConfig
-from ..orientation import is_rotation, orthonormality_error
-from ..protocol import DecoderStats, Status
-from .session import Recording
+from rigd.config import SafetyConfig
+from rigd.core.orientation import is_rotation, orthonormality_error
+from rigd.core.protocol import DecoderStats, Status
+from rigd.devicecheck.session import Recording
 
 MIN_FRAME_HZ = 50.0
 # of the frame period, p99, on the MCU's own clock. rigd dates every frame by its

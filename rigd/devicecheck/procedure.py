@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..protocol import Status
-from . import checks
-from .checks import Check
-from .session import Session
+from rigd.core.protocol import Status
+from rigd.devicecheck import checks
+from rigd.devicecheck.checks import Check
+from rigd.devicecheck.session import Session
 
 LOW = 300  # 3 %: enough to see the throttle echoed, not enough to fly
 LISTEN_S = 5.0

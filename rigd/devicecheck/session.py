@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ..protocol import Decoder, Orientation, Status, encode_command
+from rigd.core.protocol import Decoder, Orientation, Status, encode_command
 
 COMMAND_PERIOD_S = 0.005  # rigd's own pace at 200 Hz
 MAX_THROTTLE = 500  # the check never asks for more than 5 %

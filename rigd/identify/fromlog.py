@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from ..replay.mcapscan import McapScan
-from .freeswing import Swing
+from rigd.identify.freeswing import Swing
+from rigd.replay.mcapscan import McapScan
 
 
 def _unwrapped_s(mcu_us: int, previous_s: float | None) -> float:

@@ -20,8 +20,8 @@ import numpy as np
 import orjson
 from scipy.optimize import least_squares
 
-from ..replay.mcapscan import McapScan
-from ..tune.batch import Arr, BeamModel, per_inertia, step_plant
+from rigd.replay.mcapscan import McapScan
+from rigd.tune.batch import Arr, BeamModel, per_inertia, step_plant
 
 H_S = 0.001  # plant step
 HOLD_CYCLES = 20  # a step must follow this many cycles of holding (the motor's start)

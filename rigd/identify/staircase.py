@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import orjson
 
-from ..replay.mcapscan import McapScan
+from rigd.replay.mcapscan import McapScan
 
 
 def plateaus(path: Path, settle_fraction: float = 0.6) -> list[tuple[float, float, int]]:

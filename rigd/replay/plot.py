@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .summary import Summary
+from rigd.replay.summary import Summary
 
 STATE_COLOURS = {
     "WAIT": "#eeeeee",

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ..config import RigConfig
-from ..timing import Histogram
-from .summary import Summary
+from rigd.config import RigConfig
+from rigd.replay.summary import Summary
+from rigd.runtime.timing import Histogram
 
 
 def _q(h: Histogram) -> dict[str, float | None]:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
-from .. import __version__
-from .mcapscan import McapScan, ScanReport
+from rigd import __version__
+from rigd.replay.mcapscan import McapScan, ScanReport
 
 
 def salvage(src: Path, dst: Path, metadata: dict[str, dict[str, str]] | None = None) -> ScanReport:

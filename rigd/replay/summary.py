@@ -15,10 +15,10 @@ from typing import Any
 
 import orjson
 
-from ..config import RigConfig
-from ..timing import Histogram
-from .mcapscan import ScanReport
-from .steps import StepTracker
+from rigd.config import RigConfig
+from rigd.replay.mcapscan import ScanReport
+from rigd.replay.steps import StepTracker
+from rigd.runtime.timing import Histogram
 
 MIN_STEP_RAD = math.radians(0.5)
 MAX_PLOTTED_STEPS = 12  # steps whose samples are kept for the step panel (all get metrics)

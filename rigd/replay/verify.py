@@ -17,11 +17,11 @@ from typing import Any
 
 import orjson
 
-from ..config import RigConfig
-from ..cycle import ControlCycle, CycleInput
-from ..estimator import NS
-from ..mcaplog import compact_cycle
-from .mcapscan import McapScan
+from rigd.config import RigConfig
+from rigd.core.cycle import ControlCycle, CycleInput
+from rigd.core.estimator import NS
+from rigd.recording.mcapfile import compact_cycle
+from rigd.replay.mcapscan import McapScan
 
 TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/rx", "/rigd/tx")
 

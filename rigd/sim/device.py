@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import SimConfig
-from ..orientation import Mat3, rot
-from ..protocol import (
+from rigd.config import SimConfig
+from rigd.core.orientation import Mat3, rot
+from rigd.core.protocol import (
     PC_TO_MCU,
     STATUS_ARMED,
     STATUS_SENSOR_FAULT,
@@ -27,8 +27,8 @@ from ..protocol import (
     encode_orientation,
     encode_status,
 )
-from .faults import FaultPlan
-from .plant import BeamPlant
+from rigd.sim.faults import FaultPlan
+from rigd.sim.plant import BeamPlant
 
 NS = 1_000_000_000
 STEP_NS = 1_000_000  # plant integration step: 1 kHz

@@ -23,8 +23,8 @@ from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
-from ..config import SimConfig
-from ..protocol import FrameType
+from rigd.config import SimConfig
+from rigd.core.protocol import FrameType
 
 EXTRA = "pip install 'rigd[firmware]'"
 

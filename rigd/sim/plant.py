@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..config import PlantConfig
+from rigd.config import PlantConfig
 
 
 @dataclass(slots=True)

@@ -14,8 +14,9 @@ import select
 import tty
 from collections.abc import Callable
 
-from ..clock import Clock, MonotonicClock
-from .device import SimDevice
+from rigd.core.clock import Clock
+from rigd.runtime.hostclock import MonotonicClock
+from rigd.sim.device import SimDevice
 
 PAUSE_NS = 20_000_000  # a wake-up this much later than asked is our own stall
 MAX_WAIT_NS = 5_000_000

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..clock import SimClock
-from ..config import RigConfig
-from ..experiments import Experiment
-from ..protocol import FrameType
-from ..runner import Runner
-from ..sink import MemorySink, Sink
-from .device import SimDevice
-from .faults import FaultPlan
+from rigd.config import RigConfig
+from rigd.core.clock import SimClock
+from rigd.core.experiments import Experiment
+from rigd.core.protocol import FrameType
+from rigd.core.runner import Runner
+from rigd.core.sink import MemorySink, Sink
+from rigd.sim.device import SimDevice
+from rigd.sim.faults import FaultPlan
 
 DEFAULT_LATENCY_NS = 200_000  # one way, USB-CDC-like
 

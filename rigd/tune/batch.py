@@ -2,7 +2,7 @@
 
 Every array has one entry per simulated loop (a candidate gain set, or a
 candidate on a perturbed model), so one Python step advances them all. The
-loop reproduces what the daemon does (``rigd.pid`` and ``rigd.estimator``):
+loop reproduces what the daemon does (``rigd.core.pid`` and ``rigd.core.estimator``):
 frames at the frame rate, quantised and noisy, used a frame late; the rate a
 least-squares slope over the last frames; derivative on measurement through a
 first-order filter; conditional integration that bleeds toward zero outside a band,
@@ -179,7 +179,7 @@ def simulate(
         p, d, ff = gains.kp * err, -gains.kd * rate_f, gains.ks * np.sin(sp)
         unclamped = p + i_term + d + ff
         frozen = ((unclamped >= 1.0) & (err > 0)) | ((unclamped <= 0.0) & (err < 0))
-        # as rigd.pid: far from the setpoint the integrator bleeds toward zero
+        # as rigd.core.pid: far from the setpoint the integrator bleeds toward zero
         bleed_max = gains.ki * gains.i_band_rad * dt_loop
         bleed = np.clip(i_term, -bleed_max, bleed_max)
         integrated = np.where(frozen, i_term, i_term + gains.ki * err * dt_loop)
@@ -188,7 +188,7 @@ def simulate(
             -gains.i_limit,
             gains.i_limit,
         )
-        # as rigd.pid: I + FF stays inside the output range
+        # as rigd.core.pid: I + FF stays inside the output range
         i_term = np.clip(i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
         total = p + i_term + d + ff
         u = np.clip(total, 0.0, 1.0)

@@ -22,7 +22,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from .batch import Arr
+from rigd.tune.batch import Arr
 
 T = TypeVar("T")
 

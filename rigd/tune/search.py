@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .batch import Arr, LoopSpec
-from .lockstep import run_lockstep
-from .tuner import PARAMS, SEARCH, Plant, Scenario, cost, gains_of
+from rigd.tune.batch import Arr, LoopSpec
+from rigd.tune.lockstep import run_lockstep
+from rigd.tune.tuner import PARAMS, SEARCH, Plant, Scenario, cost, gains_of
 
 AGREE_PCT = 5.0
 RESTARTS = 8

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..replay.steps import StepTracker
-from .batch import Arr, BeamModel, Gains, LoopSpec, simulate
+from rigd.replay.steps import StepTracker
+from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, simulate
 
 PARAMS = ("kp", "ki", "kd", "d_filter_hz", "setpoint_rate_deg_s", "i_band_deg")
 # The search runs in the loop's own terms, each on a log scale: the PD pair as the

@@ -2,7 +2,7 @@
 
 The hand-off never blocks the control path. :class:`MemorySink` keeps
 everything in lists (an in-process backend for tests and tools); the MCAP
-backends live in :mod:`rigd.mcaplog` (a writer thread) and :mod:`rigd.logproc`
+backends live in :mod:`rigd.recording.mcapfile` (a writer thread) and :mod:`rigd.recording.writer`
 (a writer process, the daemon's).
 """
 

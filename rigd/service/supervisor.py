@@ -1,10 +1,7 @@
-"""systemd's service notifications (sd_notify), and when the daemon sends them.
+"""When the daemon tells systemd what (sd_notify), decided after each cycle.
 
-:class:`Supervisor` is pure: after each cycle it says which messages are due.
-:class:`SdNotify` is the I/O: one datagram per message to ``$NOTIFY_SOCKET``
-(an abstract socket when the name starts with ``@``). The protocol is a few
-lines; a dependency (``sdnotify``, ``systemd-python`` with its C build) would
-not earn its place.
+:class:`Supervisor` is pure: after each cycle it says which messages are due;
+:mod:`rigd.service.sdnotify` sends them.
 
 - ``READY=1`` once: the port is open, valid frames arrived, and the state
   machine is still disarmed.
@@ -20,12 +17,10 @@ not earn its place.
 from __future__ import annotations
 
 import math
-import os
-import socket
 
-from .cycle import ControlCycle
-from .estimator import NS
-from .safety import State
+from rigd.core.cycle import ControlCycle
+from rigd.core.estimator import NS
+from rigd.core.safety import State
 
 STATUS_EVERY_NS = NS
 
@@ -75,36 +70,3 @@ def status_line(cycle: ControlCycle) -> str:
     if st is State.LOCKED:
         return "LOCKED: an earlier run ended unclean; see `rigd clear-fault`"
     return f"{st.value} {angle} u={cycle.u:.2f}"
-
-
-def watchdog_ns_from_env() -> int | None:
-    """``WatchdogSec=``, as systemd passes it (``WATCHDOG_USEC``, for our pid)."""
-    usec = os.environ.get("WATCHDOG_USEC", "")
-    pid = os.environ.get("WATCHDOG_PID", "")
-    if not usec.isdigit() or int(usec) == 0 or (pid and pid != str(os.getpid())):
-        return None
-    return int(usec) * 1000
-
-
-class SdNotify:
-    """Datagrams to the service manager; never raises, never blocks."""
-
-    def __init__(self, address: str) -> None:
-        self.address = "\0" + address[1:] if address.startswith("@") else address
-        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
-        self._sock.setblocking(False)
-
-    @classmethod
-    def from_env(cls) -> SdNotify | None:
-        address = os.environ.get("NOTIFY_SOCKET", "")
-        return cls(address) if address else None
-
-    def send(self, message: str) -> bool:
-        try:
-            self._sock.sendto(message.encode(), self.address)
-        except OSError:  # the manager is gone or its queue is full: not the loop's problem
-            return False
-        return True
-
-    def close(self) -> None:
-        self._sock.close()

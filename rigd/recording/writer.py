@@ -38,9 +38,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .errors import LogError
-from .live import LiveView
-from .mcaplog import McapFile, TopicSink
+from rigd.errors import LogError
+from rigd.recording.live import LiveView
+from rigd.recording.mcapfile import McapFile, TopicSink
 
 _LEN = struct.Struct("<I")
 F_SETPIPE_SZ = 1031  # Linux: ask for a 1 MiB pipe, about 3 s of log at 1 kHz
@@ -76,7 +76,7 @@ class ProcessMcapSink(TopicSink):
         self._next_check_ns = 0
         self._buf = bytearray()
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "rigd.logproc"],
+            [sys.executable, "-m", "rigd.recording.writer"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
         )

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import CalibrationConfig, SafetyConfig
-from .orientation import (
+from rigd.config import CalibrationConfig, SafetyConfig
+from rigd.core.orientation import (
     AxisCalibration,
     Mat3,
     angle_between,
@@ -27,7 +27,7 @@ from .orientation import (
     is_rotation_rows,
     project_to_rotation,
 )
-from .protocol import Orientation
+from rigd.core.protocol import Orientation
 
 NS = 1_000_000_000
 

@@ -15,17 +15,18 @@ from pathlib import Path
 
 import structlog
 
-from . import loops, rt
-from .clock import MonotonicClock
-from .config import RigConfig
-from .ctl import CtlServer
-from .experiments import Experiment
-from .link import SerialLink
-from .notify import SdNotify, Supervisor, watchdog_ns_from_env
-from .pacing import Pacer, make_pacer
-from .runner import Runner
-from .sink import Sink
-from .timing import CycleObserver, LoopTiming
+from rigd.config import RigConfig
+from rigd.core.experiments import Experiment
+from rigd.core.runner import Runner
+from rigd.core.sink import Sink
+from rigd.runtime import loops, rt
+from rigd.runtime.hostclock import MonotonicClock
+from rigd.runtime.link import SerialLink
+from rigd.runtime.pacing import Pacer, make_pacer
+from rigd.runtime.timing import CycleObserver, LoopTiming
+from rigd.service.ctl_socket import CtlServer
+from rigd.service.sdnotify import SdNotify, watchdog_ns_from_env
+from rigd.service.supervisor import Supervisor
 
 log = structlog.get_logger("rigd")
 

@@ -1,8 +1,10 @@
-"""Injected time. Everything that needs "now" takes a Clock; tests pass a SimClock."""
+"""Injected time. Everything that needs "now" takes a Clock; tests pass a SimClock.
+
+The host's clock is :class:`rigd.runtime.hostclock.MonotonicClock`: the core never reads one.
+"""
 
 from __future__ import annotations
 
-import time
 from typing import Protocol
 
 
@@ -10,16 +12,6 @@ class Clock(Protocol):
     def now_ns(self) -> int:
         """Monotonic nanoseconds since the clock's origin."""
         ...
-
-
-class MonotonicClock:
-    """The host's monotonic clock, with its origin at construction."""
-
-    def __init__(self) -> None:
-        self.origin_ns = time.monotonic_ns()
-
-    def now_ns(self) -> int:
-        return time.monotonic_ns() - self.origin_ns
 
 
 class SimClock:

@@ -7,8 +7,8 @@ import math
 from bisect import bisect_right
 from collections.abc import Sequence
 
-from .config import StepConfig
-from .estimator import NS
+from rigd.config import StepConfig
+from rigd.core.estimator import NS
 
 
 class SetpointProfile:

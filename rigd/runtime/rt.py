@@ -15,7 +15,7 @@ import gc
 import os
 import sys
 
-from .config import LoopConfig
+from rigd.config import LoopConfig
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 # CPython hands the GIL to a waiting thread only after this long. The log writer

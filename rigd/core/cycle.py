@@ -14,14 +14,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from .config import RigConfig
-from .estimator import NS, Calibrator, FrameTracker, slope
-from .monitors import check_faults
-from .pid import Pid, PidGains, PidTerms
-from .protocol import THROTTLE_FULL, Decoder, Orientation, Status, encode_command
-from .restbrake import RestBrake
-from .safety import Event, Fault, FaultCode, State, step
-from .setpoint import Ramp, SetpointProfile
+from rigd.config import RigConfig
+from rigd.core.estimator import NS, Calibrator, FrameTracker, slope
+from rigd.core.monitors import check_faults
+from rigd.core.pid import Pid, PidGains, PidTerms
+from rigd.core.protocol import THROTTLE_FULL, Decoder, Orientation, Status, encode_command
+from rigd.core.restbrake import RestBrake
+from rigd.core.safety import Event, Fault, FaultCode, State, step
+from rigd.core.setpoint import Ramp, SetpointProfile
 
 STOP_NONE, STOP_LAND, STOP_KILL = 0, 1, 2
 
@@ -42,7 +42,7 @@ class CycleInput:
     target_rate_rad_s: float | None = None  # and how fast to ramp to it (None: the config's)
     locked: str = ""  # the fault latch's cause: never arm (empty: no latch)
     # An experiment asks the beam to rest at 0°: motor idle but for braking a
-    # swing's downswings, integrator cleared (rigd.restbrake)
+    # swing's downswings, integrator cleared (rigd.core.restbrake)
     rest: bool = False
 
 

@@ -1,4 +1,4 @@
-"""The control socket: ``rigd/ctlproto.py`` served on a Unix socket.
+"""The control socket: ``rigd/service/ctl_requests.py`` served on a Unix socket.
 
 It runs in the daemon's event loop, beside the cycle but never inside it. A
 request is answered in the slack right after a cycle, when the next deadline is
@@ -30,8 +30,11 @@ from pathlib import Path
 
 import structlog
 
-from .clock import Clock
-from .ctlproto import (
+from rigd.core.clock import Clock
+from rigd.core.estimator import NS
+from rigd.core.runner import Runner
+from rigd.errors import RigdError
+from rigd.service.ctl_requests import (
     MAX_REQUEST_BYTES,
     RequestError,
     WatchRequest,
@@ -41,11 +44,8 @@ from .ctlproto import (
     parse_request,
     snapshot,
 )
-from .errors import RigdError
-from .estimator import NS
-from .runner import Runner
 
-log = structlog.get_logger("rigd.ctl")
+log = structlog.get_logger("rigd.service.ctl_socket")
 
 MAX_PENDING_BYTES = 256 * 1024
 SOCKET_NAME = "rigd.sock"

@@ -19,7 +19,7 @@ from pydantic import (
     model_validator,
 )
 
-from .errors import ConfigError
+from rigd.errors import ConfigError
 
 SIM_PORT = "sim"  # serial.port value that starts the built-in simulated rig on a pty
 

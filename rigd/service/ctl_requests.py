@@ -1,6 +1,6 @@
 """The control socket's language: requests, their validation, what they do, replies.
 
-Pure: no I/O. ``rigd/ctl.py`` serves it on a Unix socket; ``rigd ctl`` speaks it.
+Pure: no I/O. ``rigd/service/ctl_socket.py`` serves it on a Unix socket; ``rigd ctl`` speaks it.
 One JSON object per line each way. A request is ``{"cmd": ...}`` with its
 arguments; a reply is ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``.
 The commands are exactly: status, watch, setpoint, profile, land, stop. None
@@ -15,11 +15,11 @@ from typing import Annotated, Any, Literal
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
-from .config import RigConfig, StepConfig, in_time_order
-from .errors import RigdError
-from .estimator import NS
-from .runner import Runner
-from .safety import Fault, State
+from rigd.config import RigConfig, StepConfig, in_time_order
+from rigd.core.estimator import NS
+from rigd.core.runner import Runner
+from rigd.core.safety import Fault, State
+from rigd.errors import RigdError
 
 MAX_REQUEST_BYTES = 65_536  # a profile of MAX_PROFILE_STEPS steps fits, with room
 MAX_PROFILE_STEPS = 1_000

@@ -16,7 +16,7 @@ import json
 import logging
 from typing import Any
 
-from .errors import LogError
+from rigd.errors import LogError
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765

@@ -11,11 +11,11 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from .estimator import NS
-from .safety import Fault, FaultCode, State
+from rigd.core.estimator import NS
+from rigd.core.safety import Fault, FaultCode, State
 
 if TYPE_CHECKING:
-    from .cycle import ControlCycle, CycleInput
+    from rigd.core.cycle import ControlCycle, CycleInput
 
 Monitor = Callable[["ControlCycle", "CycleInput"], Fault | None]
 

@@ -123,7 +123,7 @@ class StepFromRest(_Requests):
 
     After the climb, descend to 0° at ``descent_deg_s`` (slow enough for thrust
     to brake the fall). Held there by the PID the beam is not at rest (thrust
-    cannot pull down; see :mod:`rigd.restbrake`), so once the ramp is down and
+    cannot pull down; see :mod:`rigd.core.restbrake`), so once the ramp is down and
     the beam near 0°, ask the run to rest: the motor idles (armed, throttle 0,
     the integrator cleared) but for braking the swing's downswings. When the beam
     is still, command ``target`` for ``hold_s``, bumplessly from that state; then

@@ -28,12 +28,12 @@ from typing import Any
 
 import structlog
 
-from .clock import MonotonicClock
-from .link import SerialLink
-from .pacing import Pacer
-from .protocol import FrameType, frame_size
-from .runner import Runner
-from .timing import CycleObserver
+from rigd.core.protocol import FrameType, frame_size
+from rigd.core.runner import Runner
+from rigd.runtime.hostclock import MonotonicClock
+from rigd.runtime.link import SerialLink
+from rigd.runtime.pacing import Pacer
+from rigd.runtime.timing import CycleObserver
 
 log = structlog.get_logger("rigd")
 NS = 1_000_000_000

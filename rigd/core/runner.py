@@ -10,13 +10,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import Any
 
-from .config import RigConfig
-from .cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
-from .estimator import NS
-from .experiments import Experiment
-from .safety import State
-from .setpoint import RemoteSetpoint
-from .sink import Sink
+from rigd.config import RigConfig
+from rigd.core.cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
+from rigd.core.estimator import NS
+from rigd.core.experiments import Experiment
+from rigd.core.safety import State
+from rigd.core.setpoint import RemoteSetpoint
+from rigd.core.sink import Sink
 
 EXIT_OK = 0
 EXIT_USAGE = 2

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections import deque
 
-from .estimator import slope
+from rigd.core.estimator import slope
 
 BRAKE_S = 0.3  # the gain is this times the hover gain: about critical damping on downswings
 WINDOW_S = 0.1

@@ -6,8 +6,8 @@ import os
 import tomllib
 from pathlib import Path
 
-from .config import validate
-from .errors import ConfigError
+from rigd.config import validate
+from rigd.errors import ConfigError
 
 
 def update_config(path: Path, updates: dict[str, dict[str, float]], note: str = "") -> None:

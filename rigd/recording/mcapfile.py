@@ -7,7 +7,7 @@ so that a crash loses at most about a second of log. Two sinks own one:
 - :class:`McapSink`, a writer thread in this process, for offline runs. The
   control path only appends to a bounded deque (no lock, no wake-up, never a
   wait: a full queue drops the record and counts it).
-- :class:`rigd.logproc.ProcessMcapSink`, a writer *process*, for the daemon. A
+- :class:`rigd.recording.writer.ProcessMcapSink`, a writer *process*, for the daemon. A
   thread shares the GIL: whenever the loop released it (each syscall), the
   writer took it, and the loop waited up to a switch interval to get it back.
 """
@@ -30,9 +30,9 @@ import orjson
 import zstandard
 from mcap.writer import CompressionType, Writer
 
-from . import __version__
-from .config import RigConfig
-from .errors import LogError
+from rigd import __version__
+from rigd.config import RigConfig
+from rigd.errors import LogError
 
 CYCLE_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -166,7 +166,7 @@ def _set_zstd_level(level: int) -> None:
 
 class McapFile:
     """The log file itself: channels, metadata, encoding, chunks. One owner at a
-    time (the writer thread, or the writer process of :mod:`rigd.logproc`)."""
+    time (the writer thread, or the writer process of :mod:`rigd.recording.writer`)."""
 
     def __init__(
         self,
@@ -277,7 +277,7 @@ class McapSink(TopicSink):
     """A Sink that writes MCAP from a thread of this process.
 
     For offline runs (the simulated clock, replay tools, tests). The daemon uses
-    :class:`rigd.logproc.ProcessMcapSink`, which keeps even the encoding out of
+    :class:`rigd.recording.writer.ProcessMcapSink`, which keeps even the encoding out of
     the control process.
     """
 

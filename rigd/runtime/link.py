@@ -14,8 +14,8 @@ from typing import Any
 import serial
 import serial_asyncio_fast
 
-from .clock import Clock
-from .errors import LinkError
+from rigd.core.clock import Clock
+from rigd.errors import LinkError
 
 
 class _Protocol(asyncio.Protocol):

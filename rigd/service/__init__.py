@@ -1,0 +1,3 @@
+"""rigd under a service manager: sd_notify and its supervisor, the fault
+latch, the control socket and its request language.
+"""
