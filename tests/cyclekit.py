@@ -11,7 +11,8 @@ import math
 import numpy as np
 
 from rigd.config import RigConfig
-from rigd.core.cycle import ControlCycle, CycleInput, CycleOutput
+from rigd.core.cycle import ControlCycle, CycleOutput
+from rigd.core.inputs import CycleInput, RunInputs
 from rigd.core.orientation import rot
 from rigd.core.protocol import (
     PC_TO_MCU,
@@ -73,7 +74,12 @@ class Driver:
         self.t_ns += self.period_ns if dt_ns is None else dt_ns
         at = self.t_ns - 1000 if arrival_ns is None else arrival_ns
         out = self.cycle.step(
-            CycleInput(self.t_ns, late_ns, [(at, c) for c in chunks], link_up, stop, locked=locked)
+            CycleInput(
+                t_ns=self.t_ns,
+                late_ns=late_ns,
+                rx=[(at, c) for c in chunks],
+                run=RunInputs(link_up=link_up, stop=stop, locked=locked),
+            )
         )
         (cmd,) = self._dec.feed(out.tx)
         assert isinstance(cmd, Command)

@@ -8,7 +8,7 @@ import pytest
 
 from cyclekit import ACROSS, AXIS, Driver
 from rigd.config import RigConfig
-from rigd.core.cycle import STOP_KILL, STOP_LAND
+from rigd.core.inputs import STOP_KILL, STOP_LAND
 from rigd.core.orientation import rot
 from rigd.core.protocol import STATUS_ARMED, STATUS_WATCHDOG
 from rigd.core.safety import FaultCode, State

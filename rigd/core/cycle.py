@@ -16,6 +16,7 @@ from typing import Any
 
 from rigd.config import RigConfig
 from rigd.core.estimator import NS, Calibrator, FrameTracker, slope
+from rigd.core.inputs import STOP_KILL, STOP_LAND, CycleInput
 from rigd.core.monitors import check_faults
 from rigd.core.pid import Pid, PidGains, PidTerms
 from rigd.core.protocol import THROTTLE_FULL, Decoder, Orientation, Status, encode_command
@@ -23,27 +24,7 @@ from rigd.core.restbrake import RestBrake
 from rigd.core.safety import Event, Fault, FaultCode, State, step
 from rigd.core.setpoint import Ramp, SetpointProfile
 
-STOP_NONE, STOP_LAND, STOP_KILL = 0, 1, 2
-
-
 _CALIBRATING = frozenset({State.CALIBRATE, State.LIFT, State.HAND_LIFT})
-
-
-@dataclass(frozen=True, slots=True)
-class CycleInput:
-    t_ns: int  # cycle time, ns since the run started (injected clock)
-    late_ns: int = 0  # how far behind its deadline the cycle began
-    rx: Sequence[tuple[int, bytes]] = ()  # (arrival t_ns, chunk) since the last cycle
-    link_up: bool = True
-    stop: int = STOP_NONE
-    link_error: str = ""  # why the link went down, when it did
-    release: bool = False  # an experiment asks to cut the motor while holding
-    target_rad: float | None = None  # an experiment's setpoint, instead of the profile's
-    target_rate_rad_s: float | None = None  # and how fast to ramp to it (None: the config's)
-    locked: str = ""  # the fault latch's cause: never arm (empty: no latch)
-    # An experiment asks the beam to rest at 0°: motor idle but for braking a
-    # swing's downswings, integrator cleared (rigd.core.restbrake)
-    rest: bool = False
 
 
 @dataclass(slots=True)
@@ -170,13 +151,13 @@ class ControlCycle:
         pending, self._pending = self._pending, None
         if isinstance(pending, Fault):  # a fault found while decoding outranks a stop
             return pending
-        if inp.stop >= STOP_KILL:
+        if inp.run.stop >= STOP_KILL:
             return Event.KILL
-        if inp.stop >= STOP_LAND and self.state is not State.LANDING:
+        if inp.run.stop >= STOP_LAND and self.state is not State.LANDING:
             return Event.STOP
-        if inp.release and self.state is State.RUN:
+        if inp.run.release and self.state is State.RUN:
             return Event.RELEASE
-        if pending is Event.FRAMES_OK and inp.locked:
+        if pending is Event.FRAMES_OK and inp.run.locked:
             return Event.FRAMES_OK_LOCKED
         if pending is not None:
             return pending
@@ -265,12 +246,14 @@ class ControlCycle:
         """RUN and LANDING: ramp toward the target (0° when landing or resting),
         then the PID, or resting, the rest brake."""
         t_ns = inp.t_ns
-        rest = running and inp.rest
+        rest = running and inp.run.rest
         target = 0.0
         if running and not rest:
             t_run = (t_ns - self.state_since_ns) / NS
-            target = self.profile.target(t_run) if inp.target_rad is None else inp.target_rad
-            rate = inp.target_rate_rad_s
+            target = (
+                self.profile.target(t_run) if inp.run.target_rad is None else inp.run.target_rad
+            )
+            rate = inp.run.target_rate_rad_s
             self.ramp.rate = self._setpoint_rate if rate is None else rate
         if target != self.target:
             # Replay measures each step against the commanded final value.

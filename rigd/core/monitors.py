@@ -15,7 +15,8 @@ from rigd.core.estimator import NS
 from rigd.core.safety import Fault, FaultCode, State
 
 if TYPE_CHECKING:
-    from rigd.core.cycle import ControlCycle, CycleInput
+    from rigd.core.cycle import ControlCycle
+    from rigd.core.inputs import CycleInput
 
 Monitor = Callable[["ControlCycle", "CycleInput"], Fault | None]
 
@@ -23,12 +24,12 @@ _AFTER_ARM_ACK = frozenset({State.LIFT, State.RUN, State.LANDING})
 
 
 def _link(c: ControlCycle, inp: CycleInput) -> Fault | None:
-    if inp.link_up:
+    if inp.run.link_up:
         return None
     return Fault(
         FaultCode.LINK_LOST,
         "serial link lost (device unplugged or port closed)",
-        {"error": inp.link_error or "closed", "rx_bytes": c.decoder.stats.bytes_in},
+        {"error": inp.run.link_error or "closed", "rx_bytes": c.decoder.stats.bytes_in},
     )
 
 
@@ -157,7 +158,7 @@ _TIMEOUTS: dict[State, tuple[str, str, FaultCode, str]] = {
 
 def _timeouts(c: ControlCycle, inp: CycleInput) -> Fault | None:
     entry = _TIMEOUTS.get(c.state)
-    if entry is None or inp.stop:
+    if entry is None or inp.run.stop:
         return None
     section, key, code, message = entry
     limit_s: float = getattr(getattr(c.cfg, section), key)

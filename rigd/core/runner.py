@@ -11,9 +11,10 @@ from dataclasses import asdict
 from typing import Any
 
 from rigd.config import RigConfig
-from rigd.core.cycle import STOP_KILL, STOP_LAND, STOP_NONE, ControlCycle, CycleInput
+from rigd.core.cycle import ControlCycle
 from rigd.core.estimator import NS
 from rigd.core.experiments import Experiment
+from rigd.core.inputs import STOP_KILL, STOP_LAND, STOP_NONE, CycleInput, RunInputs
 from rigd.core.safety import State
 from rigd.core.setpoint import RemoteSetpoint
 from rigd.core.sink import Sink
@@ -56,16 +57,7 @@ class Runner:
         self._next_stats_ns = 0
         self.last_events: list[dict[str, Any]] = []
         self._pending: tuple[int, bytes, Sequence[tuple[int, bytes]], int] | None = None
-        self._last_inputs: tuple[int, bool, str, bool, float | None, float | None, str, bool] = (
-            STOP_NONE,
-            True,
-            "",
-            False,
-            None,
-            None,
-            "",
-            False,
-        )
+        self._last_inputs = RunInputs()  # the defaults: replay starts from them too
 
     @property
     def state(self) -> State:
@@ -150,38 +142,15 @@ class Runner:
             # stop request (a second request, e.g. SIGINT, still disarms at once).
             self.log_failed = True
             self.request_stop(f"log failed: {self.sink.error}")
-        stop = self.stop_level
-        if self._landing_due:
-            stop = max(stop, STOP_LAND)
-        exp = self.experiment
-        release = exp is not None and exp.release
-        target = self.remote.target_rad(t_ns) if exp is None else exp.target_rad
-        target_rate = None if exp is None else exp.target_rate_rad_s
-        rest = exp is not None and exp.rest
-        if exp is not None and exp.land:
-            stop = max(stop, STOP_LAND)
-            self.stop_reason = self.stop_reason or "experiment finished"
-        locked = self.locked
-        inputs = (stop, link_up, link_error, release, target, target_rate, locked, rest)
+        inputs = self._inputs(t_ns, link_up, link_error)
         if inputs != self._last_inputs:
             # Inputs that are not bytes, logged when they change, so that replay can
             # feed the cycle exactly what it saw.
             self._last_inputs = inputs
             self.sink.event(
                 t_ns,
-                {
-                    "t": t_ns / NS,
-                    "kind": "input",
-                    "cycle": self.cycle.cycles,
-                    "stop": stop,
-                    "link_up": link_up,
-                    "link_error": link_error,
-                    "release": release,
-                    "target_rad": target,
-                    "target_rate_rad_s": target_rate,
-                    "locked": locked,
-                    "rest": rest,
-                },
+                {"t": t_ns / NS, "kind": "input", "cycle": self.cycle.cycles}
+                | inputs.event_fields(),
             )
         index = self.cycle.cycles
         if late_ns > self.period_ns:
@@ -191,22 +160,30 @@ class Runner:
                 t_ns, {"t": t_ns / NS, "kind": "late", "cycle": index, "late_ns": late_ns}
             )
         tx, self.last_events = self.cycle.command(
-            CycleInput(
-                t_ns,
-                late_ns,
-                rx,
-                link_up,
-                stop,
-                link_error,
-                release,
-                target,
-                target_rate,
-                locked,
-                rest,
-            )
+            CycleInput(t_ns=t_ns, late_ns=late_ns, rx=rx, run=inputs)
         )
         self._pending = (t_ns, tx, rx, index)
         return tx
+
+    def _inputs(self, t_ns: int, link_up: bool, link_error: str) -> RunInputs:
+        """This cycle's inputs that are not bytes: stops, link, latch, requests."""
+        stop = self.stop_level
+        if self._landing_due:
+            stop = max(stop, STOP_LAND)
+        exp = self.experiment
+        if exp is not None and exp.land:
+            stop = max(stop, STOP_LAND)
+            self.stop_reason = self.stop_reason or "experiment finished"
+        return RunInputs(
+            stop=stop,
+            link_up=link_up,
+            link_error=link_error,
+            release=exp is not None and exp.release,
+            target_rad=self.remote.target_rad(t_ns) if exp is None else exp.target_rad,
+            target_rate_rad_s=None if exp is None else exp.target_rate_rad_s,
+            locked=self.locked,
+            rest=exp is not None and exp.rest,
+        )
 
     def record(self) -> None:
         """Hand the last cycle to the experiment and the log."""

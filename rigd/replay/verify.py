@@ -18,8 +18,9 @@ from typing import Any
 import orjson
 
 from rigd.config import RigConfig
-from rigd.core.cycle import ControlCycle, CycleInput
+from rigd.core.cycle import ControlCycle
 from rigd.core.estimator import NS
+from rigd.core.inputs import CycleInput, RunInputs
 from rigd.recording.mcapfile import compact_cycle
 from rigd.replay.mcapscan import McapScan
 
@@ -78,16 +79,7 @@ def replay_cycles(
     cycle = ControlCycle(cfg)
     rx: list[tuple[int, bytes]] = []
     tx: bytes | None = None
-    inputs: dict[str, Any] = {
-        "stop": 0,
-        "link_up": True,
-        "link_error": "",
-        "release": False,
-        "target_rad": None,
-        "target_rate_rad_s": None,
-        "locked": "",
-        "rest": False,
-    }
+    inputs = RunInputs()
     exact_late: dict[int, int] = {}  # late cycles' lateness, to the ns
     index = 0
     for topic, log_time, data in scan:
@@ -97,24 +89,13 @@ def replay_cycles(
         elif topic == "/rigd/tx":
             tx = base64.b64decode(msg["data"])
         elif topic == "/rigd/event" and msg.get("kind") == "input":
-            inputs = {k: msg.get(k, inputs[k]) for k in inputs}
+            inputs = RunInputs.from_event(msg)
         elif topic == "/rigd/event" and msg.get("kind") == "late":
             exact_late[msg["cycle"]] = msg["late_ns"]
         elif topic == "/rigd/cycle":
             t_ns = log_time - wall0 if wall0 is not None else round(msg["t"] * NS)
-            inp = CycleInput(
-                t_ns,
-                exact_late.pop(index, round(msg["late"] * NS)),
-                rx,
-                inputs["link_up"],
-                inputs["stop"],
-                inputs["link_error"],
-                inputs["release"],
-                inputs["target_rad"],
-                inputs["target_rate_rad_s"],
-                inputs["locked"],
-                inputs["rest"],
-            )
+            late_ns = exact_late.pop(index, round(msg["late"] * NS))
+            inp = CycleInput(t_ns=t_ns, late_ns=late_ns, rx=rx, run=inputs)
             out = cycle.step(inp)
             yield ReplayedCycle(index, msg, tx, compact_cycle(out.record), out.tx)
             rx, tx = [], None
