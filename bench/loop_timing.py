@@ -171,7 +171,7 @@ async def _serve(
         "cpu_pct_of_one_core": round(100 * cpu_s / wall_s, 2),
         "writer_cpu_pct_of_one_core": round(100 * writer_s / wall_s, 2),
         "peak_rss_mib": round(ru1.ru_maxrss / 1024, 1),
-        "mcap_bytes_per_cycle": round(path.stat().st_size / max(1, runner.cycle.cycles), 1),
+        "mcap_bytes_per_cycle": round(path.stat().st_size / max(1, runner.cycles), 1),
         "log_dropped": sink.dropped,
         "pacer": "asyncio.sleep" if mode == "sleep" else pacer.name,
     }

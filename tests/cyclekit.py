@@ -35,7 +35,7 @@ class Driver:
     def __init__(self, cfg: RigConfig | None = None, mounting_seed: int = 11) -> None:
         self.cfg = cfg or RigConfig()
         self.cycle = ControlCycle(self.cfg)
-        self.period_ns = self.cycle.period_ns
+        self.period_ns = self.cfg.loop.period_ns
         self.t_ns = 0
         self.mount = random_rotation(mounting_seed)
         self.axis = AXIS
@@ -88,7 +88,7 @@ class Driver:
 
     @property
     def state(self) -> State:
-        return self.cycle.state
+        return self.cycle.snapshot.state
 
     def to_run(self, lift_step_rad: float = 0.004) -> None:
         """Rest until still, acknowledge ARM, lift until RUN: the normal start."""
@@ -103,7 +103,7 @@ class Driver:
         while self.state is State.LIFT:
             theta += lift_step_rad
             self.tick(self.pose_frame(theta), self.status(STATUS_ARMED))
-        assert self.state is State.RUN, self.cycle.fault
+        assert self.state is State.RUN, self.cycle.snapshot.fault
         self.theta = theta
 
     def hold(self, n: int, theta: float | None = None, **kw: float) -> CycleOutput:

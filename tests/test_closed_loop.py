@@ -89,7 +89,10 @@ def test_tip_over_faults_within_three_cycles(rate_deg_s: float) -> None:
     resolution_cycles = math.ceil(0.5 / rate_deg_s * cfg.loop.rate_hz)
     assert faulted - true_over <= 3 + resolution_cycles
     assert sink.cycles[faulted - 1]["state"] == "RUN"
-    assert runner.cycle.fault is not None and runner.cycle.fault.code is FaultCode.AXIS_TILT
+    assert (
+        runner.cycle.snapshot.fault is not None
+        and runner.cycle.snapshot.fault.code is FaultCode.AXIS_TILT
+    )
     cmds = commands(sink)
     assert all(c.throttle == 0 and not c.arm for c in cmds[faulted:])
     assert all(c["state"] == "FAULT" for c in sink.cycles[faulted:])
@@ -100,15 +103,18 @@ def test_mounted_wrong_faults_before_the_lift_cap() -> None:
     """A stand whose bearing axis is 15° off horizontal faults at calibration,
     before the lift throttle reaches its cap."""
     cfg, sink, runner, _ = run(6.0, FaultPlan(mount_tilt_deg=15.0))
-    assert runner.cycle.fault is not None
-    assert runner.cycle.fault.code is FaultCode.AXIS_NOT_HORIZONTAL
+    assert runner.cycle.snapshot.fault is not None
+    assert runner.cycle.snapshot.fault.code is FaultCode.AXIS_NOT_HORIZONTAL
     assert max(c["u"] for c in sink.cycles) < cfg.calibration.lift_cap
 
 
 def test_blocked_beam_times_out_the_lift() -> None:
     """A beam that cannot move faults with lift timeout."""
     _, _, runner, _ = run(16.0, FaultPlan(blocked=True))
-    assert runner.cycle.fault is not None and runner.cycle.fault.code is FaultCode.LIFT_TIMEOUT
+    assert (
+        runner.cycle.snapshot.fault is not None
+        and runner.cycle.snapshot.fault.code is FaultCode.LIFT_TIMEOUT
+    )
 
 
 def test_profile_of_steps_is_followed() -> None:
@@ -126,7 +132,7 @@ def test_profile_of_steps_is_followed() -> None:
 def test_orient16_at_100_hz_frames_with_a_200_hz_loop() -> None:
     """Frames slower than the loop: the cycle reuses the latest frame and holds."""
     _, sink, runner, _ = run(14.0, serial={"frame_type": "orient16"}, sim={"frame_rate_hz": 100.0})
-    assert runner.cycle.fault is None
+    assert runner.cycle.snapshot.fault is None
     assert hold_error_deg(sink, 5.0, 90.0) < 1.0
 
 
@@ -134,11 +140,11 @@ def test_corrupted_bytes_are_counted_and_skipped() -> None:
     """1 % of bytes corrupted: no FAULT, the hold stays within ±1°, and the
     decoder's CRC counter sees the damage."""
     _, sink, runner, dev = run(14.0, FaultPlan(corrupt_rate=0.01))
-    assert runner.cycle.fault is None
+    assert runner.cycle.snapshot.fault is None
     assert hold_error_deg(sink, 5.0, 90.0) < 1.0
-    stats = runner.cycle.decoder.stats
+    stats = runner.cycle.counters()["decoder"]
     assert dev.counters.bytes_corrupted > 100
-    assert stats.crc_errors + stats.unknown_type > 0.5 * dev.counters.bytes_corrupted / 2
+    assert stats["crc_errors"] + stats["unknown_type"] > 0.5 * dev.counters.bytes_corrupted / 2
 
 
 def test_hand_lift_arms_only_after_the_axis_is_known() -> None:
@@ -173,7 +179,7 @@ def test_injected_device_faults_latch_the_right_code(plan: FaultPlan, code: Faul
     """Each fault the simulated rig injects while holding ends in FAULT with its own
     code, and every command from then on is a disarmed heartbeat."""
     _, sink, runner, _ = run(8.0, plan)
-    assert runner.cycle.fault is not None and runner.cycle.fault.code is code
+    assert runner.cycle.snapshot.fault is not None and runner.cycle.snapshot.fault.code is code
     faulted = next(k for k, c in enumerate(sink.cycles) if c["state"] == "FAULT")
     assert sink.cycles[faulted]["t"] >= 5.0
     assert all(not c.arm and c.throttle == 0 for c in commands(sink)[faulted:])
@@ -200,7 +206,7 @@ def test_model_feed_forward_replaces_ks() -> None:
     """With [model], FF is m·g·l_m·sin(setpoint)/(F_max·l_T), not ks·sin(setpoint)."""
     model = {"mass_kg": 0.181, "l_m_m": 0.13882, "l_t_m": 0.254, "f_max_n": 10.0}
     _, sink, runner, _ = run(12.0, model=model)
-    assert runner.cycle.fault is None
+    assert runner.cycle.snapshot.fault is None
     k_ff = 0.181 * 9.81 * 0.13882 / (10.0 * 0.254)
     for c in sink.cycles:
         if c["state"] == "RUN":
@@ -221,7 +227,7 @@ def test_frame_type_other_than_configured_is_a_notice() -> None:
         clock.advance(runner.period_ns)
     notices = [e for e in sink.events if e["kind"] == "notice"]
     assert len(notices) == 1 and "ORIENT16" in notices[0]["message"]
-    assert runner.cycle.fault is None and runner.state is State.DONE
+    assert runner.cycle.snapshot.fault is None and runner.state is State.DONE
 
 
 def _true_hold_deg(plan: FaultPlan, seed: int, duration_s: float = 62.0) -> float:

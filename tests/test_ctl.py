@@ -198,7 +198,7 @@ class VirtualRun:
         raise AssertionError(f"never reached {state}: in {self.runner.state}")
 
     def theta_deg(self) -> float:
-        return math.degrees(self.runner.cycle.tracker.est.theta)
+        return math.degrees(self.runner.cycle.snapshot.theta_rad)
 
 
 def test_setpoint_moves_the_beam_and_is_logged_for_replay() -> None:

@@ -32,7 +32,7 @@ def test_free_swing_releases_once_and_never_rearms() -> None:
     assert all(isinstance(c, Command) for c in cmds)
     after = cmds[release["cycle"] :]
     assert after and all(not c.arm and c.throttle == 0 for c in after)  # type: ignore[union-attr]
-    assert runner.state.value == "DONE" and runner.cycle.fault is None
+    assert runner.state.value == "DONE" and runner.cycle.snapshot.fault is None
     held = sink.cycles[release["cycle"] - 1]
     assert abs(math.degrees(held["theta"]) - 40.0) < 1.0
 
@@ -46,7 +46,7 @@ def test_step_from_rest_waits_for_rest_then_steps_and_lands(tmp_path: Path) -> N
     exp = StepFromRest(90.0, hold_s=3.0, max_wait_s=40.0)
     runner, _ = run_virtual(cfg, None, None, sink, experiment=exp)
     assert exp.stepped_at is not None
-    assert runner.state.value == "DONE" and runner.cycle.fault is None
+    assert runner.state.value == "DONE" and runner.cycle.snapshot.fault is None
     result = verify(path)
     assert result.exact, result.first_divergence
 
@@ -85,4 +85,4 @@ def test_step_from_rest_starts_from_true_rest(beam: dict[str, float]) -> None:
     sink = runner.sink
     step = next(c for c in sink.cycles if c["t"] >= exp.stepped_at)  # type: ignore[attr-defined]
     assert step["i"] == 0.0 and step["u"] < 0.005  # idle, or the last of a brake pulse
-    assert runner.state.value == "DONE" and runner.cycle.fault is None
+    assert runner.state.value == "DONE" and runner.cycle.snapshot.fault is None

@@ -20,7 +20,9 @@ def cfg(**sections: dict[str, object]) -> RigConfig:
 
 def assert_fault(d: Driver, code: FaultCode) -> None:
     assert d.state is State.FAULT, d.state
-    assert d.cycle.fault is not None and d.cycle.fault.code is code, d.cycle.fault
+    assert d.cycle.snapshot.fault is not None and d.cycle.snapshot.fault.code is code, (
+        d.cycle.snapshot.fault
+    )
     last = d.commands[-1]
     assert last.throttle == 0 and not last.arm
 
@@ -29,7 +31,7 @@ def test_normal_start_reaches_run_without_faults() -> None:
     """Still at rest, ARM acknowledged, lifted past the lift angle: RUN."""
     d = Driver()
     d.to_run()
-    assert d.cycle.fault is None
+    assert d.cycle.snapshot.fault is None
     assert d.commands[-1].arm and d.commands[-1].throttle > 0
 
 
@@ -65,7 +67,7 @@ def test_invalid_streak_limit(n: int) -> None:
     d.tick(d.pose_frame(0.0))
     for _ in range(n):
         d.tick(d.raw_frame([8000, 0, 0, 0, 8000, 0, 0, 0, 8000]))
-    assert d.cycle.tracker.invalid_frames == n
+    assert d.cycle.snapshot.invalid_frames == n
     if n == 10:
         assert_fault(d, FaultCode.INVALID_FRAMES)
     else:
@@ -79,7 +81,7 @@ def test_a_valid_frame_resets_the_invalid_streak() -> None:
         d.tick(d.raw_frame([0] * 9))
         d.tick(d.pose_frame(0.0))
     assert d.state is not State.FAULT
-    assert d.cycle.tracker.invalid_frames == 20
+    assert d.cycle.snapshot.invalid_frames == 20
 
 
 @pytest.mark.parametrize("repeats", [19, 20])
@@ -102,12 +104,12 @@ def test_missed_deadline_streak(streak: int) -> None:
     d = Driver(cfg(safety={"late_streak": 5}))
     p = d.period_ns
     d.tick(d.pose_frame(0.0), late_ns=p)
-    assert d.cycle.late_streak == 0
+    assert d.cycle.snapshot.late_streak == 0
     for _ in range(streak):
         d.tick(d.pose_frame(0.0), late_ns=p + 1)
     if streak == 5:
         assert_fault(d, FaultCode.DEADLINES)
-        assert d.cycle.missed_deadlines == 5
+        assert d.cycle.snapshot.missed_deadlines == 5
     else:
         assert d.state is not State.FAULT
 
@@ -122,8 +124,8 @@ def test_tilt_debounce(frames: int) -> None:
     d.hold(frames, tip=math.radians(8.5))
     if frames == 2:
         assert_fault(d, FaultCode.AXIS_TILT)
-        assert d.cycle.fault is not None
-        assert abs(d.cycle.fault.values["tilt_deg"]) == pytest.approx(8.5, abs=0.05)
+        assert d.cycle.snapshot.fault is not None
+        assert abs(d.cycle.snapshot.fault.values["tilt_deg"]) == pytest.approx(8.5, abs=0.05)
     else:
         assert d.state is State.RUN
 
@@ -191,8 +193,8 @@ def test_axis_not_horizontal_faults_at_calibration() -> None:
         theta += 0.004
         d.tick(d.pose_frame(theta), d.status(STATUS_ARMED))
     assert_fault(d, FaultCode.AXIS_NOT_HORIZONTAL)
-    assert d.cycle.fault is not None
-    assert d.cycle.fault.values["axis_tilt_deg"] == pytest.approx(12.0, abs=0.1)
+    assert d.cycle.snapshot.fault is not None
+    assert d.cycle.snapshot.fault.values["axis_tilt_deg"] == pytest.approx(12.0, abs=0.1)
     assert max(c.throttle for c in d.commands) < 0.35 * 10000
 
 
@@ -262,4 +264,4 @@ def test_frame_read_just_before_a_stall_is_not_stale_after_it() -> None:
         d.pose_frame(0.0), dt_ns=d.period_ns + 250_000_000, late_ns=250_000_000, arrival_ns=arrival
     )
     assert d.state is not State.FAULT
-    assert d.cycle.tracker.age_ns(d.t_ns) < 5_000_000
+    assert d.cycle.snapshot.frame_age_ns < 5_000_000

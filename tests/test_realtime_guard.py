@@ -61,7 +61,7 @@ def test_control_cycle_does_no_io(monkeypatch: pytest.MonkeyPatch) -> None:
         for k in range(400):  # lift, then hold
             d.tick(d.pose_frame(min(0.6, k * 0.01)), d.status(STATUS_ARMED))
     assert seen == []
-    assert d.cycle.state.value in ("RUN", "LIFT")
+    assert d.cycle.snapshot.state.value in ("RUN", "LIFT")
 
 
 def test_the_guard_catches_io(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -224,7 +224,7 @@ def test_verify_is_exact_through_a_late_cycle(tmp_path: Path) -> None:
     sink.close()
     result = verify(path)
     assert result.exact and result.cycles == 300, result.first_divergence
-    assert runner.cycle.missed_deadlines == 2
+    assert runner.cycle.snapshot.missed_deadlines == 2
 
 
 def test_verify_finds_the_first_divergence_after_a_gain_change(

@@ -40,7 +40,7 @@ def supervisor(d: Driver) -> Supervisor:
 
 
 def messages_of(sup: Supervisor, d: Driver, late_ns: int = 0, stopping: bool = False) -> list[str]:
-    return sup.after_cycle(d.cycle, d.t_ns, late_ns, stopping)
+    return sup.after_cycle(d.cycle.snapshot, d.t_ns, late_ns, stopping)
 
 
 # -- the notification logic -----------------------------------------------------------
@@ -80,7 +80,7 @@ def test_watchdog_at_half_the_interval_only_while_healthy() -> None:
     for _ in range(60):  # no frames: stale after 100 ms, then FAULT
         d.tick(d.status(STATUS_ARMED))
         sent = "WATCHDOG=1" in messages_of(sup, d)
-        assert not (sent and d.cycle.tracker.age_ns(d.t_ns) >= 100_000_000)
+        assert not (sent and d.cycle.snapshot.frame_age_ns >= 100_000_000)
     assert d.state is State.FAULT
     for _ in range(60):
         d.tick(d.status(STATUS_ARMED))

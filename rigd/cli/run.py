@@ -178,12 +178,12 @@ async def _run(
     log.info(
         "stopped",
         state=runner.state.value,
-        cycles=runner.cycle.cycles,
-        missed_deadlines=runner.cycle.missed_deadlines,
+        cycles=runner.cycles,
+        missed_deadlines=runner.cycle.snapshot.missed_deadlines,
         log=str(sink.path),
         exit_code=runner.exit_code,
     )
-    fault = runner.cycle.fault
+    fault = runner.cycle.snapshot.fault
     if fault is not None:
         _end(state, {"code": fault.code.value, "message": fault.message, "values": fault.values})
     else:

@@ -20,6 +20,7 @@ from pydantic import (
 )
 
 from rigd.errors import ConfigError
+from rigd.units import NS
 
 SIM_PORT = "sim"  # serial.port value that starts the built-in simulated rig on a pty
 
@@ -46,6 +47,11 @@ class LoopConfig(_Section):
     rt_priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority; 0 = off")
     lock_memory: bool = Field(False, description="mlockall: no page faults on the loop")
     cpus: list[int] = Field(default_factory=list, description="CPU affinity of the loop")
+
+    @property
+    def period_ns(self) -> int:
+        """The cycle's period, to the nanosecond: the one rounding of ``rate_hz``."""
+        return round(NS / self.rate_hz)
 
 
 class LogConfig(_Section):

@@ -28,8 +28,7 @@ from rigd.core.orientation import (
     project_to_rotation,
 )
 from rigd.core.protocol import Orientation
-
-NS = 1_000_000_000
+from rigd.units import NS
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,17 +7,16 @@ control logic of its own. ``tick`` is read → update → write for one deadline
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
 from typing import Any
 
 from rigd.config import RigConfig
 from rigd.core.cycle import ControlCycle
-from rigd.core.estimator import NS
 from rigd.core.experiments import Experiment
 from rigd.core.inputs import STOP_KILL, STOP_LAND, STOP_NONE, CycleInput, RunInputs
 from rigd.core.safety import State
 from rigd.core.setpoint import RemoteSetpoint
 from rigd.core.sink import Sink
+from rigd.units import NS
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -45,7 +44,8 @@ class Runner:
         self.sink = sink
         self.cycle = ControlCycle(cfg)
         rate = cfg.loop.rate_hz
-        self.period_ns = self.cycle.period_ns
+        self.period_ns = cfg.loop.period_ns
+        self.cycles = 0  # the commands issued so far: the next cycle's index
         # A bounded run is a number of cycles; its landing happens inside it.
         self.max_cycles = None if duration_s is None else max(1, round(duration_s * rate))
         land_cycles = round(cfg.landing.timeout_s * rate)
@@ -61,7 +61,7 @@ class Runner:
 
     @property
     def state(self) -> State:
-        return self.cycle.state
+        return self.cycle.snapshot.state
 
     def request_stop(self, reason: str) -> None:
         """A signal (or a failed log). First: land, then end the run. Second: disarm
@@ -88,7 +88,7 @@ class Runner:
     @property
     def _landing_due(self) -> bool:
         """A bounded run has reached the cycle where its landing starts."""
-        return self._land_at is not None and self.cycle.cycles >= self._land_at
+        return self._land_at is not None and self.cycles >= self._land_at
 
     @property
     def stopping(self) -> bool:
@@ -99,7 +99,7 @@ class Runner:
 
     @property
     def finished(self) -> bool:
-        if self.max_cycles is not None and self.cycle.cycles >= self.max_cycles:
+        if self.max_cycles is not None and self.cycles >= self.max_cycles:
             return True
         if self.experiment is not None and self.experiment.done:
             return True
@@ -149,10 +149,9 @@ class Runner:
             self._last_inputs = inputs
             self.sink.event(
                 t_ns,
-                {"t": t_ns / NS, "kind": "input", "cycle": self.cycle.cycles}
-                | inputs.event_fields(),
+                {"t": t_ns / NS, "kind": "input", "cycle": self.cycles} | inputs.event_fields(),
             )
-        index = self.cycle.cycles
+        index = self.cycles
         if late_ns > self.period_ns:
             # The cycle record keeps `late` to 1 µs, but a late cycle's lateness sets
             # the host stall it credits to the frame's age: replay needs it exact.
@@ -162,6 +161,7 @@ class Runner:
         tx, self.last_events = self.cycle.command(
             CycleInput(t_ns=t_ns, late_ns=late_ns, rx=rx, run=inputs)
         )
+        self.cycles += 1
         self._pending = (t_ns, tx, rx, index)
         return tx
 
@@ -210,7 +210,7 @@ class Runner:
     def finish(self, t_ns: int) -> None:
         """The last stats and the "end" event: how the run ended, for replay."""
         self.record()
-        fault = self.cycle.fault
+        fault = self.cycle.snapshot.fault
         self.sink.stats(t_ns, self.counters(t_ns))
         self.sink.event(
             t_ns,
@@ -220,20 +220,10 @@ class Runner:
                 "state": self.state.value,
                 "exit_code": self.exit_code,
                 "stop_reason": self.stop_reason,
-                "cycles": self.cycle.cycles,
+                "cycles": self.cycles,
                 "fault": None if fault is None else fault.code.value,
             },
         )
 
     def counters(self, t_ns: int) -> dict[str, Any]:
-        c = self.cycle
-        dec = asdict(c.decoder.stats)
-        dec["by_type"] = {str(k): v for k, v in dec["by_type"].items()}
-        return {
-            "t": t_ns / NS,
-            "cycles": c.cycles,
-            "missed_deadlines": c.missed_deadlines,
-            "valid_frames": c.tracker.valid_frames,
-            "invalid_frames": c.tracker.invalid_frames,
-            "decoder": dec,
-        }
+        return {"t": t_ns / NS} | self.cycle.counters()

@@ -8,7 +8,7 @@ from bisect import bisect_right
 from collections.abc import Sequence
 
 from rigd.config import StepConfig
-from rigd.core.estimator import NS
+from rigd.units import NS
 
 
 class SetpointProfile:

@@ -19,10 +19,10 @@ import orjson
 
 from rigd.config import RigConfig
 from rigd.core.cycle import ControlCycle
-from rigd.core.estimator import NS
 from rigd.core.inputs import CycleInput, RunInputs
 from rigd.recording.mcapfile import compact_cycle
 from rigd.replay.mcapscan import McapScan
+from rigd.units import NS
 
 TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/rx", "/rigd/tx")
 

@@ -125,7 +125,7 @@ def _supervise(runner: Runner, notifier: SdNotify) -> Supervisor:
     sup = Supervisor(watchdog_ns_from_env(), round(cfg.safety.stale_ms * 1e6), runner.period_ns)
 
     def after_cycle(now_ns: int, late_ns: int) -> None:
-        for message in sup.after_cycle(runner.cycle, now_ns, late_ns, runner.stopping):
+        for message in sup.after_cycle(runner.cycle.snapshot, now_ns, late_ns, runner.stopping):
             notifier.send(message)
 
     runner.after_cycle.append(after_cycle)

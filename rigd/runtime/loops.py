@@ -34,9 +34,9 @@ from rigd.runtime.hostclock import MonotonicClock
 from rigd.runtime.link import SerialLink
 from rigd.runtime.pacing import Pacer
 from rigd.runtime.timing import CycleObserver
+from rigd.units import NS
 
 log = structlog.get_logger("rigd")
-NS = 1_000_000_000
 
 
 def _log_events(events: list[dict[str, Any]]) -> None:
@@ -81,7 +81,7 @@ class Cycler:
         runner, link = self.runner, self.link
         link.send(runner.command(now_ns, late_ns, link.take_rx(), link.up, link.lost_reason))
         if self.observe is not None:
-            arrival = runner.cycle.tracker.est.arrival_ns
+            arrival = runner.cycle.snapshot.frame_arrival_ns
             new = arrival if arrival != self._last_arrival else -1
             self.observe(deadline_ns, now_ns, self.clock.now_ns(), new)
             self._last_arrival = arrival
@@ -100,7 +100,7 @@ class Cycler:
             log.warning(
                 "missed deadline",
                 late_ms=round(late_ns / 1e6, 3),
-                missed_total=runner.cycle.missed_deadlines,
+                missed_total=runner.cycle.snapshot.missed_deadlines,
             )
 
 

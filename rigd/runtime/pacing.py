@@ -23,10 +23,11 @@ import sys
 from collections.abc import Callable
 from typing import Protocol
 
+from rigd.units import NS
+
 CLOCK_MONOTONIC = 1
 TFD_TIMER_ABSTIME = 1
 PR_SET_TIMERSLACK = 29
-NS = 1_000_000_000
 
 
 class _Timespec(ctypes.Structure):

@@ -16,10 +16,10 @@ import orjson
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
 from rigd.config import RigConfig, StepConfig, in_time_order
-from rigd.core.estimator import NS
 from rigd.core.runner import Runner
 from rigd.core.safety import Fault, State
 from rigd.errors import RigdError
+from rigd.units import NS
 
 MAX_REQUEST_BYTES = 65_536  # a profile of MAX_PROFILE_STEPS steps fits, with room
 MAX_PROFILE_STEPS = 1_000
@@ -123,23 +123,22 @@ def _deg(rad: float | None) -> float | None:
 
 def snapshot(runner: Runner, t_ns: int) -> dict[str, Any]:
     """The running rig at a glance: what ``status`` and ``watch`` send."""
-    c = runner.cycle
-    rec = c.record() if c.cycles else {}
-    fault = c.fault
-    flying = c.state in (State.RUN, State.LANDING)
+    snap = runner.cycle.snapshot
+    rec = runner.cycle.record() if snap.cycles else {}
+    fault = snap.fault
     age = rec.get("frame_age")
     return {
         "t": round(t_ns / NS, 3),
-        "state": c.state.value,
+        "state": snap.state.value,
         "theta_deg": _deg(rec.get("theta")),
         "setpoint_deg": _deg(rec.get("setpoint")),
-        "target_deg": _deg(c.target) if flying else None,
+        "target_deg": _deg(snap.target_rad),
         "u": rec.get("u"),
         "arm": rec.get("arm"),
         "frame_age_ms": None if age is None else round(age * 1e3, 2),
         "late_us": round(rec.get("late", 0.0) * 1e6, 1),
-        "cycles": c.cycles,
-        "missed_deadlines": c.missed_deadlines,
+        "cycles": snap.cycles,
+        "missed_deadlines": snap.missed_deadlines,
         "fault": None if fault is None else _fault(fault),
         "locked": runner.locked or None,
         "stop_reason": runner.stop_reason or None,

@@ -31,7 +31,6 @@ from pathlib import Path
 import structlog
 
 from rigd.core.clock import Clock
-from rigd.core.estimator import NS
 from rigd.core.runner import Runner
 from rigd.errors import RigdError
 from rigd.service.ctl_requests import (
@@ -44,6 +43,7 @@ from rigd.service.ctl_requests import (
     parse_request,
     snapshot,
 )
+from rigd.units import NS
 
 log = structlog.get_logger("rigd.service.ctl_socket")
 

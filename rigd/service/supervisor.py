@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import math
 
-from rigd.core.cycle import ControlCycle
-from rigd.core.estimator import NS
+from rigd.core.cycle import CycleSnapshot
 from rigd.core.safety import State
+from rigd.units import NS
 
 STATUS_EVERY_NS = NS
 
@@ -37,11 +37,11 @@ class Supervisor:
         self._state: State | None = None
 
     def after_cycle(
-        self, cycle: ControlCycle, now_ns: int, late_ns: int, stopping: bool
+        self, snap: CycleSnapshot, now_ns: int, late_ns: int, stopping: bool
     ) -> list[str]:
         out: list[str] = []
-        st = cycle.state
-        if not self.ready and cycle.tracker.valid_frames > 0 and not st.armed:
+        st = snap.state
+        if not self.ready and snap.valid_frames > 0 and not st.armed:
             self.ready = True
             out.append("READY=1")
         if stopping and not self.stopping:
@@ -50,23 +50,23 @@ class Supervisor:
         if st is not self._state or now_ns >= self._next_status_ns:
             self._state = st
             self._next_status_ns = now_ns + STATUS_EVERY_NS
-            out.append("STATUS=" + status_line(cycle))
+            out.append("STATUS=" + status_line(snap))
         if self.watchdog_ns is not None and now_ns >= self._next_watchdog_ns:
-            fresh = cycle.tracker.est.rows is not None
-            fresh = fresh and cycle.tracker.age_ns(now_ns) < self.stale_ns
-            if fresh and late_ns <= self.period_ns and cycle.late_streak == 0:
+            # The snapshot's age is at its cycle's time, which is now_ns here.
+            fresh = snap.has_frame and snap.frame_age_ns < self.stale_ns
+            if fresh and late_ns <= self.period_ns and snap.late_streak == 0:
                 self._next_watchdog_ns = now_ns + self.watchdog_ns // 2
                 out.append("WATCHDOG=1")
         return out
 
 
-def status_line(cycle: ControlCycle) -> str:
+def status_line(snap: CycleSnapshot) -> str:
     """The state in one line, for ``systemctl status``."""
-    st = cycle.state
-    theta = cycle.tracker.est.theta
+    st = snap.state
+    theta = snap.theta_rad
     angle = f"{math.degrees(theta):.1f}°" if math.isfinite(theta) else "—"
-    if st is State.FAULT and cycle.fault is not None:
-        return f"FAULT {cycle.fault.code.value} {angle}"
+    if st is State.FAULT and snap.fault is not None:
+        return f"FAULT {snap.fault.code.value} {angle}"
     if st is State.LOCKED:
         return "LOCKED: an earlier run ended unclean; see `rigd clear-fault`"
-    return f"{st.value} {angle} u={cycle.u:.2f}"
+    return f"{st.value} {angle} u={snap.u:.2f}"

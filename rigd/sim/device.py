@@ -29,8 +29,8 @@ from rigd.core.protocol import (
 )
 from rigd.sim.faults import FaultPlan
 from rigd.sim.plant import BeamPlant
+from rigd.units import NS
 
-NS = 1_000_000_000
 STEP_NS = 1_000_000  # plant integration step: 1 kHz
 UP = np.array([0.0, 0.0, 1.0])
 

@@ -1,0 +1,193 @@
+"""The fault monitors: each turns the cycle's inputs into a Fault or nothing.
+
+They run every cycle in a fixed priority order; the first that trips wins, so a
+FAULT carries the most basic cause (a lost link before the stale frames it
+causes). Every Fault names the values that tripped it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from rigd.config import RigConfig
+from rigd.core.cycle.perception import Perception
+from rigd.core.cycle.sequencing import Sequencer
+from rigd.core.inputs import CycleInput
+from rigd.core.safety import Fault, FaultCode, State
+from rigd.units import NS
+
+_AFTER_ARM_ACK = frozenset({State.LIFT, State.RUN, State.LANDING})
+
+
+_TIMEOUTS: dict[State, tuple[Callable[[RigConfig], float], FaultCode, str]] = {
+    # state: (its limit in the config, fault, message)
+    State.CALIBRATE: (
+        lambda cfg: cfg.calibration.still_timeout_s,
+        FaultCode.STILL_TIMEOUT,
+        "beam never came to rest",
+    ),
+    State.ARMING: (
+        lambda cfg: cfg.safety.arm_timeout_s,
+        FaultCode.ARM_TIMEOUT,
+        "device did not confirm arming",
+    ),
+    State.LIFT: (
+        lambda cfg: cfg.calibration.lift_timeout_s,
+        FaultCode.LIFT_TIMEOUT,
+        "beam did not reach the lift angle (blocked?)",
+    ),
+}
+
+
+class Monitors:
+    """The monitors of one cycle's parts, in priority order."""
+
+    def __init__(self, cfg: RigConfig, per: Perception, seq: Sequencer) -> None:
+        self.cfg, self.per, self.seq = cfg, per, seq
+        self._order: tuple[Callable[[CycleInput, float], Fault | None], ...] = (
+            self._link,
+            self._device,
+            self._invalid,
+            self._stale,
+            self._frozen,
+            self._geometry,
+            self._deadlines,
+            self._timeouts,
+        )
+
+    def check(self, inp: CycleInput, u: float) -> Fault | None:
+        """The first monitor that trips (``u``: the last cycle's throttle)."""
+        if self.seq.state is State.FAULT:
+            return None
+        for monitor in self._order:
+            fault = monitor(inp, u)
+            if fault is not None:
+                return fault
+        return None
+
+    def _link(self, inp: CycleInput, u: float) -> Fault | None:
+        if inp.run.link_up:
+            return None
+        return Fault(
+            FaultCode.LINK_LOST,
+            "serial link lost (device unplugged or port closed)",
+            {"error": inp.run.link_error or "closed", "rx_bytes": self.per.decoder.stats.bytes_in},
+        )
+
+    def _device(self, inp: CycleInput, u: float) -> Fault | None:
+        s = self.per.device_status
+        if (
+            self.seq.state not in _AFTER_ARM_ACK
+            or s is None
+            or self.per.device_status_ns < self.seq.state_since_ns
+        ):
+            return None
+        values: dict[str, float | int | str] = {"status_flags": s.flags, "status_seq": s.seq}
+        if s.watchdog:
+            return Fault(FaultCode.DEVICE_WATCHDOG, "device watchdog tripped: motor cut", values)
+        if s.sensor_fault:
+            return Fault(FaultCode.DEVICE_SENSOR, "device reports a sensor fault", values)
+        if not s.armed:
+            return Fault(FaultCode.DEVICE_DISARMED, "device reports disarmed while armed", values)
+        return None
+
+    def _invalid(self, inp: CycleInput, u: float) -> Fault | None:
+        t = self.per.tracker
+        if t.invalid_streak < self.cfg.safety.invalid_streak:
+            return None
+        return Fault(
+            FaultCode.INVALID_FRAMES,
+            "a streak of frames that are not rotations",
+            {
+                "streak": t.invalid_streak,
+                "limit": self.cfg.safety.invalid_streak,
+                "invalid_total": t.invalid_frames,
+            },
+        )
+
+    def _stale(self, inp: CycleInput, u: float) -> Fault | None:
+        t = self.per.tracker
+        if t.est.rows is None:
+            return None
+        age_ms = t.age_ns(inp.t_ns) / 1e6
+        if age_ms <= self.cfg.safety.stale_ms:
+            return None
+        return Fault(
+            FaultCode.STALE,
+            "no fresh orientation frame",
+            {
+                "age_ms": round(age_ms, 3),
+                "limit_ms": self.cfg.safety.stale_ms,
+                "last_seq": t.est.seq,
+            },
+        )
+
+    def _frozen(self, inp: CycleInput, u: float) -> Fault | None:
+        t, cfg = self.per.tracker, self.cfg.safety
+        if t.clock_frozen_frames >= cfg.frozen_frames:
+            return Fault(
+                FaultCode.FROZEN,
+                "sensor frozen: MCU clock stopped advancing",
+                {"frames": t.clock_frozen_frames, "t_us": t.est.t_us},
+            )
+        frozen_s = t.content_frozen_ns(inp.t_ns) / NS
+        if cfg.frozen_content_s > 0 and frozen_s > cfg.frozen_content_s and self.seq.state.armed:
+            return Fault(
+                FaultCode.FROZEN,
+                "sensor frozen: identical frames",
+                {"seconds": round(frozen_s, 3), "limit_s": cfg.frozen_content_s},
+            )
+        return None
+
+    def _geometry(self, inp: CycleInput, u: float) -> Fault | None:
+        t, cfg = self.per.tracker, self.cfg.safety
+        if t.calibration is None or not self.seq.state.armed:
+            return None
+        tilt_deg = math.degrees(t.est.tilt)
+        if t.tilt_over:
+            return Fault(
+                FaultCode.AXIS_TILT,
+                "bearing axis tilted away from horizontal: stand tipped",
+                {
+                    "tilt_deg": round(tilt_deg, 3),
+                    "tolerance_deg": cfg.tilt_tol_deg,
+                    "median_of_frames": cfg.tilt_debounce_frames,
+                },
+            )
+        theta_deg = math.degrees(t.est.theta)
+        if abs(theta_deg) > cfg.max_angle_deg:
+            return Fault(
+                FaultCode.OVER_ANGLE,
+                "beam angle beyond the maximum",
+                {"theta_deg": round(theta_deg, 3), "max_deg": cfg.max_angle_deg},
+            )
+        return None
+
+    def _deadlines(self, inp: CycleInput, u: float) -> Fault | None:
+        if self.per.late_streak < self.cfg.safety.late_streak:
+            return None
+        return Fault(
+            FaultCode.DEADLINES,
+            "a streak of missed loop deadlines",
+            {
+                "streak": self.per.late_streak,
+                "late_ms": round(inp.late_ns / 1e6, 3),
+                "missed_total": self.per.missed_deadlines,
+            },
+        )
+
+    def _timeouts(self, inp: CycleInput, u: float) -> Fault | None:
+        entry = _TIMEOUTS.get(self.seq.state)
+        if entry is None or inp.run.stop:
+            return None
+        limit_of, code, message = entry
+        limit_s = limit_of(self.cfg)
+        in_state_s = (inp.t_ns - self.seq.state_since_ns) / NS
+        if in_state_s <= limit_s:
+            return None
+        values: dict[str, float | int | str] = {"seconds": round(in_state_s, 3), "limit_s": limit_s}
+        if self.seq.state is State.LIFT:
+            lifted = self.per.lift_angle()
+            values.update(lift_deg=round(math.degrees(lifted), 3), throttle=round(u, 4))
+        return Fault(code, message, values)
