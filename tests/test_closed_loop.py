@@ -142,7 +142,7 @@ def test_corrupted_bytes_are_counted_and_skipped() -> None:
     _, sink, runner, dev = run(14.0, FaultPlan(corrupt_rate=0.01))
     assert runner.cycle.snapshot.fault is None
     assert hold_error_deg(sink, 5.0, 90.0) < 1.0
-    stats = runner.cycle.counters()["decoder"]
+    stats = runner.counters(0)["decoder"]
     assert dev.counters.bytes_corrupted > 100
     assert stats["crc_errors"] + stats["unknown_type"] > 0.5 * dev.counters.bytes_corrupted / 2
 

@@ -31,11 +31,7 @@ from rigd.cli.watchview import render
 from rigd.config import RigConfig, StepConfig
 from rigd.core.clock import SimClock
 from rigd.core.experiments import FreeSwing
-from rigd.core.runner import Runner
-from rigd.core.safety import State
-from rigd.core.setpoint import RemoteSetpoint
-from rigd.core.sink import MemorySink
-from rigd.service.ctl_requests import (
+from rigd.core.requests import (
     MAX_PROFILE_STEPS,
     MAX_REQUEST_BYTES,
     LandRequest,
@@ -45,9 +41,13 @@ from rigd.service.ctl_requests import (
     StatusRequest,
     StopRequest,
     WatchRequest,
-    apply,
     parse_request,
 )
+from rigd.core.runner import Runner
+from rigd.core.safety import State
+from rigd.core.setpoint import RemoteSetpoint
+from rigd.core.sink import MemorySink
+from rigd.service.ctl_requests import apply
 from rigd.service.ctl_socket import CtlError, CtlServer, _Bucket
 from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan

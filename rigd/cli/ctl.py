@@ -24,8 +24,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from rigd.core.requests import MAX_REQUEST_BYTES, ProfileRequest
 from rigd.core.runner import EXIT_USAGE
-from rigd.service.ctl_requests import MAX_REQUEST_BYTES, ProfileRequest
 
 DEFAULT_SOCKET = "/run/rigd/rigd.sock"  # the unit's RuntimeDirectory=rigd
 

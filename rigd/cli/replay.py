@@ -110,7 +110,8 @@ def _verify(path: Path, interactive: bool) -> int:
     with progress_bar(0, interactive, unit=" cycles") as tick:
         result = verify(path, progress=tick)
     if result.exact:
-        print(f"reproduced {result.cycles} cycles exactly")
+        notes = "".join(f" ({note})" for note in result.notes)
+        print(f"reproduced {result.cycles} cycles exactly{notes}")
         return 0
     div = result.first_divergence
     if div is None:

@@ -136,7 +136,7 @@ def main(argv: Sequence[str]) -> int:
         print(f"rigd sim: bad fault flag: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE
     name = args.frame_type or cfg.serial.frame_type
-    frame_type = FrameType.ORIENT8 if name == "orient8" else FrameType.ORIENT16
+    frame_type = FrameType.orientation(name)
     if args.firmware:
         if len(plan) > 3 or any(plan.values()) or args.sent_log or args.trace:
             print("rigd sim: --firmware takes no fault or trace flags", file=sys.stderr)

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
+
+from rigd.core.records import CycleRecord
 
 
 class Experiment(Protocol):
@@ -28,7 +30,7 @@ class Experiment(Protocol):
     def land(self) -> bool: ...  # finished: land and disarm, then end the run
     @property
     def done(self) -> bool: ...  # end the run now (the motor is already off)
-    def observe(self, record: dict[str, Any]) -> None: ...
+    def observe(self, record: CycleRecord) -> None: ...
 
 
 class _Requests:
@@ -89,7 +91,7 @@ class FreeSwing(_Requests):
         self._still_since: float | None = None
         self._recent = _Window(decay_window_s)
 
-    def observe(self, record: dict[str, Any]) -> None:
+    def observe(self, record: CycleRecord) -> None:
         t, state, theta = record["t"], record["state"], record["theta"]
         if state == "FAULT" or theta is None:
             self.done = self.done or state == "FAULT"
@@ -153,7 +155,7 @@ class StepFromRest(_Requests):
         self._recent = _Window(rest_s)  # its mean, over rest_s
         self._near = _Window(0.5)
 
-    def observe(self, record: dict[str, Any]) -> None:
+    def observe(self, record: CycleRecord) -> None:
         t, state, theta = record["t"], record["state"], record["theta"]
         if state == "FAULT":
             self.done = True

@@ -25,6 +25,19 @@ class FrameType(IntEnum):
     STATUS = 0x03
     COMMAND = 0x81
 
+    @classmethod
+    def orientation(cls, name: str) -> FrameType:
+        """The orientation frame a config names (``serial.frame_type``: "orient8", "orient16")."""
+        frame_type = cls[name.upper()]
+        if frame_type not in (cls.ORIENT8, cls.ORIENT16):
+            raise ValueError(f"{name}: not an orientation frame")
+        return frame_type
+
+    @property
+    def config_name(self) -> str:
+        """As ``serial.frame_type`` spells it."""
+        return self.name.lower()
+
 
 BODY_LEN: Final[dict[int, int]] = {
     FrameType.ORIENT8: 4 + 9,

@@ -7,12 +7,13 @@ control logic of its own. ``tick`` is read → update → write for one deadline
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import cast
 
 from rigd.config import RigConfig
 from rigd.core.cycle import ControlCycle
 from rigd.core.experiments import Experiment
 from rigd.core.inputs import STOP_KILL, STOP_LAND, STOP_NONE, CycleInput, RunInputs
+from rigd.core.records import InputEvent, LogEvent, StatsRecord
 from rigd.core.safety import State
 from rigd.core.setpoint import RemoteSetpoint
 from rigd.core.sink import Sink
@@ -55,7 +56,7 @@ class Runner:
         self._stop_signals = 0
         self.log_failed = False
         self._next_stats_ns = 0
-        self.last_events: list[dict[str, Any]] = []
+        self.last_events: list[LogEvent] = []
         self._pending: tuple[int, bytes, Sequence[tuple[int, bytes]], int] | None = None
         self._last_inputs = RunInputs()  # the defaults: replay starts from them too
 
@@ -149,7 +150,11 @@ class Runner:
             self._last_inputs = inputs
             self.sink.event(
                 t_ns,
-                {"t": t_ns / NS, "kind": "input", "cycle": self.cycles} | inputs.event_fields(),
+                # the header, then every field of RunInputs by name
+                cast(
+                    InputEvent,
+                    {"t": t_ns / NS, "kind": "input", "cycle": self.cycles} | inputs.event_fields(),
+                ),
             )
         index = self.cycles
         if late_ns > self.period_ns:
@@ -225,5 +230,5 @@ class Runner:
             },
         )
 
-    def counters(self, t_ns: int) -> dict[str, Any]:
-        return {"t": t_ns / NS} | self.cycle.counters()
+    def counters(self, t_ns: int) -> StatsRecord:
+        return self.cycle.counters(t_ns)

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Final
 
+from typing_extensions import TypedDict
+
 
 class State(StrEnum):
     WAIT = "WAIT"  # disarmed, waiting for valid frames
@@ -71,6 +73,16 @@ class Fault:
     code: FaultCode
     message: str
     values: dict[str, float | int | str] = field(default_factory=dict)
+
+    def as_dict(self) -> FaultInfo:
+        """As the log, ``rigd ctl status`` and the CLI's last line show it."""
+        return {"code": self.code.value, "message": self.message, "values": self.values}
+
+
+class FaultInfo(TypedDict):
+    code: str
+    message: str
+    values: dict[str, float | int | str]
 
 
 TRANSITIONS: Final[dict[tuple[State, Event], State]] = {

@@ -9,16 +9,18 @@ backends live in :mod:`rigd.recording.mcapfile` (a writer thread) and :mod:`rigd
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
+
+from rigd.core.records import CycleRecord, LogEvent, StatsRecord
 
 
 class Sink(Protocol):
     #: Set (once) when the backend can no longer write; the runner then lands.
     error: str | None
 
-    def cycle(self, t_ns: int, record: dict[str, Any]) -> None: ...
-    def event(self, t_ns: int, event: dict[str, Any]) -> None: ...
-    def stats(self, t_ns: int, stats: dict[str, Any]) -> None: ...
+    def cycle(self, t_ns: int, record: CycleRecord) -> None: ...
+    def event(self, t_ns: int, event: LogEvent) -> None: ...
+    def stats(self, t_ns: int, stats: StatsRecord) -> None: ...
     def rx(self, t_ns: int, data: bytes, cycle: int) -> None: ...
     def tx(self, t_ns: int, data: bytes, cycle: int) -> None: ...
     def pump(self) -> None:
@@ -31,21 +33,21 @@ class Sink(Protocol):
 
 @dataclass
 class MemorySink:
-    cycles: list[dict[str, Any]] = field(default_factory=list)
-    events: list[dict[str, Any]] = field(default_factory=list)
-    stats_records: list[dict[str, Any]] = field(default_factory=list)
+    cycles: list[CycleRecord] = field(default_factory=list)
+    events: list[LogEvent] = field(default_factory=list)
+    stats_records: list[StatsRecord] = field(default_factory=list)
     rx_chunks: list[tuple[int, bytes, int]] = field(default_factory=list)
     tx_frames: list[tuple[int, bytes, int]] = field(default_factory=list)
     closed: bool = False
     error: str | None = None
 
-    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
+    def cycle(self, t_ns: int, record: CycleRecord) -> None:
         self.cycles.append(record)
 
-    def event(self, t_ns: int, event: dict[str, Any]) -> None:
+    def event(self, t_ns: int, event: LogEvent) -> None:
         self.events.append(event)
 
-    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
+    def stats(self, t_ns: int, stats: StatsRecord) -> None:
         self.stats_records.append(stats)
 
     def rx(self, t_ns: int, data: bytes, cycle: int) -> None:

@@ -32,67 +32,23 @@ from mcap.writer import CompressionType, Writer
 
 from rigd import __version__
 from rigd.config import RigConfig
+from rigd.core.records import CycleRecord, LogEvent, StatsRecord
 from rigd.errors import LogError
-
-CYCLE_SCHEMA: dict[str, Any] = {
-    "type": "object",
-    "title": "rigd.Cycle",
-    "properties": {
-        "t": {"type": "number", "description": "s since start"},
-        "frame_seq": {"type": "integer"},
-        "frame_us": {"type": "integer", "description": "MCU time of the frame, µs (uint32)"},
-        "frame_age": {"type": "number", "description": "s"},
-        "theta": {"type": ["number", "null"], "description": "rad"},
-        "omega": {"type": ["number", "null"], "description": "rad/s"},
-        "tilt": {"type": ["number", "null"], "description": "axis vs horizontal, rad"},
-        "setpoint": {"type": ["number", "null"], "description": "rad"},
-        "error": {"type": ["number", "null"], "description": "rad"},
-        "p": {"type": ["number", "null"]},
-        "i": {"type": ["number", "null"]},
-        "d": {"type": ["number", "null"]},
-        "ff": {"type": ["number", "null"]},
-        "u": {"type": "number", "description": "throttle 0…1"},
-        "arm": {"type": "boolean"},
-        "state": {"type": "string"},
-        "late": {"type": "number", "description": "s behind the deadline"},
-    },
-}
-EVENT_SCHEMA: dict[str, Any] = {
-    "type": "object",
-    "title": "rigd.Event",
-    "properties": {"t": {"type": "number"}, "kind": {"type": "string"}},
-}
-STATS_SCHEMA: dict[str, Any] = {"type": "object", "title": "rigd.Stats"}
-RAW_SCHEMA: dict[str, Any] = {
-    "type": "object",
-    "title": "rigd.Raw",
-    "properties": {
-        "cycle": {"type": "integer", "description": "index of the cycle that used the bytes"},
-        "data": {"type": "string", "contentEncoding": "base64"},
-    },
-}
-CHANNELS = {
-    "/rigd/cycle": CYCLE_SCHEMA,
-    "/rigd/event": EVENT_SCHEMA,
-    "/rigd/stats": STATS_SCHEMA,
-    "/rigd/rx": RAW_SCHEMA,
-    "/rigd/tx": RAW_SCHEMA,
-}
-
+from rigd.recording.schemas import channels
 
 _SECONDS = ("t", "frame_age", "late")  # kept to the microsecond
 _ANGLES = ("theta", "setpoint")  # 6 significant digits
 _DERIVED = ("omega", "tilt", "error", "p", "i", "d", "ff", "u")  # 5 significant digits
 
 
-def compact_cycle(record: dict[str, Any]) -> dict[str, Any]:
+def compact_cycle(record: CycleRecord) -> dict[str, Any]:
     """A cycle record as logged: times to 1 µs, the angle and setpoint to 6
     significant digits (1e-5 rad, finer than ORIENT16 resolves), the values
     derived from them (rate, tilt, PID terms, throttle) to 5: a relative 1e-5,
     far below their noise (the rate is a fit through quantised angles). The
     digits below that are noise, and noise does not compress: it was most of the
     log's size. The 6th digit of the derived values cost 1.9 B a cycle."""
-    out = dict(record)
+    out: dict[str, Any] = dict(record)
     for key in _SECONDS:
         v = out.get(key)
         if isinstance(v, float):
@@ -192,7 +148,7 @@ class McapFile:
         )
         self._writer.start(profile="", library=f"rigd {__version__}")
         self._channels: dict[str, int] = {}
-        for topic, schema in CHANNELS.items():
+        for topic, schema in channels().items():
             if not raw and topic in ("/rigd/rx", "/rigd/tx"):
                 continue  # not recorded: no empty channels to puzzle a reader
             sid = self._writer.register_schema(
@@ -208,7 +164,8 @@ class McapFile:
     @property
     def channels(self) -> dict[str, dict[str, Any]]:
         """The recorded topics and their JSON schemas."""
-        return {topic: CHANNELS[topic] for topic in self._channels}
+        table = channels()
+        return {topic: table[topic] for topic in self._channels}
 
     @staticmethod
     def encode(topic: str, payload: Any) -> bytes:
@@ -257,14 +214,14 @@ class TopicSink:
     def _put(self, item: tuple[str, int, Any]) -> None:
         raise NotImplementedError
 
-    def cycle(self, t_ns: int, record: dict[str, Any]) -> None:
+    def cycle(self, t_ns: int, record: CycleRecord) -> None:
         self._put(("/rigd/cycle", t_ns, record))
 
-    def event(self, t_ns: int, event: dict[str, Any]) -> None:
+    def event(self, t_ns: int, event: LogEvent) -> None:
         self._put(("/rigd/event", t_ns, event))
 
-    def stats(self, t_ns: int, stats: dict[str, Any]) -> None:
-        self._put(("/rigd/stats", t_ns, dict(stats, log_dropped=self.dropped)))
+    def stats(self, t_ns: int, stats: StatsRecord) -> None:
+        self._put(("/rigd/stats", t_ns, stats | {"log_dropped": self.dropped}))
 
     def rx(self, t_ns: int, data: bytes, cycle: int) -> None:
         self._put(("/rigd/rx", t_ns, (cycle, data)))

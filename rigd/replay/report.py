@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 from rigd.config import RigConfig
@@ -22,11 +23,12 @@ def how_it_ended(s: Summary) -> str:
     if s.end.get("fault"):
         f = s.faults[-1] if s.faults else {"code": s.end["fault"], "message": ""}
         return f"FAULT {f['code']}: {f.get('message', '')}"
-    last = s.transitions[-1] if s.transitions else {}
-    if last.get("event") == "kill":
+    last = s.transitions[-1] if s.transitions else None
+    cause = last.get("event") if last is not None and last["kind"] == "state" else None
+    if cause == "kill":
         return f"disarmed at once (second signal, {s.end.get('stop_reason')})"
     reason = s.end.get("stop_reason") or "end of the bounded run"
-    landed = last.get("event") == "landed"
+    landed = cause == "landed"
     return f"clean stop ({reason}){', landed and disarmed' if landed else ', disarmed'}"
 
 
@@ -51,7 +53,8 @@ def config_diff(ran: RigConfig, other: RigConfig) -> list[dict[str, Any]]:
 
 
 def to_dict(s: Summary, against: RigConfig | None = None) -> dict[str, Any]:
-    rep, st, rigd = s.report, s.stats or {}, s.rigd
+    rep, rigd = s.report, s.rigd
+    st: Mapping[str, Any] = s.stats or {}
     dec = st.get("decoder", {})
     duration = 0.0 if s.t_first is None or s.t_last is None else s.t_last - s.t_first
     active = {k for k, n in s.counts.items() if n}

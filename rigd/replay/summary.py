@@ -16,6 +16,15 @@ from typing import Any
 import orjson
 
 from rigd.config import RigConfig
+from rigd.core.records import (
+    CycleRecord,
+    EndEvent,
+    FaultEvent,
+    LogEvent,
+    SetpointEvent,
+    StateEvent,
+    StatsRecord,
+)
 from rigd.replay.mcapscan import ScanReport
 from rigd.replay.steps import StepTracker
 from rigd.runtime.timing import Histogram
@@ -53,9 +62,9 @@ class Summary:
     t_last: float | None = None
     states: list[list[Any]] = field(default_factory=list)  # [state, t_start, t_end]
     faults: list[dict[str, Any]] = field(default_factory=list)
-    transitions: list[dict[str, Any]] = field(default_factory=list)
-    end: dict[str, Any] | None = None
-    stats: dict[str, Any] | None = None
+    transitions: list[StateEvent | FaultEvent] = field(default_factory=list)
+    end: EndEvent | None = None
+    stats: StatsRecord | None = None
     steps: list[dict[str, Any]] = field(default_factory=list)
     late: Histogram = field(default_factory=Histogram)
     age: Histogram = field(default_factory=Histogram)
@@ -77,13 +86,14 @@ class Summarizer:
 
     def __init__(self, report: ScanReport) -> None:
         self.s = Summary(report)
-        self._recent: deque[dict[str, Any]] = deque(maxlen=10)
+        self._recent: deque[CycleRecord] = deque(maxlen=10)
         self._step: StepTracker | None = None
         self._series: list[tuple[float, float]] | None = None
         self._period = 0.005
         self._i_limit = math.inf
         self._prev_t: float | None = None
-        self._handlers: dict[str, Callable[[dict[str, Any]], None]] = {
+        # Typed by channel: each handler reads its record type's keys (mypy checks them)
+        self._handlers: dict[str, Callable[[Any], None]] = {
             "/rigd/cycle": self._cycle,
             "/rigd/event": self._event,
             "/rigd/stats": self._stats,
@@ -113,7 +123,7 @@ class Summarizer:
         return self.s
 
     # -- per message ------------------------------------------------------------
-    def _cycle(self, c: dict[str, Any]) -> None:
+    def _cycle(self, c: CycleRecord) -> None:
         s = self.s
         t, state = c["t"], c["state"]
         s.cycles += 1
@@ -141,11 +151,9 @@ class Summarizer:
         if flying:
             if theta is None:
                 s.non_finite += 1
-            u = c["u"]
-            if u <= 0.0 or u >= 1.0:
+            if self._saturated(c):
                 s.saturated_s += dt
-            i = c["i"]
-            if i is not None and abs(i) >= self._i_limit - 1e-12:
+            if self._i_clamped(c):
                 s.i_clamped_s += dt
         if theta is not None:
             s.max_angle_deg = max(s.max_angle_deg, abs(math.degrees(theta)))
@@ -173,7 +181,21 @@ class Summarizer:
             )
         )
 
-    def _start_step(self, ev: dict[str, Any]) -> None:
+    def _saturated(self, c: CycleRecord) -> bool:
+        """What the PID found; a log from before it was recorded, from the limits."""
+        sat = c.get("saturated")
+        if sat is None:
+            return c["u"] <= 0.0 or c["u"] >= 1.0
+        return sat
+
+    def _i_clamped(self, c: CycleRecord) -> bool:
+        clamped = c.get("i_clamped")
+        if clamped is None:
+            i = c["i"]
+            return i is not None and abs(i) >= self._i_limit - 1e-12
+        return clamped
+
+    def _start_step(self, ev: SetpointEvent) -> None:
         """A new target: the step starts at the record of the cycle that set it."""
         self._close_step()
         last = self._recent[-1] if self._recent else None
@@ -207,17 +229,17 @@ class Summarizer:
         if self.s.states and self.s.t_last is not None:
             self.s.states[-1][2] = self.s.t_last
 
-    def _event(self, e: dict[str, Any]) -> None:
-        kind = e.get("kind")
-        if kind in ("state", "fault"):
+    def _event(self, e: LogEvent) -> None:
+        if e["kind"] == "state":
             self.s.transitions.append(e)
-        if kind == "fault":
+        elif e["kind"] == "fault":
+            self.s.transitions.append(e)
             self.s.faults.append(dict(e, last_cycles=list(self._recent)))
-        elif kind == "setpoint":
+        elif e["kind"] == "setpoint":
             # The event follows the record of the cycle it happened in.
             self._start_step(e)
-        elif kind == "end":
+        elif e["kind"] == "end":
             self.s.end = e
 
-    def _stats(self, st: dict[str, Any]) -> None:
+    def _stats(self, st: StatsRecord) -> None:
         self.s.stats = st

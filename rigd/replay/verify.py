@@ -110,20 +110,34 @@ def verify(
     """Compare every replayed command and state with the recorded ones."""
     recorded, meta = recorded_config(path)
     result = VerifyResult(config_source="recorded" if cfg is None else "override")
+    newer: set[str] = set()
     for rc in replay_cycles(path, cfg or recorded, progress, meta):
         result.cycles += 1
         same_tx = rc.recorded_tx is None or rc.recorded_tx == rc.replayed_tx
         if same_tx and rc.recorded == rc.replayed:
             continue
+        # A field this rigd records and the log's does not (it was written before the
+        # field existed) is no divergence: every field the log has must match.
+        newer.update(k for k in rc.replayed if k not in rc.recorded)
         diff = {
             k: {"recorded": rc.recorded.get(k), "replayed": rc.replayed.get(k)}
             for k in rc.replayed
-            if rc.recorded.get(k) != rc.replayed.get(k)
+            if k in rc.recorded and rc.recorded[k] != rc.replayed[k]
         }
+        diff.update(
+            {
+                k: {"recorded": rc.recorded[k], "replayed": None}
+                for k in rc.recorded.keys() - rc.replayed.keys()
+            }
+        )
+        if same_tx and not diff:
+            continue
         if not same_tx:
             diff["command"] = {"recorded": _hex(rc.recorded_tx), "replayed": _hex(rc.replayed_tx)}
         result.first_divergence = {"cycle": rc.index, "t": rc.recorded["t"], "differs": diff}
         break
+    if newer:
+        result.notes.append(f"fields the log predates, not compared: {', '.join(sorted(newer))}")
     if result.cycles == 0:
         result.notes.append("no cycles in the log")
     return result

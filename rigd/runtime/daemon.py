@@ -27,6 +27,7 @@ from rigd.runtime.timing import CycleObserver, LoopTiming
 from rigd.service.ctl_socket import CtlServer
 from rigd.service.sdnotify import SdNotify, watchdog_ns_from_env
 from rigd.service.supervisor import Supervisor
+from rigd.units import NS
 
 log = structlog.get_logger("rigd")
 
@@ -116,7 +117,8 @@ async def _session(
         if timing is not None:
             summary = timing.summary()
             log.info("timing", pacer=pacer.name, **summary)
-            sink.event(clock.now_ns(), {"t": clock.now_ns() / 1e9, "kind": "timing", **summary})
+            now_ns = clock.now_ns()
+            sink.event(now_ns, {"t": now_ns / NS, "kind": "timing", **summary})
 
 
 def _supervise(runner: Runner, notifier: SdNotify) -> Supervisor:

@@ -24,11 +24,11 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Awaitable, Callable
-from typing import Any
 
 import structlog
 
 from rigd.core.protocol import FrameType, frame_size
+from rigd.core.records import LogEvent
 from rigd.core.runner import Runner
 from rigd.runtime.hostclock import MonotonicClock
 from rigd.runtime.link import SerialLink
@@ -39,12 +39,11 @@ from rigd.units import NS
 log = structlog.get_logger("rigd")
 
 
-def _log_events(events: list[dict[str, Any]]) -> None:
+def _log_events(events: list[LogEvent]) -> None:
     for ev in events:
-        kind = ev["kind"]
-        if kind == "notice":
+        if ev["kind"] == "notice":
             log.warning("notice", message=ev["message"], t=round(ev["t"], 4))
-        elif kind == "fault":
+        elif ev["kind"] == "fault":
             log.error(
                 "fault",
                 code=ev["code"],
@@ -52,15 +51,15 @@ def _log_events(events: list[dict[str, Any]]) -> None:
                 values=ev["values"],
                 t=round(ev["t"], 4),
             )
-        elif kind == "state":
+        elif ev["kind"] == "state":
             log.info(
                 "state",
                 state=ev["to"],
                 previous=ev["from"],
-                cause=ev.get("event"),
+                cause=ev["event"],
                 t=round(ev["t"], 4),
             )
-        elif kind == "setpoint":
+        elif ev["kind"] == "setpoint":
             log.info(
                 "setpoint", target_deg=round(math.degrees(ev["target"]), 3), t=round(ev["t"], 4)
             )
@@ -188,8 +187,7 @@ async def frame_synchronised(
     callback runs the cycle.
     """
     watchdog = runner.period_ns * 3 // 2
-    ft = FrameType.ORIENT8 if runner.cfg.serial.frame_type == "orient8" else FrameType.ORIENT16
-    link.ready_bytes = frame_size(ft)
+    link.ready_bytes = frame_size(FrameType.orientation(runner.cfg.serial.frame_type))
     cycler = Cycler(runner, link, clock, observe)
     end = _End(pacer, link)
     last = clock.now_ns()

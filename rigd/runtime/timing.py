@@ -6,7 +6,9 @@ clock. Memory stays fixed however long the run (10 µs bins up to 1 s).
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Protocol
+
+from rigd.core.records import LoopSummary
 
 BIN_S = 10e-6
 N_BINS = 100_000  # 10 µs bins up to 1 s; the last bin takes everything above
@@ -67,7 +69,7 @@ class LoopTiming:
         if frame_ns >= 0:
             self.frame_to_command.add((sent_ns - frame_ns) / 1e9)
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> LoopSummary:
         return {
             "lateness_us": self.lateness.summary_us(),
             "work_us": self.work.summary_us(),

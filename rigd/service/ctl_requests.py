@@ -1,93 +1,38 @@
-"""The control socket's language: requests, their validation, what they do, replies.
+"""What the control socket's requests do, and their replies.
 
-Pure: no I/O. ``rigd/service/ctl_socket.py`` serves it on a Unix socket; ``rigd ctl`` speaks it.
-One JSON object per line each way. A request is ``{"cmd": ...}`` with its
-arguments; a reply is ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``.
-The commands are exactly: status, watch, setpoint, profile, land, stop. None
-changes the config or arms: a remote can steer a flying rig or bring it down.
+Pure: no I/O. The requests themselves are :mod:`rigd.core.requests`;
+``rigd/service/ctl_socket.py`` serves them on a Unix socket, ``rigd ctl`` speaks
+them. A reply is ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from collections.abc import Mapping
+from typing import Any, cast
 
 import orjson
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
-from rigd.config import RigConfig, StepConfig, in_time_order
+from rigd.config import RigConfig
+from rigd.core.records import CtlEvent
+from rigd.core.requests import (
+    LandRequest,
+    ProfileRequest,
+    Request,
+    RequestError,
+    SetpointRequest,
+    StatusRequest,
+    StopRequest,
+    WatchRequest,
+)
 from rigd.core.runner import Runner
-from rigd.core.safety import Fault, State
-from rigd.errors import RigdError
+from rigd.core.safety import State
 from rigd.units import NS
-
-MAX_REQUEST_BYTES = 65_536  # a profile of MAX_PROFILE_STEPS steps fits, with room
-MAX_PROFILE_STEPS = 1_000
 
 # Where a new setpoint still means something: before and while holding.
 _STEERABLE = frozenset(
     {State.WAIT, State.CALIBRATE, State.ARMING, State.HAND_LIFT, State.LIFT, State.RUN}
 )
-
-
-class RequestError(RigdError, ValueError):
-    """A request that is not valid: its reply is ``{"ok": false, "error": str(exc)}``."""
-
-
-class _Request(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class StatusRequest(_Request):
-    cmd: Literal["status"]
-
-
-class WatchRequest(_Request):
-    cmd: Literal["watch"]
-    hz: float = Field(10.0, ge=0.5, le=50.0)
-
-
-class SetpointRequest(_Request):
-    cmd: Literal["setpoint"]
-    deg: float = Field(allow_inf_nan=False)
-
-
-class ProfileRequest(_Request):
-    cmd: Literal["profile"]
-    steps: list[StepConfig] = Field(min_length=1, max_length=MAX_PROFILE_STEPS)
-
-    _in_time_order = field_validator("steps")(in_time_order)
-
-
-class LandRequest(_Request):
-    cmd: Literal["land"]
-
-
-class StopRequest(_Request):
-    cmd: Literal["stop"]
-
-
-Request = Annotated[
-    StatusRequest | WatchRequest | SetpointRequest | ProfileRequest | LandRequest | StopRequest,
-    Field(discriminator="cmd"),
-]
-_REQUEST: TypeAdapter[Request] = TypeAdapter(Request)
-COMMANDS = ("status", "watch", "setpoint", "profile", "land", "stop")
-
-
-def parse_request(line: bytes) -> Request:
-    """One request line, validated; anything else raises :class:`RequestError`."""
-    if len(line) > MAX_REQUEST_BYTES:
-        raise RequestError(f"request longer than {MAX_REQUEST_BYTES} bytes")
-    try:
-        return _REQUEST.validate_json(line)
-    except ValidationError as exc:
-        err = exc.errors(include_url=False)[0]
-        loc = err["loc"][1:] if err["loc"] and err["loc"][0] in COMMANDS else err["loc"]
-        where = ".".join(str(p) for p in loc)
-        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
-            raise RequestError(f"cmd: must be one of {', '.join(COMMANDS)}") from None
-        raise RequestError(f"{where}: {err['msg']}" if where else err["msg"]) from None
 
 
 def encode(reply: dict[str, Any]) -> bytes:
@@ -124,7 +69,7 @@ def _deg(rad: float | None) -> float | None:
 def snapshot(runner: Runner, t_ns: int) -> dict[str, Any]:
     """The running rig at a glance: what ``status`` and ``watch`` send."""
     snap = runner.cycle.snapshot
-    rec = runner.cycle.record() if snap.cycles else {}
+    rec: Mapping[str, Any] = runner.cycle.record() if snap.cycles else {}
     fault = snap.fault
     age = rec.get("frame_age")
     return {
@@ -139,14 +84,10 @@ def snapshot(runner: Runner, t_ns: int) -> dict[str, Any]:
         "late_us": round(rec.get("late", 0.0) * 1e6, 1),
         "cycles": snap.cycles,
         "missed_deadlines": snap.missed_deadlines,
-        "fault": None if fault is None else _fault(fault),
+        "fault": None if fault is None else fault.as_dict(),
         "locked": runner.locked or None,
         "stop_reason": runner.stop_reason or None,
     }
-
-
-def _fault(fault: Fault) -> dict[str, Any]:
-    return {"code": fault.code.value, "message": fault.message, "values": fault.values}
 
 
 def apply(runner: Runner, request: Request, t_ns: int) -> dict[str, Any]:
@@ -173,5 +114,7 @@ def apply(runner: Runner, request: Request, t_ns: int) -> dict[str, Any]:
         case StopRequest():
             runner.request_exit("ctl stop")
             reply = {"ok": True, "state": runner.state.value}
-    runner.sink.event(t_ns, {"t": t_ns / NS, "kind": "ctl", **request.model_dump()})
+    # the header, then the request's own fields (cmd and its arguments)
+    event = cast(CtlEvent, {"t": t_ns / NS, "kind": "ctl", **request.model_dump()})
+    runner.sink.event(t_ns, event)
     return reply

@@ -31,18 +31,10 @@ from pathlib import Path
 import structlog
 
 from rigd.core.clock import Clock
+from rigd.core.requests import MAX_REQUEST_BYTES, RequestError, WatchRequest, parse_request
 from rigd.core.runner import Runner
 from rigd.errors import RigdError
-from rigd.service.ctl_requests import (
-    MAX_REQUEST_BYTES,
-    RequestError,
-    WatchRequest,
-    apply,
-    encode,
-    error_reply,
-    parse_request,
-    snapshot,
-)
+from rigd.service.ctl_requests import apply, encode, error_reply, snapshot
 from rigd.units import NS
 
 log = structlog.get_logger("rigd.service.ctl_socket")

@@ -70,7 +70,7 @@ def beam_params(cfg: SimConfig, frame_type: FrameType) -> dict[str, Any]:
         "heading_deg": cfg.heading_deg,
         "seed": cfg.mounting_seed if cfg.mounting_seed is not None else cfg.seed,
         "rate_hz": round(cfg.frame_rate_hz),
-        "frame_type": "orient8" if frame_type is FrameType.ORIENT8 else "orient16",
+        "frame_type": frame_type.config_name,
     }
 
 

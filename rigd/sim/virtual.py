@@ -55,7 +55,7 @@ class VirtualLink:
 
 
 def frame_type_of(cfg: RigConfig) -> FrameType:
-    return FrameType.ORIENT8 if cfg.serial.frame_type == "orient8" else FrameType.ORIENT16
+    return FrameType.orientation(cfg.serial.frame_type)
 
 
 def run_virtual(

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
 
 from rigd.config import RigConfig
 from rigd.core.cycle.control import Controller
@@ -30,6 +29,7 @@ from rigd.core.cycle.sequencing import Sequencer
 from rigd.core.cycle.snapshot import CycleSnapshot
 from rigd.core.inputs import CycleInput
 from rigd.core.protocol import THROTTLE_FULL, encode_command
+from rigd.core.records import CycleRecord, LogEvent, StatsRecord
 from rigd.core.safety import Event, Fault, State
 from rigd.units import NS
 
@@ -39,8 +39,8 @@ __all__ = ["ControlCycle", "CycleOutput", "CycleSnapshot"]
 @dataclass(slots=True)
 class CycleOutput:
     tx: bytes
-    record: dict[str, Any]
-    events: list[dict[str, Any]] = field(default_factory=list)
+    record: CycleRecord
+    events: list[LogEvent] = field(default_factory=list)
 
 
 def _finite(x: float) -> float | None:
@@ -58,7 +58,7 @@ class ControlCycle:
         self._tx_seq = 0
         self._cycles = 0
         self._last_t_ns: int | None = None
-        self._events: list[dict[str, Any]] = []
+        self._events: list[LogEvent] = []
         self._last: tuple[CycleInput, bool] | None = None  # the last command's, for record()
         self._snapshot: CycleSnapshot | None = None
 
@@ -67,7 +67,7 @@ class ControlCycle:
         tx, events = self.command(inp)
         return CycleOutput(tx, self.record(), events)
 
-    def command(self, inp: CycleInput) -> tuple[bytes, list[dict[str, Any]]]:
+    def command(self, inp: CycleInput) -> tuple[bytes, list[LogEvent]]:
         """The cycle up to its command frame, and the events it raised. Its record
         comes from :meth:`record`, which the daemon calls once the command is sent."""
         per, seq = self._per, self._seq
@@ -150,12 +150,13 @@ class ControlCycle:
             late_streak=per.late_streak,
         )
 
-    def counters(self) -> dict[str, Any]:
+    def counters(self, t_ns: int) -> StatsRecord:
         """The link's counters (the decoder's, the frames'), for the 1 Hz stats."""
         per = self._per
         dec = asdict(per.decoder.stats)
         dec["by_type"] = {str(k): v for k, v in dec["by_type"].items()}
         return {
+            "t": t_ns / NS,
             "cycles": self._cycles,
             "missed_deadlines": per.missed_deadlines,
             "valid_frames": per.tracker.valid_frames,
@@ -163,7 +164,7 @@ class ControlCycle:
             "decoder": dec,
         }
 
-    def record(self) -> dict[str, Any]:
+    def record(self) -> CycleRecord:
         """The record of the last :meth:`command`: what it saw, what it decided."""
         assert self._last is not None, "record() before any command()"
         inp, arm = self._last
@@ -175,7 +176,7 @@ class ControlCycle:
         self._tx_seq = (self._tx_seq + 1) & 0xFF
         return frame
 
-    def _record(self, inp: CycleInput, arm: bool) -> dict[str, Any]:
+    def _record(self, inp: CycleInput, arm: bool) -> CycleRecord:
         est, terms, ctl = self._per.tracker.est, self._ctl.terms, self._ctl
         setpoint: float | None
         error: float | None
@@ -183,6 +184,8 @@ class ControlCycle:
         i: float | None
         d: float | None
         ff: float | None
+        saturated: bool | None
+        i_clamped: bool | None
         if terms is not None and self._seq.state in (State.RUN, State.LANDING):
             setpoint, error, p, i, d, ff = (
                 ctl.ramp.value,
@@ -192,8 +195,9 @@ class ControlCycle:
                 terms.d,
                 terms.ff,
             )
+            saturated, i_clamped = terms.saturated, terms.i_clamped
         else:
-            setpoint = error = p = i = d = ff = None
+            setpoint = error = p = i = d = ff = saturated = i_clamped = None
         return {
             "t": inp.t_ns / NS,
             "frame_seq": est.seq,
@@ -208,6 +212,9 @@ class ControlCycle:
             "i": i,
             "d": d,
             "ff": ff,
+            # What the PID found, so that replay need not guess it from the limits
+            "saturated": saturated,
+            "i_clamped": i_clamped,
             "u": ctl.u,
             "arm": arm,
             "state": self._seq.state.value,

@@ -6,12 +6,12 @@ Which of them runs is the state's (the sequencer's); what they compute is here.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from rigd.config import RigConfig
 from rigd.core.estimator import Estimate
 from rigd.core.inputs import RunInputs
 from rigd.core.pid import Pid, PidGains, PidTerms
+from rigd.core.records import SetpointEvent
 from rigd.core.restbrake import RestBrake
 from rigd.core.safety import State
 from rigd.core.setpoint import Ramp, SetpointProfile
@@ -77,7 +77,7 @@ class Controller:
             self.ramp.rate = self._setpoint_rate if rate is None else rate
         return target, rest
 
-    def retarget(self, target: float, t_ns: int, cycle_index: int) -> dict[str, Any] | None:
+    def retarget(self, target: float, t_ns: int, cycle_index: int) -> SetpointEvent | None:
         """A new final value for the ramp: the event replay measures each step by."""
         if target == self.target:
             return None

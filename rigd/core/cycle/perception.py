@@ -10,11 +10,11 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Iterator, Sequence
-from typing import Any
 
 from rigd.config import RigConfig
 from rigd.core.estimator import AxisResult, Calibrator, FrameTracker, slope
 from rigd.core.protocol import Decoder, Orientation, Status
+from rigd.core.records import LogEvent
 from rigd.units import NS
 
 
@@ -50,7 +50,7 @@ class Perception:
             self.late_streak = 0
 
     def frames(
-        self, rx: Sequence[tuple[int, bytes]], cycle_index: int, events: list[dict[str, Any]]
+        self, rx: Sequence[tuple[int, bytes]], cycle_index: int, events: list[LogEvent]
     ) -> Iterator[int]:
         """Decode the chunks; yield each valid orientation frame's arrival time,
         once the tracker has it (the caller looks at it before the next is read)."""
@@ -64,10 +64,10 @@ class Perception:
                     self.device_status, self.device_status_ns = frame, arrival_ns
 
     def _note_frame_type(
-        self, frame: Orientation, arrival_ns: int, cycle_index: int, events: list[dict[str, Any]]
+        self, frame: Orientation, arrival_ns: int, cycle_index: int, events: list[LogEvent]
     ) -> None:
         """The first valid frame's type wins over the config's, and says so."""
-        seen = frame.frame_type.name.lower()
+        seen = frame.frame_type.config_name
         if self.tracker.valid_frames != 0 or seen == self.frame_type:
             return
         events.append(

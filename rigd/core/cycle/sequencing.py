@@ -9,11 +9,11 @@ at rest, lifted), the device's arming acknowledgement, the landing's end.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from rigd.config import RigConfig
 from rigd.core.cycle.perception import Perception
 from rigd.core.inputs import STOP_KILL, STOP_LAND, RunInputs
+from rigd.core.records import LogEvent
 from rigd.core.safety import Event, Fault, FaultCode, State, step
 from rigd.units import NS
 
@@ -81,26 +81,34 @@ class Sequencer:
         return t_ns - self.state_since_ns > self.cfg.landing.timeout_s * NS
 
     def transition(
-        self, event: Event | Fault, t_ns: int, cycle_index: int, events: list[dict[str, Any]]
+        self, event: Event | Fault, t_ns: int, cycle_index: int, events: list[LogEvent]
     ) -> bool:
         """Apply the event; true (and the change in ``events``) when the state changed."""
         new = step(self.state, event)
         if new is self.state:
             return False
-        record: dict[str, Any] = {
-            "t": t_ns / NS,
-            "kind": "state",
-            "cycle": cycle_index,
-            "from": self.state.value,
-            "to": new.value,
-        }
         if isinstance(event, Fault):
             self.fault = event
-            record.update(
-                kind="fault", code=event.code.value, message=event.message, values=event.values
+            events.append(
+                {
+                    "t": t_ns / NS,
+                    "kind": "fault",
+                    "cycle": cycle_index,
+                    "from": self.state.value,
+                    "to": new.value,
+                    **event.as_dict(),
+                }
             )
         else:
-            record["event"] = event.value
-        events.append(record)
+            events.append(
+                {
+                    "t": t_ns / NS,
+                    "kind": "state",
+                    "cycle": cycle_index,
+                    "from": self.state.value,
+                    "to": new.value,
+                    "event": event.value,
+                }
+            )
         self.state, self.state_since_ns = new, t_ns
         return True

@@ -1,0 +1,173 @@
+"""What the log holds: one definition per record and per event kind.
+
+The cycle builds :class:`CycleRecord`, the cycle and the runner build the
+events, the MCAP file's JSON schemas are generated from these types
+(:mod:`rigd.recording.schemas`), and replay, the experiments and the loops read
+them typed, so that mypy checks every key on both sides. At run time they are
+plain dicts (TypedDict): nothing is copied or validated on the control path.
+
+The ``input`` and ``ctl`` events carry a model's fields beside their header: the
+run's inputs (:class:`rigd.core.inputs.RunInputs`) and the operator's request
+(:mod:`rigd.service.ctl_requests`); their schemas are merged from those models,
+so their fields are written once, there.
+"""
+
+from __future__ import annotations
+
+from typing import (
+    Annotated,
+    Literal,
+    NotRequired,  # pydantic reads these from here before 3.12
+)
+
+from pydantic import Field
+from typing_extensions import TypedDict
+
+Seconds = Annotated[float, Field(description="s")]
+Radians = Annotated[float | None, Field(description="rad (null: no value this cycle)")]
+PidTerm = Annotated[float | None, Field(description="throttle, 0…1 of full (null: no PID)")]
+
+
+class CycleRecord(TypedDict):
+    """One control cycle: what it saw and what it decided (channel ``/rigd/cycle``)."""
+
+    t: Annotated[float, Field(description="s since start")]
+    frame_seq: Annotated[int, Field(description="the latest valid frame's sequence, -1 before")]
+    frame_us: Annotated[int, Field(description="MCU time of the frame, µs (uint32)")]
+    frame_age: Annotated[float, Field(description="s, less host stalls")]
+    theta: Radians
+    omega: Annotated[float | None, Field(description="rad/s")]
+    tilt: Annotated[float | None, Field(description="axis vs horizontal, rad")]
+    setpoint: Radians
+    error: Radians
+    p: PidTerm
+    i: PidTerm
+    d: PidTerm
+    ff: PidTerm
+    saturated: Annotated[
+        bool | None, Field(description="the PID's sum was outside the output range")
+    ]
+    i_clamped: Annotated[bool | None, Field(description="the integrator sat at its limit")]
+    u: Annotated[float, Field(description="throttle 0…1")]
+    arm: bool
+    state: str
+    late: Annotated[float, Field(description="s behind the deadline")]
+
+
+# The event kinds (channel /rigd/event). "from" is a keyword, hence the functional form.
+StateEvent = TypedDict(
+    "StateEvent",
+    {"t": float, "kind": Literal["state"], "cycle": int, "from": str, "to": str, "event": str},
+)
+FaultEvent = TypedDict(
+    "FaultEvent",
+    {
+        "t": float,
+        "kind": Literal["fault"],
+        "cycle": int,
+        "from": str,
+        "to": str,
+        "code": str,
+        "message": str,
+        "values": dict[str, float | int | str],
+    },
+)
+
+
+class NoticeEvent(TypedDict):
+    t: float
+    kind: Literal["notice"]
+    cycle: int
+    message: str
+
+
+SetpointEvent = TypedDict(
+    "SetpointEvent",
+    {"t": float, "kind": Literal["setpoint"], "cycle": int, "target": float, "from": float},
+)
+
+
+class InputEvent(TypedDict):
+    """The header; the fields of :class:`~rigd.core.inputs.RunInputs` follow it."""
+
+    t: float
+    kind: Literal["input"]
+    cycle: int
+
+
+class LateEvent(TypedDict):
+    t: float
+    kind: Literal["late"]
+    cycle: int
+    late_ns: Annotated[int, Field(description="exact lateness of a late cycle, ns")]
+
+
+class EndEvent(TypedDict):
+    t: float
+    kind: Literal["end"]
+    state: str
+    exit_code: int
+    stop_reason: str
+    cycles: int
+    fault: str | None
+
+
+class CtlEvent(TypedDict):
+    """The header; the request's own fields follow it (``cmd``, and its arguments)."""
+
+    t: float
+    kind: Literal["ctl"]
+    cmd: str
+
+
+Quantiles = dict[str, float | None]  # p50, p90, p99, max in µs
+
+
+class LoopSummary(TypedDict):
+    """How well the loop kept time over a run (:class:`rigd.runtime.timing.LoopTiming`)."""
+
+    lateness_us: Quantiles
+    work_us: Quantiles
+    frame_to_command_us: Quantiles
+
+
+class TimingEvent(LoopSummary):
+    t: float
+    kind: Literal["timing"]
+
+
+LogEvent = (
+    StateEvent
+    | FaultEvent
+    | NoticeEvent
+    | SetpointEvent
+    | InputEvent
+    | LateEvent
+    | EndEvent
+    | CtlEvent
+    | TimingEvent
+)
+EVENT_KINDS: tuple[type, ...] = (
+    StateEvent,
+    FaultEvent,
+    NoticeEvent,
+    SetpointEvent,
+    InputEvent,
+    LateEvent,
+    EndEvent,
+    CtlEvent,
+    TimingEvent,
+)
+
+
+class StatsRecord(TypedDict):
+    """Once a second and at the end (channel ``/rigd/stats``)."""
+
+    t: float
+    cycles: int
+    missed_deadlines: int
+    valid_frames: int
+    invalid_frames: int
+    decoder: dict[str, object]  # the fields of rigd.core.protocol.DecoderStats
+    # records the log itself had to drop (its queue full), added by the MCAP sinks
+    log_dropped: NotRequired[int]
