@@ -95,26 +95,32 @@ def test_missing_file(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("text", "args"),
+    ("text", "args", "key"),
     [
-        ("[loop]\nrate_hz = -1\n", []),
-        ("[serial]\nport = '/nonexistent/tty'\n", []),
-        ("", ["--port", "/dev/null"]),
-        ("", ["--port", "/"]),  # cannot be opened as a port: a directory
-        ("", ["--duration", "-3"]),
+        ("[loop]\nrate_hz = -1\n", [], "loop.rate_hz"),
+        ("[serial]\nport = '/nonexistent/tty'\n", [], "serial.port"),
+        ("", ["--port", "/dev/null"], "serial.port"),
+        ("", ["--port", "/"], "serial.port"),  # cannot be opened as a port: a directory
+        ("", ["--duration", "-3"], "--duration"),
+        ("[service]\nstate_dir = '/proc/rigd-none'\n", [], "service.state_dir"),
+        ("[log]\ndir = '/proc/rigd-none'\n", ["--port", "sim"], "log.dir"),
+        ("[serial]\nport = 'sim'\n", ["--ctl-socket", "/proc/rigd-none/s.sock"], "ctl.socket"),
     ],
 )
 def test_cli_bad_config_is_one_line_and_exit_2(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, args: list[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, args: list[str], key: str
 ) -> None:
-    """The daemon answers a bad config, a missing port or a non-tty port with one
-    line on stderr and exit status 2, never a traceback."""
+    """The daemon answers a bad config, a missing port or a non-tty port, a state,
+    log or socket place it cannot use, with one line on stderr naming the key and
+    exit status 2, never a traceback."""
     p = tmp_path / "rig.toml"
     p.write_text(text)
-    code = main(["--config", str(p), "--log-dir", str(tmp_path / "logs"), *args])
+    log_dir = [] if "dir = " in text else ["--log-dir", str(tmp_path / "logs")]
+    code = main(["--config", str(p), *log_dir, *args])
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1, err
+    assert key in err, err
     assert "Traceback" not in err
     assert not (tmp_path / "logs").exists() or not list((tmp_path / "logs").iterdir())
 

@@ -171,7 +171,7 @@ def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) ->
 def test_replay_verify_reproduces_a_real_pty_run(tmp_path: Path) -> None:
     """A tip-over run of the real daemon over a real pty, re-executed from its log:
     every command and state reproduced exactly."""
-    faulted_run(tmp_path, ["--tip-at", "4"], 10, "axis_tilt")
+    faulted_run(tmp_path, ["--tip-at", "6"], 10, "axis_tilt")  # after the lift
     r = subprocess.run(
         [*RIGD, "replay", str(only_log(tmp_path)), "--verify"],
         capture_output=True,

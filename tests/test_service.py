@@ -195,13 +195,17 @@ def notify_socket() -> Iterator[tuple[str, list[tuple[float, str]]]]:
 
 
 def test_daemon_notifies_ready_status_watchdog_stopping_in_order(tmp_path: Path) -> None:
-    """Against `rigd sim --stop-at 4`: READY=1 before any WATCHDOG=1, STATUS lines
+    """Against `rigd sim --stop-at 6`: READY=1 before any WATCHDOG=1, STATUS lines
     through the states, WATCHDOG=1 every half WATCHDOG_USEC while holding, none
     once the frames stop (FAULT stale) although the process goes on, and
     STOPPING=1 once, when the landing of the bounded run begins."""
-    with notify_socket() as (name, got), device(sim("--stop-at", "4")) as dev:
+    # The frames stop 6 s into the simulated MCU's time, which began before the
+    # daemon's: about 4 s into the run, well after RUN (at 4 s, a slow start of the
+    # daemon reached RUN after the frames had stopped). The run's landing begins at
+    # 11 − 4 = 7 s (landing.timeout_s), after the fault.
+    with notify_socket() as (name, got), device(sim("--stop-at", "6")) as dev:
         env = {"NOTIFY_SOCKET": name, "WATCHDOG_USEC": str(WATCHDOG_NS // 1000)}
-        r = rigd("--port", dev.port, "--duration", "9", "--log-dir", str(tmp_path), env=env)
+        r = rigd("--port", dev.port, "--duration", "11", "--log-dir", str(tmp_path), env=env)
     assert r.returncode == 3, r.stderr[-2000:]
     texts = [m for _, m in got]
     assert texts.count("READY=1") == 1 and texts.count("STOPPING=1") == 1
@@ -225,8 +229,8 @@ def test_fault_latches_and_the_next_start_stays_locked_until_cleared(tmp_path: P
     logs and stays LOCKED, disarmed, for its whole run; `rigd clear-fault` shows
     the cause and clears it; the start after that arms and holds."""
     env = {"STATE_DIRECTORY": str(tmp_path / "state")}
-    with device(sim("--tip-at", "4", "--tip-rate", "300")) as dev:
-        r = rigd("--port", dev.port, "--duration", "9", "--log-dir", str(tmp_path / "a"), env=env)
+    with device(sim("--tip-at", "6", "--tip-rate", "300")) as dev:  # after the lift
+        r = rigd("--port", dev.port, "--duration", "11", "--log-dir", str(tmp_path / "a"), env=env)
     assert r.returncode == 3, r.stderr[-2000:]
     held = latch.read(tmp_path / "state")
     assert held is not None and held.cause.startswith("FAULT axis_tilt")

@@ -95,43 +95,100 @@ def main(argv: Sequence[str]) -> int:
         stream.drain()  # the log lines out before the exit status
 
 
+class _Refused(Exception):
+    """A start refused for a reason in the config: its one line, then exit status 2."""
+
+
 async def _run(
     cfg: RigConfig, args: argparse.Namespace, experiment: Experiment | None = None
 ) -> int:
     where = args.config or "<built-in defaults>"
-    state = latch.state_dir(cfg.service.state_dir)
-    held: latch.Latch | None = None
-    if state is not None:
-        try:
-            held = latch.begin_run(state)
-        except OSError as exc:
-            reason = exc.strerror or exc
-            print(
-                f"rigd: config error: {where}: service.state_dir: {state}: {reason}",
-                file=sys.stderr,
-            )
-            return EXIT_USAGE
-    if held is not None:
-        log.warning(
-            "locked",
-            cause=held.describe(),
-            action="stays disarmed; `rigd clear-fault`, then restart",
-        )
+    try:
+        state, locked = _begin(cfg, where)
+    except _Refused as exc:
+        return _refuse(exc)
     embedded: EmbeddedSim | None = None
+    try:
+        embedded, port = await _open_port(cfg, args.config, where)
+        ctl_path = _ctl_path(cfg, where)
+        wall0, clock = wall_and_clock()
+        sink = _open_log(cfg, args, port, wall0, where)
+    except _Refused as exc:
+        if embedded:
+            await embedded.stop()
+        _end(state, None)
+        return _refuse(exc)
+    if args.live is not None:
+        log.info("live view", url=f"ws://127.0.0.1:{args.live}", open_in="Foxglove")
+    runner: Runner | None = None
+    try:
+        runner = await serve(
+            cfg, port, sink, args.duration, clock, experiment, locked=locked, ctl_path=ctl_path
+        )
+    except (LinkError, ctl.CtlError) as exc:
+        key = "serial.port" if isinstance(exc, LinkError) else "ctl.socket"
+        _end(state, None)
+        return _refuse(_Refused(f"{where}: {key}: {exc}"))
+    finally:
+        _finish(sink, runner, clock.now_ns())
+        if embedded:
+            await embedded.stop()
+    return _stopped(runner, sink, state)
+
+
+def _refuse(exc: _Refused) -> int:
+    print(f"rigd: config error: {exc}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _begin(cfg: RigConfig, where: str) -> tuple[Path | None, str]:
+    """Mark the run as running; the latch's cause if an earlier one left one."""
+    state = latch.state_dir(cfg.service.state_dir)
+    if state is None:
+        return None, ""
+    try:
+        held = latch.begin_run(state)
+    except OSError as exc:
+        raise _Refused(f"{where}: service.state_dir: {state}: {exc.strerror or exc}") from None
+    if held is None:
+        return state, ""
+    log.warning(
+        "locked", cause=held.describe(), action="stays disarmed; `rigd clear-fault`, then restart"
+    )
+    return state, held.describe()
+
+
+async def _open_port(
+    cfg: RigConfig, config_path: str | None, where: str
+) -> tuple[EmbeddedSim | None, str]:
+    """The port to fly on: the configured one, or the built-in simulated rig's pty."""
     port = cfg.serial.port
     try:
         if port == SIM_PORT:
-            embedded = await EmbeddedSim.start(args.config)
-            port = embedded.path
-        else:
-            check_port(port)
+            embedded = await EmbeddedSim.start(config_path)
+            return embedded, embedded.path
+        check_port(port)
     except LinkError as exc:
-        print(f"rigd: config error: {where}: serial.port: {port}: {exc}", file=sys.stderr)
-        _end(state, None)
-        return EXIT_USAGE
-    wall0, clock = wall_and_clock()
+        raise _Refused(f"{where}: serial.port: {port}: {exc}") from None
+    return None, port
+
+
+def _ctl_path(cfg: RigConfig, where: str) -> Path | None:
+    """The control socket's path, checked before the log is opened."""
+    path = ctl.socket_path(cfg.ctl.socket)
+    if path is not None:
+        try:
+            ctl.check_path(path)
+        except ctl.CtlError as exc:
+            raise _Refused(f"{where}: ctl.socket: {exc}") from None
+    return path
+
+
+def _open_log(
+    cfg: RigConfig, args: argparse.Namespace, port: str, wall0: int, where: str
+) -> ProcessMcapSink:
     try:
-        sink = ProcessMcapSink(
+        return ProcessMcapSink(
             log_path(cfg.log.dir, wall0 / 1e9),
             run_metadata(cfg, port, wall0, args.duration, getattr(args, "kind", "")),
             wall0,
@@ -143,51 +200,21 @@ async def _run(
         )
     except LogError as exc:
         key = "" if str(exc).startswith("--live") else f"{where}: log.dir: "
-        print(f"rigd: config error: {key}{exc}", file=sys.stderr)
-        if embedded:
-            await embedded.stop()
-        _end(state, None)
-        return EXIT_USAGE
-    if args.live is not None:
-        log.info("live view", url=f"ws://127.0.0.1:{args.live}", open_in="Foxglove")
-    runner: Runner | None = None
-    locked = "" if held is None else held.describe()
-    try:
-        runner = await serve(
-            cfg,
-            port,
-            sink,
-            args.duration,
-            clock,
-            experiment,
-            locked=locked,
-            ctl_path=ctl.socket_path(cfg.ctl.socket),
-        )
-    except LinkError as exc:
-        print(f"rigd: config error: {where}: serial.port: {exc}", file=sys.stderr)
-        _end(state, None)
-        return EXIT_USAGE
-    except ctl.CtlError as exc:
-        print(f"rigd: config error: {where}: ctl.socket: {exc}", file=sys.stderr)
-        _end(state, None)
-        return EXIT_USAGE
-    finally:
-        _finish(sink, runner, clock.now_ns())
-        if embedded:
-            await embedded.stop()
+        raise _Refused(f"{key}{exc}") from None
+
+
+def _stopped(runner: Runner, sink: ProcessMcapSink, state: Path | None) -> int:
+    """Say how the run ended, latch a FAULT; the exit status."""
+    snap = runner.cycle.snapshot
     log.info(
         "stopped",
-        state=runner.state.value,
-        cycles=runner.cycles,
-        missed_deadlines=runner.cycle.snapshot.missed_deadlines,
+        state=snap.state.value,
+        cycles=snap.cycles,
+        missed_deadlines=snap.missed_deadlines,
         log=str(sink.path),
         exit_code=runner.exit_code,
     )
-    fault = runner.cycle.snapshot.fault
-    if fault is not None:
-        _end(state, {"code": fault.code.value, "message": fault.message, "values": fault.values})
-    else:
-        _end(state, None)
+    _end(state, None if snap.fault is None else dict(snap.fault.as_dict()))
     return runner.exit_code
 
 

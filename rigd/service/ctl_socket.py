@@ -56,6 +56,17 @@ def socket_path(configured: str) -> Path | None:
     return Path(runtime) / SOCKET_NAME if runtime else None
 
 
+def check_path(path: Path) -> None:
+    """Before anything is opened: can a socket be made there (its directory exists
+    and is ours to write), and is it not another rigd's. Raises :class:`CtlError`."""
+    folder = path.parent
+    if not folder.is_dir():
+        raise CtlError(f"{path}: {folder}: no such directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise CtlError(f"{path}: {folder}: not writable")
+    _refuse_if_live(path)
+
+
 class _Bucket:
     """A token bucket on the injected clock: ``rate`` requests a second, bursts of
     ``rate`` (at most one second's worth)."""
