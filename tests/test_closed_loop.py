@@ -12,14 +12,12 @@ import pytest
 
 from cyclekit import Driver
 from rigd.config import RigConfig
-from rigd.core.clock import SimClock
 from rigd.core.protocol import PC_TO_MCU, STATUS_ARMED, Command, Decoder, FrameType
-from rigd.core.runner import Runner
 from rigd.core.safety import FaultCode, State
 from rigd.core.sink import MemorySink
 from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
-from rigd.sim.virtual import VirtualLink, run_virtual
+from rigd.sim.virtual import VirtualRig, run_virtual
 
 
 def run(duration_s: float, faults: FaultPlan | None = None, **sections: dict[str, object]):
@@ -218,13 +216,8 @@ def test_frame_type_other_than_configured_is_a_notice() -> None:
     """A device that sends ORIENT16 while the config says orient8 still flies, and
     the log says so, once."""
     cfg = RigConfig.model_validate({"serial": {"frame_type": "orient8"}})
-    clock = SimClock(3_000_000)
-    link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT16), clock)
     sink = MemorySink()
-    runner = Runner(cfg, sink, 8.0)
-    while not runner.finished:
-        link.send(runner.tick(clock.t_ns, 0, link.take_rx(), link.up))
-        clock.advance(runner.period_ns)
+    runner = VirtualRig(cfg, 8.0, sink=sink, device=SimDevice(cfg.sim, FrameType.ORIENT16)).run()
     notices = [e for e in sink.events if e["kind"] == "notice"]
     assert len(notices) == 1 and "ORIENT16" in notices[0]["message"]
     assert runner.cycle.snapshot.fault is None and runner.state is State.DONE
@@ -234,15 +227,10 @@ def _true_hold_deg(plan: FaultPlan, seed: int, duration_s: float = 62.0) -> floa
     """Largest |true beam angle − 90°| from 3 s into RUN to its end (the simulator's
     angle at each frame, matched to the cycles through the MCU clock)."""
     cfg = RigConfig.model_validate({"sim": {"seed": seed}})
-    clock = SimClock(3_000_000)
     dev = SimDevice(cfg.sim, FrameType.ORIENT8, plan)
     dev.trace = []
-    link = VirtualLink(dev, clock)
     sink = MemorySink()
-    runner = Runner(cfg, sink, duration_s)
-    while not runner.finished:
-        link.send(runner.tick(clock.t_ns, 0, link.take_rx(), link.up))
-        clock.advance(runner.period_ns)
+    VirtualRig(cfg, duration_s, sink=sink, device=dev).run()
     run_ = [c for c in sink.cycles if c["state"] == "RUN"]
     held = [c for c in run_ if c["t"] - run_[0]["t"] >= 3.0]
     lo, hi = held[0]["frame_us"], held[-1]["frame_us"]

@@ -49,9 +49,8 @@ from rigd.core.setpoint import RemoteSetpoint
 from rigd.core.sink import MemorySink
 from rigd.service.ctl_requests import apply
 from rigd.service.ctl_socket import CtlError, CtlServer, _Bucket
-from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
-from rigd.sim.virtual import VirtualLink, frame_type_of
+from rigd.sim.virtual import VirtualRig
 
 # -- the language ---------------------------------------------------------------------
 
@@ -173,22 +172,15 @@ class VirtualRun:
         faults: FaultPlan | None = None,
     ) -> None:
         self.cfg = cfg or RigConfig()
-        self.clock = SimClock(3_000_000)
-        device = SimDevice(self.cfg.sim, frame_type_of(self.cfg), faults)
-        self.link = VirtualLink(device, self.clock)
         self.sink = MemorySink()
-        self.runner = Runner(self.cfg, self.sink, experiment=experiment)
+        self.rig = VirtualRig(self.cfg, None, faults, self.sink, experiment)
+        self.clock, self.runner = self.rig.clock, self.rig.runner
 
     def ask(self, line: str) -> dict[str, Any]:
         return apply(self.runner, parse_request(line.encode()), self.clock.t_ns)
 
     def run_for(self, seconds: float) -> None:
-        r = self.runner
-        for _ in range(round(seconds * self.cfg.loop.rate_hz)):
-            if r.finished:
-                return
-            self.link.send(r.tick(self.clock.t_ns, 0, self.link.take_rx(), self.link.up))
-            self.clock.advance(r.period_ns)
+        self.rig.run_for(seconds)
 
     def until(self, state: State, limit_s: float = 20.0) -> None:
         for _ in range(round(limit_s * 10)):

@@ -266,9 +266,20 @@ def test_sigkill_of_the_daemon_alone_loses_nothing_written(tmp_path: Path) -> No
     assert d["loop"]["cycles"] >= 0.95 * d["header"]["duration_s"] * 200
 
 
-def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
+PERIOD_S = 0.005
+# The prediction assumes a frame 0 to 1 period old at each cycle. Over the step's
+# first 0.8 s (its rise, overshoot and settling) a run is comparable with it when no
+# frame was older than 1.5 periods and no cycle began more than half a period late.
+# Measured on this host (12 runs, docs/performance.md): 4 such runs all met the
+# prediction; frames 1.7 to 2.5 periods old once or twice in a step gave 2.2 to 11 %
+# overshoot (the model says 9.9 % for a constant 2-period delay).
+MAX_AGE_S, MAX_LATE_S, WINDOW_S = 1.5 * PERIOD_S, 0.5 * PERIOD_S, 0.8
+ATTEMPTS = 3
+
+
+def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float, float]:
     """`rigd experiment step-from-rest` over a pty, measured by `rigd replay`: the
-    0→90° step, and the worst stall while it ran (s)."""
+    0→90° step, and over its first 0.8 s the oldest frame and the latest cycle (s)."""
     r = rigd(
         "experiment",
         "step-from-rest",
@@ -290,12 +301,9 @@ def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
     assert rep.returncode == 0, rep.stderr[-2000:]
     steps = json.loads(rep.stdout)["control"]["steps"]
     (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
-    t0, t1 = step["t_start"], step["t_start"] + step["duration_s"]
-    during = [c for c in log.cycles if t0 <= c["t"] <= t1]
-    # A stall shows as a late cycle, or (the device's side) as a frame much older
-    # than the 5 ms between frames.
-    worst = max(max(c["late"], c["frame_age"] - 0.005) for c in during)
-    return step, worst
+    t0 = step["t_start"]
+    during = [c for c in log.cycles if t0 <= c["t"] <= t0 + WINDOW_S]
+    return step, max(c["frame_age"] for c in during), max(c["late"] for c in during)
 
 
 @pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
@@ -306,34 +314,38 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_typ
     for that frame type. The fixed-rate loop's phase to the frames is arbitrary,
     so a frame is 0 to 1 period old when used: the prediction is the range between
     those two (the tune bounds the worse, 1 period). Rise and 2 % settling within
-    20 % of it; overshoot ≤ 2 % and within one ORIENT8 step (0.5 % of 90°) of it,
-    the finest the sensor resolves. A step during which the machine stalled (a
-    cycle or a frame more than a period late) measures the VM, not rigd: it is
-    run once more."""
+    two periods of it (comparable runs measured within one: the metrics move in
+    steps of a period); overshoot ≤ 2 % and within one ORIENT8 step (0.5 % of 90°)
+    of it, the finest the sensor resolves. A run whose frames were older than the
+    prediction assumes measures the host, not rigd: up to three are run, the first
+    comparable one is judged, and when none is the test is skipped with every
+    run's numbers."""
     toml = tmp_path / "tuned.toml"
     text = (ROOT / "config" / "sim-tuned.toml").read_text()
     toml.write_text(text.replace('frame_type = "orient8"', f'frame_type = "{frame_type}"'))
     cfg = load(toml)
+    assert cfg.serial.frame_type == frame_type
     gains = {p: getattr(cfg.control, p) for p in PARAMS}
     plant, loop = plant_of(cfg, True, str(toml)), loop_of(cfg)
     preds = [step_metrics(gains, plant, replace(loop, delay_frames=d)) for d in (0, 1)]
-    step, worst_late_s = tuned_step(tmp_path / "1", str(toml))
-    # The prediction covers a frame 0 to 1 period old. The tuned gains sit on the
-    # overshoot bound, steeply: a step whose frames were at times older than a
-    # period (a late cycle, a frame late on the pty) overshot 2.9 % for 1.6 %
-    # predicted with frames at most 1.14 periods old. Such a step is run once
-    # more; locking the loop's phase to the frames (issue 17) makes the age known.
-    over = step["overshoot_pct"] > max(p["overshoot_pct"] for p in preds) + 0.5
-    if worst_late_s > 0.005 or (over and worst_late_s > 0.0):
-        step, worst_late_s = tuned_step(tmp_path / "2", str(toml))
-    assert cfg.serial.frame_type == frame_type
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
     lo = {k: min(p[k] for p in preds) for k in keys}
     hi = {k: max(p[k] for p in preds) for k in keys}
-    context = ({k: step[k] for k in keys}, lo, hi, f"worst stall {worst_late_s * 1e3:.2f} ms")
+    runs = []
+    for attempt in range(ATTEMPTS):
+        step, age_s, late_s = tuned_step(tmp_path / str(attempt), str(toml))
+        runs.append(
+            {k: round(step[k], 4) for k in keys}
+            | {"oldest_frame_ms": round(age_s * 1e3, 2), "latest_cycle_ms": round(late_s * 1e3, 2)}
+        )
+        if age_s <= MAX_AGE_S and late_s <= MAX_LATE_S:
+            break
+    else:
+        pytest.skip(f"no run comparable with the prediction {lo}–{hi}: {runs}")
+    context = (runs, lo, hi)
     assert abs(step["from_deg"]) < 0.5, step["from_deg"]
     for key in ("rise_time_s", "settling_time_s"):
-        assert 0.8 * lo[key] <= step[key] <= 1.2 * hi[key], context
+        assert lo[key] - 2 * PERIOD_S <= step[key] <= hi[key] + 2 * PERIOD_S, context
     assert hi["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0, context
     assert lo["overshoot_pct"] - 0.5 <= step["overshoot_pct"] <= hi["overshoot_pct"] + 0.5, context
 

@@ -1,4 +1,7 @@
-"""The safety state machine's transition table, walked entry by entry."""
+"""The safety state machine's properties, over every state, event and fault.
+
+What each transition is, is docs/safety.md's table, checked against the machine
+row by row in tests/test_docs.py."""
 
 from __future__ import annotations
 
@@ -9,14 +12,6 @@ import pytest
 from rigd.core.safety import TRANSITIONS, Event, Fault, FaultCode, State, step
 
 ALL_PAIRS = list(itertools.product(State, Event))
-
-
-@pytest.mark.parametrize(
-    ("state", "event", "expected"), [(s, e, n) for (s, e), n in TRANSITIONS.items()]
-)
-def test_every_table_entry(state: State, event: Event, expected: State) -> None:
-    """Each listed transition goes where the table says."""
-    assert step(state, event) is expected
 
 
 @pytest.mark.parametrize(("state", "event"), [p for p in ALL_PAIRS if p not in TRANSITIONS])

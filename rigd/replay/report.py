@@ -53,46 +53,18 @@ def config_diff(ran: RigConfig, other: RigConfig) -> list[dict[str, Any]]:
 
 
 def to_dict(s: Summary, against: RigConfig | None = None) -> dict[str, Any]:
-    rep, rigd = s.report, s.rigd
     st: Mapping[str, Any] = s.stats or {}
-    dec = st.get("decoder", {})
     duration = 0.0 if s.t_first is None or s.t_last is None else s.t_last - s.t_first
-    active = {k for k, n in s.counts.items() if n}
     return {
-        "file": {
-            "end": rep.end,
-            "clean": rep.clean,
-            "chunks": rep.chunks,
-            "bad_chunks": rep.bad_chunks,
-            "messages": rep.messages,
-            "last_t": s.t_last,
-        },
-        "header": {
-            "rigd_version": rigd.get("version"),
-            "start_utc": rigd.get("start_utc"),
-            "duration_s": duration,
-            "port": rigd.get("port"),
-            "frame_type": rigd.get("frame_type"),
-            "rate_hz": rigd.get("rate_hz"),
-            "ended": how_it_ended(s),
-        },
+        "file": _file(s),
+        "header": _header(s, duration),
         "config": None if s.config is None else s.config.model_dump(mode="json"),
         "config_diff": None
         if against is None or s.config is None
         else config_diff(s.config, against),
         "states": [{"state": n, "t_start": a, "duration_s": b - a} for n, a, b in s.states],
         "faults": s.faults,
-        "frames": {
-            "rate_hz": (st.get("valid_frames", 0) / duration) if duration else None,
-            "valid": st.get("valid_frames"),
-            "invalid_matrices": st.get("invalid_frames"),
-            "seq_gaps": dec.get("seq_gaps"),
-            "crc_errors": dec.get("crc_errors"),
-            "unknown_type": dec.get("unknown_type"),
-            "skipped_bytes": dec.get("skipped_bytes"),
-            "by_type": dec.get("by_type"),
-            "age_s": _q(s.age),
-        },
+        "frames": _frames(s, st, duration),
         "loop": {
             "cycles": s.cycles,
             "lateness_s": _q(s.late),
@@ -110,8 +82,50 @@ def to_dict(s: Summary, against: RigConfig | None = None) -> dict[str, Any]:
         "sanity": {
             "non_finite": s.non_finite,
             "non_monotonic_time": s.non_monotonic,
-            "empty_channels": sorted(set(rep.topics.values()) - active),
+            "empty_channels": sorted(
+                set(s.report.topics.values()) - {k for k, n in s.counts.items() if n}
+            ),
         },
+    }
+
+
+def _file(s: Summary) -> dict[str, Any]:
+    rep = s.report
+    return {
+        "end": rep.end,
+        "clean": rep.clean,
+        "chunks": rep.chunks,
+        "bad_chunks": rep.bad_chunks,
+        "messages": rep.messages,
+        "last_t": s.t_last,
+    }
+
+
+def _header(s: Summary, duration: float) -> dict[str, Any]:
+    rigd = s.rigd
+    return {
+        "rigd_version": rigd.get("version"),
+        "start_utc": rigd.get("start_utc"),
+        "duration_s": duration,
+        "port": rigd.get("port"),
+        "frame_type": rigd.get("frame_type"),
+        "rate_hz": rigd.get("rate_hz"),
+        "ended": how_it_ended(s),
+    }
+
+
+def _frames(s: Summary, st: Mapping[str, Any], duration: float) -> dict[str, Any]:
+    dec = st.get("decoder", {})
+    return {
+        "rate_hz": (st.get("valid_frames", 0) / duration) if duration else None,
+        "valid": st.get("valid_frames"),
+        "invalid_matrices": st.get("invalid_frames"),
+        "seq_gaps": dec.get("seq_gaps"),
+        "crc_errors": dec.get("crc_errors"),
+        "unknown_type": dec.get("unknown_type"),
+        "skipped_bytes": dec.get("skipped_bytes"),
+        "by_type": dec.get("by_type"),
+        "age_s": _q(s.age),
     }
 
 
@@ -126,9 +140,31 @@ def _num(x: float | None, fmt: str = ".3f", unit: str = "") -> str:
 
 
 def render_text(d: dict[str, Any]) -> str:
-    h, f, lp, c, fr = d["header"], d["file"], d["loop"], d["control"], d["frames"]
+    lines = _head_lines(d)
+    for fault in d["faults"]:
+        lines += _fault_lines(fault)
+    lines += _timing_lines(d["frames"], d["loop"])
+    lines += _control_lines(d["control"])
+    sanity = d["sanity"]
+    lines += [
+        "",
+        f"sanity: {sanity['non_finite']} non-finite angles while flying, "
+        f"{sanity['non_monotonic_time']} non-monotonic times, empty channels: "
+        f"{', '.join(sanity['empty_channels']) or 'none'}",
+    ]
+    if d.get("config_diff") is not None:
+        lines += ["", "config differences (as run → other):"]
+        lines += [f"  {x['key']}: {x['as_run']} → {x['other']}" for x in d["config_diff"]] or [
+            "  none"
+        ]
+    return "\n".join(lines)
+
+
+def _head_lines(d: dict[str, Any]) -> list[str]:
+    """Who wrote the log, how long it ran, how it ended, the states it went through."""
+    h, f, lp = d["header"], d["file"], d["loop"]
     cut = "" if f["clean"] else f" (intact up to t = {_num(f['last_t'])} s)"
-    lines = [
+    return [
         f"rigd {h['rigd_version']}  started {h['start_utc']}  port {h['port']}  "
         f"{h['frame_type']}  {h['rate_hz']} Hz",
         f"duration {h['duration_s']:.3f} s, {lp['cycles']} cycles; file {f['end']}{cut}",
@@ -136,40 +172,44 @@ def render_text(d: dict[str, Any]) -> str:
         _config_line(d.get("config")),
         "",
         "states:",
-    ]
-    lines += [
+    ] + [
         f"  {s['state']:<10} from {s['t_start']:9.3f} s  for {s['duration_s']:9.3f} s"
         for s in d["states"]
     ]
-    for fault in d["faults"]:
-        lines += [
-            "",
-            f"FAULT {fault['code']} at t = {fault['t']:.4f} s: {fault['message']}",
-            f"  values: {fault['values']}",
-            "  last cycles:",
-        ]
-        lines += [
-            f"    t={x['t']:.4f} {x['state']:<8} θ={_deg(x['theta'])} "
-            f"tilt={_deg(x['tilt'])} u={x['u']:.4f} arm={x['arm']}"
-            for x in fault["last_cycles"][-5:]
-        ]
-    age = fr["age_s"]
-    lines += [
+
+
+def _fault_lines(fault: dict[str, Any]) -> list[str]:
+    return [
+        "",
+        f"FAULT {fault['code']} at t = {fault['t']:.4f} s: {fault['message']}",
+        f"  values: {fault['values']}",
+        "  last cycles:",
+    ] + [
+        f"    t={x['t']:.4f} {x['state']:<8} θ={_deg(x['theta'])} "
+        f"tilt={_deg(x['tilt'])} u={x['u']:.4f} arm={x['arm']}"
+        for x in fault["last_cycles"][-5:]
+    ]
+
+
+def _timing_lines(fr: dict[str, Any], lp: dict[str, Any]) -> list[str]:
+    """The frames (rate, damage, age) and the loop (lateness, missed deadlines)."""
+    age, late = fr["age_s"], lp["lateness_s"]
+    return [
         "",
         f"frames: {_num(fr['rate_hz'], '.1f')} Hz valid, "
         f"{fr['invalid_matrices']} invalid matrices, {fr['seq_gaps']} sequence gaps, "
         f"{fr['crc_errors']} CRC errors, {fr['unknown_type']} unknown types, "
         f"{fr['skipped_bytes']} bytes skipped",
         f"  age p50 {_ms(age['p50'])}  p99 {_ms(age['p99'])}  max {_ms(age['max'])}",
-    ]
-    late = lp["lateness_s"]
-    lines += [
         f"loop: lateness p50 {_ms(late['p50'])}  p99 {_ms(late['p99'])}  "
         f"max {_ms(late['max'])}; {lp['missed_deadlines']} missed deadlines; "
         f"{_num(100 * (lp['over_budget_share'] or 0), '.2f')} % of cycles over budget "
-        "(> half a period late)"
+        "(> half a period late)",
     ]
-    lines += [
+
+
+def _control_lines(c: dict[str, Any]) -> list[str]:
+    lines = [
         "",
         f"control: saturated {c['saturated_s']:.3f} s, integrator clamped "
         f"{c['i_clamped_s']:.3f} s, max tilt {c['max_tilt_deg']:.2f}°, "
@@ -184,19 +224,7 @@ def render_text(d: dict[str, Any]) -> str:
             f"steady-state error {_num(st['steady_state_error_deg'])}°, peak "
             f"{st['peak_deg']:.2f}° (offset-corrected)"
         )
-    sanity = d["sanity"]
-    lines += [
-        "",
-        f"sanity: {sanity['non_finite']} non-finite angles while flying, "
-        f"{sanity['non_monotonic_time']} non-monotonic times, empty channels: "
-        f"{', '.join(sanity['empty_channels']) or 'none'}",
-    ]
-    if d.get("config_diff") is not None:
-        lines += ["", "config differences (as run → other):"]
-        lines += [f"  {x['key']}: {x['as_run']} → {x['other']}" for x in d["config_diff"]] or [
-            "  none"
-        ]
-    return "\n".join(lines)
+    return lines
 
 
 def _config_line(cfg: dict[str, Any] | None) -> str:

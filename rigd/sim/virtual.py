@@ -58,6 +58,53 @@ def frame_type_of(cfg: RigConfig) -> FrameType:
     return FrameType.orientation(cfg.serial.frame_type)
 
 
+class VirtualRig:
+    """The daemon's runner against the simulated rig on a simulated clock, cycle by
+    cycle: the one loop the simulated-clock runs share (``run_virtual``, the tests
+    that steer a run between cycles). Each step is read → update → write at the
+    clock's time, then the clock moves one period."""
+
+    def __init__(
+        self,
+        cfg: RigConfig,
+        duration_s: float | None = None,
+        faults: FaultPlan | None = None,
+        sink: Sink | None = None,
+        experiment: Experiment | None = None,
+        device: SimDevice | None = None,
+        start_ns: int = 3_000_000,
+    ) -> None:
+        self.cfg = cfg
+        self.clock = SimClock(start_ns)
+        self.device = device or SimDevice(cfg.sim, frame_type_of(cfg), faults)
+        self.link = VirtualLink(self.device, self.clock)
+        self.sink: Sink = sink if sink is not None else MemorySink()
+        self.runner = Runner(cfg, self.sink, duration_s, experiment)
+
+    def step(self) -> None:
+        runner, link = self.runner, self.link
+        link.send(runner.tick(self.clock.t_ns, 0, link.take_rx(), link.up))
+        self.clock.advance(runner.period_ns)
+
+    def run_for(self, seconds: float) -> None:
+        """``seconds`` of cycles, fewer if the run finishes first."""
+        for _ in range(round(seconds * self.cfg.loop.rate_hz)):
+            if self.runner.finished:
+                return
+            self.step()
+
+    def run(self, each_cycle: Callable[[SimDevice], None] | None = None) -> Runner:
+        """To the run's end, then its last stats and end event; the sink closed."""
+        runner = self.runner
+        while not runner.finished:
+            self.step()
+            if each_cycle is not None:
+                each_cycle(self.device)
+        runner.finish(self.clock.t_ns - runner.period_ns)
+        self.sink.close()
+        return runner
+
+
 def run_virtual(
     cfg: RigConfig,
     duration_s: float | None,
@@ -69,18 +116,5 @@ def run_virtual(
 ) -> tuple[Runner, SimDevice]:
     """Run the daemon's runner against the simulated rig for ``duration_s``;
     ``each_cycle`` sees the device (its true plant state) after every cycle."""
-    clock = SimClock(start_ns)
-    device = SimDevice(cfg.sim, frame_type_of(cfg), faults)
-    link = VirtualLink(device, clock)
-    runner = Runner(cfg, sink if sink is not None else MemorySink(), duration_s, experiment)
-    deadline = start_ns
-    while not runner.finished:
-        clock.t_ns = deadline
-        tx = runner.tick(deadline, 0, link.take_rx(), link.up)
-        link.send(tx)
-        if each_cycle is not None:
-            each_cycle(device)
-        deadline += runner.period_ns
-    runner.finish(deadline - runner.period_ns)
-    runner.sink.close()
-    return runner, device
+    rig = VirtualRig(cfg, duration_s, faults, sink, experiment, start_ns=start_ns)
+    return rig.run(each_cycle), rig.device
