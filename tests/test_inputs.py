@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import types
 import typing
-from dataclasses import fields
 from typing import Any
 
 import orjson
@@ -40,13 +39,13 @@ def _strategy(hint: Any) -> st.SearchStrategy[Any]:
 
 
 _HINTS = typing.get_type_hints(RunInputs)
-ANY_INPUTS = st.fixed_dictionaries({f.name: _strategy(_HINTS[f.name]) for f in fields(RunInputs)})
+ANY_INPUTS = st.fixed_dictionaries({name: _strategy(_HINTS[name]) for name in RunInputs._fields})
 
 
 def test_a_cycle_input_is_its_time_its_bytes_and_the_run_inputs() -> None:
     """Replay rebuilds the time, lateness and bytes from their own channels and
     everything else from the ``input`` events: a fifth field would be neither."""
-    assert [f.name for f in fields(CycleInput)] == ["t_ns", "late_ns", "rx", "run"]
+    assert list(CycleInput._fields) == ["t_ns", "late_ns", "rx", "run"]
 
 
 @given(ANY_INPUTS)
@@ -74,7 +73,7 @@ def test_the_runner_logs_its_inputs_whole_when_they_change() -> None:
     runner.tick(3 * period, 0, [], link_up=False, link_error="gone")
     logged = [e for e in sink.events if e["kind"] == "input"]
     assert [e["cycle"] for e in logged] == [0, 3]
-    names = {f.name for f in fields(RunInputs)}
+    names = set(RunInputs._fields)
     assert all(set(e) == names | {"t", "kind", "cycle"} for e in logged)
     assert RunInputs.from_event(logged[0]) == RunInputs(locked="an earlier run ended in FAULT")
     assert RunInputs.from_event(logged[1]) == RunInputs(

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import typing
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +46,7 @@ def _kind_of(td: Any) -> str:
 
 
 KEYS = {_kind_of(td): set(typing.get_type_hints(td)) for td in EVENT_KINDS}
-KEYS["input"] |= {f.name for f in fields(RunInputs)}  # the header, then the inputs
+KEYS["input"] |= set(RunInputs._fields)  # the header, then the inputs
 CTL_HEADER = set(KEYS["ctl"])
 KEYS["ctl"] |= {name for model in REQUEST_MODELS for name in model.model_fields}
 

@@ -119,15 +119,7 @@ def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
         cfg = load(args.config) if args.config else RigConfig()
-        plan: dict[str, Any] = {
-            "blocked": args.blocked,
-            "no_watchdog": args.no_watchdog,
-            "arm_any_throttle": args.arm_any_throttle,
-        }
-        for flag, (field, _, _) in _FAULT_FLAGS.items():
-            value = getattr(args, flag.lstrip("-").replace("-", "_"))
-            if value is not None:
-                plan[field] = value
+        plan = _fault_plan(args)
         faults = FaultPlan.model_validate(plan)
     except ConfigError as exc:
         print(f"rigd sim: config error: {exc}", file=sys.stderr)
@@ -135,8 +127,7 @@ def main(argv: Sequence[str]) -> int:
     except ValueError as exc:
         print(f"rigd sim: bad fault flag: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE
-    name = args.frame_type or cfg.serial.frame_type
-    frame_type = FrameType.orientation(name)
+    frame_type = FrameType.orientation(args.frame_type or cfg.serial.frame_type)
     if args.firmware:
         if len(plan) > 3 or any(plan.values()) or args.sent_log or args.trace:
             print("rigd sim: --firmware takes no fault or trace flags", file=sys.stderr)
@@ -147,6 +138,33 @@ def main(argv: Sequence[str]) -> int:
         device.sent_clean = []
     if args.trace:
         device.trace = []
+    _serve_device(device, args.lifeline)
+    if args.sent_log and device.sent_clean is not None:
+        Path(args.sent_log).write_text("".join(f.hex() + "\n" for f in device.sent_clean))
+    if args.trace and device.trace is not None:
+        Path(args.trace).write_text("".join(f"{t} {deg:.5f}\n" for t, deg in device.trace))
+    # What the device did, for whoever started it (nobody reads it under the daemon).
+    with contextlib.suppress(OSError):
+        print("DEVICE " + json.dumps(device.summary()), flush=True)
+    return 0
+
+
+def _fault_plan(args: argparse.Namespace) -> dict[str, Any]:
+    """The fault flags given, as FaultPlan's fields."""
+    plan: dict[str, Any] = {
+        "blocked": args.blocked,
+        "no_watchdog": args.no_watchdog,
+        "arm_any_throttle": args.arm_any_throttle,
+    }
+    for flag, (field, _, _) in _FAULT_FLAGS.items():
+        value = getattr(args, flag.lstrip("-").replace("-", "_"))
+        if value is not None:
+            plan[field] = value
+    return plan
+
+
+def _serve_device(device: SimDevice, lifeline: bool) -> None:
+    """The simulated device on a pty until told to stop; its port on stdout."""
     rig = PtyRig(device)
     should_stop = _stop_on_signals()
     print(f"PORT {rig.path}", flush=True)
@@ -167,12 +185,4 @@ def main(argv: Sequence[str]) -> int:
             with contextlib.suppress(OSError):
                 print("MOTOR_CUT " + json.dumps({"t_s": cut / 1e9}), flush=True)
 
-    rig.serve(should_stop, sys.stdin.fileno() if args.lifeline else None, report_motor_cut)
-    if args.sent_log and device.sent_clean is not None:
-        Path(args.sent_log).write_text("".join(f.hex() + "\n" for f in device.sent_clean))
-    if args.trace and device.trace is not None:
-        Path(args.trace).write_text("".join(f"{t} {deg:.5f}\n" for t, deg in device.trace))
-    # What the device did, for whoever started it (nobody reads it under the daemon).
-    with contextlib.suppress(OSError):
-        print("DEVICE " + json.dumps(device.summary()), flush=True)
-    return 0
+    rig.serve(should_stop, sys.stdin.fileno() if lifeline else None, report_motor_cut)

@@ -141,6 +141,12 @@ class ModelConfig(_Section):
     k_a: float | None = Field(None, ge=0.0, le=10.0, description="air drag, N·m·s²")
     motor_tau_s: float | None = Field(None, ge=0.0, le=5.0, description="motor lag")
 
+    @property
+    def hover_gain(self) -> float:
+        """The throttle that holds the beam level (90°): m·g·l_m / (F_max·l_T).
+        ``rigd tune``'s Plant computes the same from the same products."""
+        return self.mass_kg * self.g_m_s2 * self.l_m_m / (self.f_max_n * self.l_t_m)
+
 
 class PlantConfig(_Section):
     """The simulated beam (defaults: the seed's script values)."""

@@ -10,9 +10,11 @@ properties are every kind's (``kind`` says which), not a ``oneOf``.
 from __future__ import annotations
 
 import functools
+import typing
 from typing import Any
 
 from pydantic import TypeAdapter
+from typing_extensions import TypedDict
 
 from rigd.core.inputs import RunInputs
 from rigd.core.protocol import DecoderStats
@@ -80,8 +82,8 @@ def event_schema() -> Schema:
         schema = _plain(_schema(kind))
         kinds.append(schema["properties"]["kind"]["const"])
         extra: list[Any] = []
-        if kind is InputEvent:
-            extra = [RunInputs]
+        if kind is InputEvent:  # a named tuple's schema is an array: its fields as an object
+            extra = [TypedDict("RunInputs", typing.get_type_hints(RunInputs))]  # type: ignore[operator]
         elif kind is CtlEvent:
             extra = list(REQUEST_MODELS)
         for model in [kind, *extra]:

@@ -49,63 +49,77 @@ def plot(s: Summary, d: dict[str, Any], out: Path) -> None:
     ax_angle = fig.add_subplot(grid[0, :2])
     ax_u = fig.add_subplot(grid[1, :2], sharex=ax_angle)
     ax_t = fig.add_subplot(grid[2, :2], sharex=ax_angle)
-    ax_step = fig.add_subplot(grid[:, 2])
     for ax in (ax_angle, ax_u, ax_t):
         for name, a, b in s.states:
             ax.axvspan(a, b, color=STATE_COLOURS.get(name, "#ffffff"), lw=0)
         for fault in s.faults:
             ax.axvline(fault["t"], color="#c00000", lw=1.5)
         ax.grid(alpha=0.3)
-    ax_angle.plot(t, [_deg(r[1]) for r in rows], label="angle θ", color="#1f4e9c", lw=1.2)
-    ax_angle.plot(t, [_deg(r[2]) for r in rows], label="setpoint", color="#e07b00", lw=1.0, ls="--")
+    _angle_panel(ax_angle, s, t, rows)
+    ax_angle.set_title(
+        f"rigd run {d['header']['start_utc']} — {d['header']['ended']}", fontsize=10, loc="left"
+    )
+    _throttle_panel(ax_u, t, rows)
+    ax_t.plot(t, [_num(r[8]) * 1e3 for r in rows], label="frame age", color="#1f77b4", lw=0.8)
+    ax_t.plot(t, [_num(r[9]) * 1e3 for r in rows], label="loop lateness", color="#d62728", lw=0.8)
+    ax_t.set_ylabel("ms")
+    ax_t.set_xlabel("time since start (s)")
+    ax_t.legend(loc="upper right", fontsize=8)
+    _step_panel(fig.add_subplot(grid[:, 2]), s)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def _angle_panel(ax: Any, s: Summary, t: list[float], rows: list[Any]) -> None:
+    """Angle and setpoint, the states named where there is room, the faults marked."""
+    ax.plot(t, [_deg(r[1]) for r in rows], label="angle θ", color="#1f4e9c", lw=1.2)
+    ax.plot(t, [_deg(r[2]) for r in rows], label="setpoint", color="#e07b00", lw=1.0, ls="--")
+    span = max(1e-9, (t[-1] - t[0]) if t else 1)
     for name, a, b in s.states:
-        if b - a > 0.04 * max(1e-9, (t[-1] - t[0]) if t else 1):
-            ax_angle.text(
+        if b - a > 0.04 * span:
+            ax.text(
                 (a + b) / 2,
                 0.98,
                 name,
-                transform=ax_angle.get_xaxis_transform(),
+                transform=ax.get_xaxis_transform(),
                 ha="center",
                 va="top",
                 fontsize=8,
                 color="#555555",
             )
     for fault in s.faults:
-        ax_angle.text(
+        ax.text(
             fault["t"],
             0.5,
             f" FAULT {fault['code']}",
             color="#c00000",
-            transform=ax_angle.get_xaxis_transform(),
+            transform=ax.get_xaxis_transform(),
             fontsize=9,
             va="center",
         )
-    ax_angle.set_ylabel("angle (°)")
-    ax_angle.legend(loc="lower right", fontsize=8)
-    ax_angle.set_title(
-        f"rigd run {d['header']['start_utc']} — {d['header']['ended']}", fontsize=10, loc="left"
-    )
-    for k, (label, colour) in enumerate(
-        [("u", "black"), ("P", "#1f77b4"), ("I", "#2ca02c"), ("D", "#d62728"), ("FF", "#9467bd")],
-        start=3,
-    ):
-        ax_u.plot(
+    ax.set_ylabel("angle (°)")
+    ax.legend(loc="lower right", fontsize=8)
+
+
+def _throttle_panel(ax: Any, t: list[float], rows: list[Any]) -> None:
+    """The throttle and the PID's terms (P, I, D, feed-forward)."""
+    terms = [
+        ("u", "black"),
+        ("P", "#1f77b4"),
+        ("I", "#2ca02c"),
+        ("D", "#d62728"),
+        ("FF", "#9467bd"),
+    ]
+    for k, (label, colour) in enumerate(terms, start=3):
+        ax.plot(
             t,
             [_num(r[k]) for r in rows],
             label=label,
             color=colour,
             lw=1.2 if label == "u" else 0.8,
         )
-    ax_u.set_ylabel("throttle (0…1)")
-    ax_u.legend(loc="upper right", fontsize=8, ncol=5)
-    ax_t.plot(t, [_num(r[8]) * 1e3 for r in rows], label="frame age", color="#1f77b4", lw=0.8)
-    ax_t.plot(t, [_num(r[9]) * 1e3 for r in rows], label="loop lateness", color="#d62728", lw=0.8)
-    ax_t.set_ylabel("ms")
-    ax_t.set_xlabel("time since start (s)")
-    ax_t.legend(loc="upper right", fontsize=8)
-    _step_panel(ax_step, s)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    ax.set_ylabel("throttle (0…1)")
+    ax.legend(loc="upper right", fontsize=8, ncol=5)
 
 
 def _step_panel(ax: Any, s: Summary) -> None:

@@ -125,28 +125,13 @@ class Summarizer:
     # -- per message ------------------------------------------------------------
     def _cycle(self, c: CycleRecord) -> None:
         s = self.s
-        t, state = c["t"], c["state"]
+        t, state, theta = c["t"], c["state"], c["theta"]
         s.cycles += 1
-        if s.t_first is None:
-            s.t_first = t
-        prev = self._prev_t
-        dt = 0.0 if prev is None else t - prev
-        if prev is not None and t <= prev:
-            s.non_monotonic += 1
-        self._prev_t = t
-        s.t_last = t
+        dt = self._clock(t)
         if not s.states or s.states[-1][0] != state:
             self._close_state()
             s.states.append([state, t, t])
-        late = c["late"]
-        s.late.add(late)
-        if late > self._period:
-            s.missed += int(late / self._period)
-        if late > 0.5 * self._period:
-            s.over_budget += 1
-        theta, tilt = c["theta"], c["tilt"]
-        if c["frame_seq"] >= 0:
-            s.age.add(c["frame_age"])
+        self._timing(c)
         flying = state in ("RUN", "LANDING")
         if flying:
             if theta is None:
@@ -157,6 +142,7 @@ class Summarizer:
                 s.i_clamped_s += dt
         if theta is not None:
             s.max_angle_deg = max(s.max_angle_deg, abs(math.degrees(theta)))
+            tilt = c["tilt"]
             if tilt is not None:
                 s.max_tilt_deg = max(s.max_tilt_deg, abs(math.degrees(tilt)))
         self._recent.append(c)
@@ -165,21 +151,30 @@ class Summarizer:
                 self._add_to_step(t, theta)
             else:
                 self._close_step()
-        s.series.add(
-            (
-                t,
-                theta,
-                c["setpoint"],
-                c["u"],
-                c["p"],
-                c["i"],
-                c["d"],
-                c["ff"],
-                c["frame_age"],
-                late,
-                state,
-            )
-        )
+        pid = (c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"])
+        s.series.add((t, theta, *pid, c["frame_age"], c["late"], state))
+
+    def _clock(self, t: float) -> float:
+        """The log's time: first and last, times that do not increase; the step since
+        the last cycle (s)."""
+        s, prev = self.s, self._prev_t
+        if s.t_first is None:
+            s.t_first = t
+        if prev is not None and t <= prev:
+            s.non_monotonic += 1
+        self._prev_t = s.t_last = t
+        return 0.0 if prev is None else t - prev
+
+    def _timing(self, c: CycleRecord) -> None:
+        """Lateness, missed deadlines, cycles over budget, frame age."""
+        s, late = self.s, c["late"]
+        s.late.add(late)
+        if late > self._period:
+            s.missed += int(late / self._period)
+        if late > 0.5 * self._period:
+            s.over_budget += 1
+        if c["frame_seq"] >= 0:
+            s.age.add(c["frame_age"])
 
     def _saturated(self, c: CycleRecord) -> bool:
         """What the PID found; a log from before it was recorded, from the limits."""

@@ -9,8 +9,10 @@ a deadline already passed is skipped and counted as missed.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import signal
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import structlog
@@ -75,6 +77,42 @@ async def _session(
     cfg, sink = runner.cfg, runner.sink
     notifier = SdNotify.from_env()
     supervisor = None if notifier is None else _supervise(runner, notifier)
+    with _stop_on_signals(runner):
+        link = SerialLink(port, cfg.serial.baudrate, clock)
+        await link.open()
+        pacer = pacer or make_pacer(cfg.loop.pacer)
+        applied, refused = rt.apply(cfg.loop)
+        log.info("realtime", applied=applied, not_applied=refused)
+        timing = LoopTiming() if observe is None else None
+        log.info(
+            "started",
+            port=port,
+            rate_hz=cfg.loop.rate_hz,
+            pacer=pacer.name,
+            frame_type=cfg.serial.frame_type,
+            duration_s=duration_s,
+        )
+        try:
+            if paced is None:
+                frame = cfg.loop.mode == "frame"
+                paced = loops.frame_synchronised if frame else loops.fixed_rate
+            await paced(runner, link, clock, pacer, observe or timing)
+            # Belt and braces: the last command on the wire is a disarm.
+            link.send(runner.cycle.disarm_frame())
+        finally:
+            if notifier is not None and supervisor is not None:
+                if not supervisor.stopping:
+                    notifier.send("STOPPING=1")
+                notifier.close()
+            link.close()
+            pacer.close()
+            if timing is not None:
+                _log_timing(sink, clock, pacer.name, timing)
+
+
+@contextlib.contextmanager
+def _stop_on_signals(runner: Runner) -> Iterator[None]:
+    """SIGINT and SIGTERM ask the runner to stop: the first lands, the second disarms."""
     loop = asyncio.get_running_loop()
 
     def on_signal(signum: int) -> None:
@@ -84,41 +122,19 @@ async def _session(
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, on_signal, sig)
-    link = SerialLink(port, cfg.serial.baudrate, clock)
-    await link.open()
-    pacer = pacer or make_pacer(cfg.loop.pacer)
-    applied, refused = rt.apply(cfg.loop)
-    log.info("realtime", applied=applied, not_applied=refused)
-    timing = LoopTiming() if observe is None else None
-    log.info(
-        "started",
-        port=port,
-        rate_hz=cfg.loop.rate_hz,
-        pacer=pacer.name,
-        frame_type=cfg.serial.frame_type,
-        duration_s=duration_s,
-    )
     try:
-        if paced is None:
-            frame = cfg.loop.mode == "frame"
-            paced = loops.frame_synchronised if frame else loops.fixed_rate
-        await paced(runner, link, clock, pacer, observe or timing)
-        # Belt and braces: the last command on the wire is a disarm.
-        link.send(runner.cycle.disarm_frame())
+        yield
     finally:
-        if notifier is not None and supervisor is not None:
-            if not supervisor.stopping:
-                notifier.send("STOPPING=1")
-            notifier.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
-        link.close()
-        pacer.close()
-        if timing is not None:
-            summary = timing.summary()
-            log.info("timing", pacer=pacer.name, **summary)
-            now_ns = clock.now_ns()
-            sink.event(now_ns, {"t": now_ns / NS, "kind": "timing", **summary})
+
+
+def _log_timing(sink: Sink, clock: MonotonicClock, pacer: str, timing: LoopTiming) -> None:
+    """How well the loop kept time: a diagnostics line and the log's ``timing`` event."""
+    summary = timing.summary()
+    log.info("timing", pacer=pacer, **summary)
+    now_ns = clock.now_ns()
+    sink.event(now_ns, {"t": now_ns / NS, "kind": "timing", **summary})
 
 
 def _supervise(runner: Runner, notifier: SdNotify) -> Supervisor:

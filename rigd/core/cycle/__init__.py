@@ -79,7 +79,8 @@ class ControlCycle:
         per.fit_rate(inp.t_ns)
         event: Event | Fault | None = self._monitors.check(inp, self._ctl.u)
         if event is None:
-            event = seq.next_event(inp.run, inp.t_ns, per, self._landed(inp.t_ns))
+            landed = seq.state is State.LANDING and self._landed(inp.t_ns)
+            event = seq.next_event(inp.run, inp.t_ns, per, landed)
         if event is not None and seq.transition(event, inp.t_ns, self._cycles, self._events):
             calibrated = per.tracker.calibration is not None
             self._ctl.on_enter(seq.state, per.tracker.est, calibrated)
@@ -95,8 +96,6 @@ class ControlCycle:
     def _landed(self, t_ns: int) -> bool:
         """LANDING is over: timed out, or down below ``landing.done_deg``."""
         seq, per, ctl = self._seq, self._per, self._ctl
-        if seq.state is not State.LANDING:
-            return False
         if seq.landing_timed_out(t_ns):
             return True
         done_deg = seq.cfg.landing.done_deg
@@ -114,8 +113,9 @@ class ControlCycle:
         if st is State.LANDING and self._per.tracker.calibration is None:
             return ctl.unwind(dt_s), True
         if st in (State.RUN, State.LANDING):
-            target, rest = ctl.target_for(inp.run, st is State.RUN, in_state_s)
-            event = ctl.retarget(target, inp.t_ns, self._cycles)
+            target, rest, event = ctl.aim(
+                inp.run, st is State.RUN, in_state_s, inp.t_ns, self._cycles
+            )
             if event is not None:
                 self._events.append(event)
             return ctl.fly(target, rest, self._per.tracker.est, inp.t_ns, dt_s), True

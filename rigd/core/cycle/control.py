@@ -27,12 +27,7 @@ class Controller:
         )
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)
         # The throttle that holds 90°: the model's when there is one, else ks.
-        model = cfg.model
-        self._hover_gain = c.ks
-        if model is not None:
-            self._hover_gain = (
-                model.mass_kg * model.g_m_s2 * model.l_m_m / (model.f_max_n * model.l_t_m)
-            )
+        self._hover_gain = c.ks if cfg.model is None else cfg.model.hover_gain
         self.rest_brake = RestBrake(self._hover_gain, cfg.loop.rate_hz)
         self._setpoint_rate = math.radians(c.setpoint_rate_deg_s)
         self.ramp = Ramp(self._setpoint_rate)
@@ -66,29 +61,29 @@ class Controller:
         """Landing straight out of the lift (no axis yet): the lift's ramp, down."""
         return max(0.0, self.u - self.cfg.calibration.lift_ramp_per_s * dt_s)
 
-    def target_for(self, run: RunInputs, running: bool, in_state_s: float) -> tuple[float, bool]:
-        """Where the ramp heads, and whether to rest: 0° when landing or resting,
-        else the operator's or the experiment's target, else the profile's."""
+    def aim(
+        self, run: RunInputs, running: bool, in_state_s: float, t_ns: int, cycle_index: int
+    ) -> tuple[float, bool, SetpointEvent | None]:
+        """Where the ramp heads, whether to rest, and the event of a new final value
+        (replay measures each step by it). 0° when landing or resting, else the
+        operator's or the experiment's target, else the profile's."""
         rest = running and run.rest
         target = 0.0
         if running and not rest:
             target = self.profile.target(in_state_s) if run.target_rad is None else run.target_rad
             rate = run.target_rate_rad_s
             self.ramp.rate = self._setpoint_rate if rate is None else rate
-        return target, rest
-
-    def retarget(self, target: float, t_ns: int, cycle_index: int) -> SetpointEvent | None:
-        """A new final value for the ramp: the event replay measures each step by."""
         if target == self.target:
-            return None
+            return target, rest, None
         self.target = target
-        return {
+        event: SetpointEvent = {
             "t": t_ns / NS,
             "kind": "setpoint",
             "cycle": cycle_index,
             "target": target,
             "from": self.ramp.value,
         }
+        return target, rest, event
 
     def fly(self, target: float, rest: bool, est: Estimate, t_ns: int, dt_s: float) -> float:
         """The ramp's step toward the target, then the PID, or resting, the rest brake."""

@@ -45,6 +45,7 @@ class Monitors:
 
     def __init__(self, cfg: RigConfig, per: Perception, seq: Sequencer) -> None:
         self.cfg, self.per, self.seq = cfg, per, seq
+        self.tracker, self.safety = per.tracker, cfg.safety  # read by most, every cycle
         self._order: tuple[Callable[[CycleInput, float], Fault | None], ...] = (
             self._link,
             self._device,
@@ -93,38 +94,38 @@ class Monitors:
         return None
 
     def _invalid(self, inp: CycleInput, u: float) -> Fault | None:
-        t = self.per.tracker
-        if t.invalid_streak < self.cfg.safety.invalid_streak:
+        t = self.tracker
+        if t.invalid_streak < self.safety.invalid_streak:
             return None
         return Fault(
             FaultCode.INVALID_FRAMES,
             "a streak of frames that are not rotations",
             {
                 "streak": t.invalid_streak,
-                "limit": self.cfg.safety.invalid_streak,
+                "limit": self.safety.invalid_streak,
                 "invalid_total": t.invalid_frames,
             },
         )
 
     def _stale(self, inp: CycleInput, u: float) -> Fault | None:
-        t = self.per.tracker
+        t = self.tracker
         if t.est.rows is None:
             return None
         age_ms = t.age_ns(inp.t_ns) / 1e6
-        if age_ms <= self.cfg.safety.stale_ms:
+        if age_ms <= self.safety.stale_ms:
             return None
         return Fault(
             FaultCode.STALE,
             "no fresh orientation frame",
             {
                 "age_ms": round(age_ms, 3),
-                "limit_ms": self.cfg.safety.stale_ms,
+                "limit_ms": self.safety.stale_ms,
                 "last_seq": t.est.seq,
             },
         )
 
     def _frozen(self, inp: CycleInput, u: float) -> Fault | None:
-        t, cfg = self.per.tracker, self.cfg.safety
+        t, cfg = self.tracker, self.safety
         if t.clock_frozen_frames >= cfg.frozen_frames:
             return Fault(
                 FaultCode.FROZEN,
@@ -141,7 +142,7 @@ class Monitors:
         return None
 
     def _geometry(self, inp: CycleInput, u: float) -> Fault | None:
-        t, cfg = self.per.tracker, self.cfg.safety
+        t, cfg = self.tracker, self.safety
         if t.calibration is None or not self.seq.state.armed:
             return None
         tilt_deg = math.degrees(t.est.tilt)
@@ -165,7 +166,7 @@ class Monitors:
         return None
 
     def _deadlines(self, inp: CycleInput, u: float) -> Fault | None:
-        if self.per.late_streak < self.cfg.safety.late_streak:
+        if self.per.late_streak < self.safety.late_streak:
             return None
         return Fault(
             FaultCode.DEADLINES,

@@ -57,7 +57,8 @@ class Perception:
         for arrival_ns, chunk in rx:
             for frame in self.decoder.feed(chunk):
                 if isinstance(frame, Orientation):
-                    self._note_frame_type(frame, arrival_ns, cycle_index, events)
+                    if self.tracker.valid_frames == 0:  # the first valid frame still to come
+                        self._note_frame_type(frame, arrival_ns, cycle_index, events)
                     if self.tracker.feed(frame, arrival_ns):
                         yield arrival_ns
                 elif isinstance(frame, Status):
@@ -68,7 +69,7 @@ class Perception:
     ) -> None:
         """The first valid frame's type wins over the config's, and says so."""
         seen = frame.frame_type.config_name
-        if self.tracker.valid_frames != 0 or seen == self.frame_type:
+        if seen == self.frame_type:
             return
         events.append(
             {
