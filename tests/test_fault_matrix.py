@@ -84,8 +84,11 @@ def test_tip_over_faults_within_three_cycles(tmp_path: Path, rate_deg_s: float) 
     crossed_us = (tip_at_s + tol / rate_deg_s) * 1e6
     true_over = first(log, lambda c: c["frame_us"] >= crossed_us)
     faulted = first(log, lambda c: c["state"] == "FAULT")
+    # The measured tilt is the true one quantised (ORIENT8: 0.45° steps) plus noise:
+    # it may pass the tolerance up to the time one step takes before the true tilt
+    # does, or after. A fast fall crosses a step within a cycle.
     resolution_cycles = math.ceil(0.5 / rate_deg_s * RATE)
-    assert 0 <= faulted - true_over <= 3 + resolution_cycles
+    assert -resolution_cycles <= faulted - true_over <= 3 + resolution_cycles
     if rate_deg_s > 100:  # a fast fall: also within 3 cycles of the first tilt seen past it
         seen = first(log, lambda c: c["tilt"] is not None and abs(math.degrees(c["tilt"])) > tol)
         assert 0 <= faulted - seen <= 3
@@ -160,11 +163,13 @@ def test_frozen_sensor_faults_at_the_frame_limit(tmp_path: Path) -> None:
 
 
 def test_burst_of_non_rotations_is_rejected_then_faults_at_the_streak(tmp_path: Path) -> None:
-    """`--invalid-at 5 --invalid-frames 50`: CRC-valid frames whose matrix is not a
+    """`--invalid-at 7 --invalid-frames 50`: CRC-valid frames whose matrix is not a
     rotation. None is used (the angle holds), each is counted, and FAULT(invalid
-    frames) comes at exactly safety.invalid_streak in a row."""
-    flags = ["--invalid-at", "5", "--invalid-frames", "50"]
-    log, _, dev = faulted_run(tmp_path, flags, 10, "invalid_frames")
+    frames) comes at exactly safety.invalid_streak in a row. At 7 s of the simulated
+    MCU's time the beam has settled at 90° (at 5 s, with the daemon's start 0.3 s
+    later than the simulator's, it was still 8° short: the angle held was that)."""
+    flags = ["--invalid-at", "7", "--invalid-frames", "50"]
+    log, _, dev = faulted_run(tmp_path, flags, 12, "invalid_frames")
     (fault,) = log.faults()
     limit = CFG.safety.invalid_streak
     assert fault["values"]["streak"] == limit and fault["values"]["invalid_total"] == limit

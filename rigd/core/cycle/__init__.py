@@ -50,7 +50,6 @@ def _finite(x: float) -> float | None:
 
 class ControlCycle:
     def __init__(self, cfg: RigConfig) -> None:
-        self.period_ns = cfg.loop.period_ns
         self._per = Perception(cfg)
         self._seq = Sequencer(cfg)
         self._ctl = Controller(cfg)
