@@ -14,6 +14,7 @@ so their fields are written once, there.
 
 from __future__ import annotations
 
+import typing
 from typing import (
     Annotated,
     Literal,
@@ -147,17 +148,8 @@ LogEvent = (
     | CtlEvent
     | TimingEvent
 )
-EVENT_KINDS: tuple[type, ...] = (
-    StateEvent,
-    FaultEvent,
-    NoticeEvent,
-    SetpointEvent,
-    InputEvent,
-    LateEvent,
-    EndEvent,
-    CtlEvent,
-    TimingEvent,
-)
+# the kinds, for whoever walks them (the schemas, the tests): the union's own members
+EVENT_KINDS: tuple[type, ...] = typing.get_args(LogEvent)
 
 
 class StatsRecord(TypedDict):

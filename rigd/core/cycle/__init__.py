@@ -79,7 +79,7 @@ class ControlCycle:
         event: Event | Fault | None = self._monitors.check(inp, self._ctl.u)
         if event is None:
             landed = seq.state is State.LANDING and self._landed(inp.t_ns)
-            event = seq.next_event(inp.run, inp.t_ns, per, landed)
+            event = seq.next_event(inp.run, per, landed)
         if event is not None and seq.transition(event, inp.t_ns, self._cycles, self._events):
             calibrated = per.tracker.calibration is not None
             self._ctl.on_enter(seq.state, per.tracker.est, calibrated)

@@ -49,9 +49,7 @@ class Sequencer:
                     },
                 )
 
-    def next_event(
-        self, run: RunInputs, t_ns: int, per: Perception, landed: bool
-    ) -> Event | Fault | None:
+    def next_event(self, run: RunInputs, per: Perception, landed: bool) -> Event | Fault | None:
         """This cycle's event when no monitor tripped (``landed``: the landing is over)."""
         pending, self._pending = self._pending, None
         if isinstance(pending, Fault):  # a fault found while decoding outranks a stop
