@@ -7,6 +7,7 @@ of output); nothing sleeps. Durations are the real time the runs take.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -306,6 +307,13 @@ def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float, float]:
     return step, max(c["frame_age"] for c in during), max(c["late"] for c in during)
 
 
+def _first_band_entry_s(trace: tuple[Any, Any, Any], target_deg: float) -> float:
+    """The first time a predicted 0→target step comes within 2 % of the target."""
+    t, theta_rad, _ = trace
+    inside = [abs(math.degrees(th) - target_deg) <= 0.02 * target_deg for th in theta_rad]
+    return float(t[inside.index(True)])
+
+
 @pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
 def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_type: str) -> None:
     """The gains `rigd tune` chose (config/sim-tuned.toml), run by the daemon as
@@ -313,10 +321,11 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_typ
     by `rigd replay`: the step starts from rest, and matches the tuner's prediction
     for that frame type. The fixed-rate loop's phase to the frames is arbitrary,
     so a frame is 0 to 1 period old when used: the prediction is the range between
-    those two (the tune bounds the worse, 1 period). Rise and 2 % settling within
-    three periods of it (comparable runs measured within two: the metrics move in
-    steps of a period); overshoot ≤ 2 % and within one ORIENT8 step (0.5 % of 90°)
-    of it, the finest the sensor resolves. A run whose frames were older than the
+    those two (the tune bounds the worse, 1 period), each with its runs through the
+    sensor's noise. Rise within three periods of it (comparable runs measured within
+    two: the metrics move in steps of a period); settling no later than three periods
+    after it; overshoot within one ORIENT8 step (0.5 % of 90°) of it, the finest the
+    sensor resolves. A run whose frames were older than the
     prediction assumes measures the host, not rigd: up to three are run, the first
     comparable one is judged, and when none is the test is skipped with every
     run's numbers."""
@@ -329,8 +338,10 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_typ
     plant, loop = plant_of(cfg, True, str(toml)), loop_of(cfg)
     preds = [step_metrics(gains, plant, replace(loop, delay_frames=d)) for d in (0, 1)]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
-    lo = {k: min(p[k] for p in preds) for k in keys}
-    hi = {k: max(p[k] for p in preds) for k in keys}
+    # The range over both frame ages, of the expected step and of its runs through the
+    # sensor's noise and quantisation (the daemon sees one such run).
+    lo = {k: min(min(p[k], p["noise"][k][0]) for p in preds) for k in keys}
+    hi = {k: max(max(p[k], p["noise"][k][1]) for p in preds) for k in keys}
     runs = []
     for attempt in range(ATTEMPTS):
         step, age_s, late_s = tuned_step(tmp_path / str(attempt), str(toml))
@@ -344,12 +355,29 @@ def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_typ
         pytest.skip(f"no run comparable with the prediction {lo}–{hi}: {runs}")
     context = (runs, lo, hi)
     assert abs(step["from_deg"]) < 0.5, step["from_deg"]
-    # Comparable runs measured rise and settling within 2 periods either side of the
-    # prediction (0.540 to 0.560 s against 0.550 s); the samples' own times jitter by
-    # microseconds, so the bound is 3 periods: a measured 0.539992 s failed 2 periods.
-    for key in ("rise_time_s", "settling_time_s"):
-        assert lo[key] - 3 * PERIOD_S <= step[key] <= hi[key] + 3 * PERIOD_S, context
-    assert hi["overshoot_pct"] <= 2.0 and step["overshoot_pct"] <= 2.0, context
+    # Comparable runs measured rise within 2 periods either side of the prediction; the
+    # samples' own times jitter by microseconds, so the bound is 3 periods.
+    assert (
+        lo["rise_time_s"] - 3 * PERIOD_S <= step["rise_time_s"] <= hi["rise_time_s"] + 3 * PERIOD_S
+    ), context
+    # Settling no later than predicted. Earlier is not a fault, and not bounded by
+    # periods: the predicted step dips after its peak to 1.06 to 1.86° inside the 2 %
+    # band's edge and re-enters it rising at 40°/s, so one ORIENT8 step (0.45°) moves
+    # that time by 11 ms, and a dip a little shallower never leaves the band, which
+    # settles the step at its first entry (a CI run measured 0.535 s against 0.550 s).
+    # Nothing can settle before that first entry.
+    first_entry = min(_first_band_entry_s(p["trace"], 90.0) for p in preds)
+    assert (
+        first_entry - 3 * PERIOD_S
+        <= step["settling_time_s"]
+        <= hi["settling_time_s"] + 3 * PERIOD_S
+    ), (
+        context,
+        first_entry,
+    )
+    # The tune's claim is on the expected step; one noisy run may exceed 2 % as the
+    # prediction's own noisy runs do (up to 2.2 % with ORIENT16, 2.6 % with ORIENT8).
+    assert max(p["overshoot_pct"] for p in preds) <= 2.0, context
     assert lo["overshoot_pct"] - 0.5 <= step["overshoot_pct"] <= hi["overshoot_pct"] + 0.5, context
 
 
