@@ -45,12 +45,20 @@ class Driver:
         self.commands: list[Command] = []
         self._dec = Decoder(PC_TO_MCU)
 
-    def pose_frame(self, theta_rad: float, tip: float = 0.0, advance_us: int = 5000) -> bytes:
+    def pose_frame(
+        self,
+        theta_rad: float,
+        tip: float = 0.0,
+        advance_us: int = 5000,
+        frame_type: str = "orient16",
+    ) -> bytes:
         m = rot(ACROSS, tip) @ rot(self.axis, theta_rad) @ self.mount
-        raw = np.clip(np.rint(m * 16384), -32767, 32767).astype(int).ravel().tolist()
+        ft = FrameType.orientation(frame_type)
+        scale, lim = (127, 127) if ft is FrameType.ORIENT8 else (16384, 32767)
+        raw = np.clip(np.rint(m * scale), -lim, lim).astype(int).ravel().tolist()
         self.t_us += advance_us
         self.seq = (self.seq + 1) & 0xFF
-        return encode_orientation(self.seq, self.t_us, raw, FrameType.ORIENT16)
+        return encode_orientation(self.seq, self.t_us, raw, ft)
 
     def raw_frame(self, raw: list[int], advance_us: int = 5000) -> bytes:
         self.t_us += advance_us

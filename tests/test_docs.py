@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 from conftest import ROOT
-from rigd.core.safety import Event, Fault, FaultCode, State, step
+from rigd.core.safety import Event, Fault, FaultCode, RefusalCode, State, step
 
 SAFETY = (ROOT / "docs" / "safety.md").read_text()
 
@@ -67,3 +67,10 @@ def test_readme_test_command_is_what_ci_runs() -> None:
     readme = (ROOT / "README.md").read_text()
     ci = (ROOT / ".ci" / "run").read_text()
     assert "python -m pytest -q" in readme and "python -m pytest -q" in ci
+
+
+def test_every_pre_arm_reason_is_documented() -> None:
+    """docs/safety.md's pre-arm table lists every reason of its own a refusal has."""
+    table = SAFETY.split("## Pre-arm checks", 1)[1]
+    codes = set(re.findall(r"^\| `([a-z_]+)` \|", table, re.M))
+    assert codes == {c.value for c in RefusalCode}

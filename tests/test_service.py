@@ -141,10 +141,11 @@ def test_a_latched_cycle_never_arms() -> None:
 
 
 def test_an_unclean_end_latches_the_next_start(tmp_path: Path) -> None:
-    """A run that never reached its controlled end leaves `running`; the next start
-    latches with that cause; a clean end of that one removes `running` but keeps
-    the latch until it is cleared."""
+    """A run that armed and never reached its controlled end leaves `running`, marked
+    armed; the next start latches with that cause; a clean end of that one removes
+    `running` but keeps the latch until it is cleared."""
     assert latch.begin_run(tmp_path) is None
+    latch.mark_armed(tmp_path)
     held = latch.begin_run(tmp_path)  # the first never ended
     assert held is not None and "did not end cleanly" in held.cause
     assert held.details["pid"] == os.getpid()
@@ -153,6 +154,17 @@ def test_an_unclean_end_latches_the_next_start(tmp_path: Path) -> None:
     assert latch.read(tmp_path) == held
     assert latch.clear(tmp_path) and latch.read(tmp_path) is None
     assert latch.begin_run(tmp_path) is None
+
+
+def test_an_unclean_end_before_the_first_arm_latches_nothing(tmp_path: Path) -> None:
+    """A run that died before it ever armed (a kill while it waited for rest): the
+    motor never ran, so the next start is not latched; an unreadable marker is
+    taken as armed."""
+    assert latch.begin_run(tmp_path) is None
+    assert latch.begin_run(tmp_path) is None  # the first never ended, never armed
+    (tmp_path / latch.RUNNING).write_text("{damaged")
+    held = latch.begin_run(tmp_path)
+    assert held is not None and "did not end cleanly" in held.cause
 
 
 def test_a_damaged_latch_file_still_latches(tmp_path: Path) -> None:
@@ -236,8 +248,9 @@ def test_fault_latches_and_the_next_start_stays_locked_until_cleared(tmp_path: P
     assert held is not None and held.cause.startswith("FAULT axis_tilt")
     with device(sim()) as dev:
         r = rigd("--port", dev.port, "--duration", "6", "--log-dir", str(tmp_path / "b"), env=env)
-    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.returncode == 5, r.stderr[-2000:]  # a bounded run that never armed
     assert '"locked"' in r.stderr and "axis_tilt" in r.stderr
+    assert '"never armed"' in r.stderr and "latched" in r.stderr
     log = read_log(only_log(tmp_path / "b"))
     assert {c["state"] for c in log.cycles} <= {"WAIT", "LOCKED", "DONE"}
     assert "LOCKED" in {c["state"] for c in log.cycles}

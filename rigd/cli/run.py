@@ -14,7 +14,7 @@ import structlog
 from rigd.cli.embedded import EmbeddedSim
 from rigd.config import SIM_PORT, RigConfig, load, validate
 from rigd.core.experiments import Experiment
-from rigd.core.runner import EXIT_USAGE, Runner
+from rigd.core.runner import EXIT_NOT_ARMED, EXIT_USAGE, Runner
 from rigd.errors import ConfigError, LinkError, LogError
 from rigd.recording.live import DEFAULT_PORT
 from rigd.recording.mcapfile import log_path, run_metadata
@@ -123,7 +123,15 @@ async def _run(
     runner: Runner | None = None
     try:
         runner = await serve(
-            cfg, port, sink, args.duration, clock, experiment, locked=locked, ctl_path=ctl_path
+            cfg,
+            port,
+            sink,
+            args.duration,
+            clock,
+            experiment,
+            locked=locked,
+            ctl_path=ctl_path,
+            state_dir=state,
         )
     except (LinkError, ctl.CtlError) as exc:
         key = "serial.port" if isinstance(exc, LinkError) else "ctl.socket"
@@ -214,6 +222,15 @@ def _stopped(runner: Runner, sink: ProcessMcapSink, state: Path | None) -> int:
         log=str(sink.path),
         exit_code=runner.exit_code,
     )
+    if runner.exit_code == EXIT_NOT_ARMED:
+        last = snap.last_refusal
+        log.warning(
+            "never armed",
+            reason=last.line()
+            if last
+            else "none given: the run ended before the checks were done (too short?)",
+            exit_code=EXIT_NOT_ARMED,
+        )
     _end(state, None if snap.fault is None else dict(snap.fault.as_dict()))
     return runner.exit_code
 

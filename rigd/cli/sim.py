@@ -33,6 +33,9 @@ _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--corrupt-rate": ("corrupt_rate", float, "probability that a byte is corrupted"),
     "--drop-rate": ("drop_rate", float, "probability that a frame is dropped"),
     "--push-at": ("push_at_s", float, "a hand pushes the beam up from SECONDS"),
+    "--start-deg": ("start_deg", float, "the beam is let go from DEG at boot (a swinging start)"),
+    "--shake-at": ("shake_at_s", float, "a hand shakes the stand about two axes from SECONDS"),
+    "--shake-deg": ("shake_deg", float, "how far it shakes, deg"),
     "--push-rate": ("push_deg_s", float, "how fast the hand pushes, deg/s"),
 }
 

@@ -60,6 +60,11 @@ def render(status: dict[str, Any]) -> Table:
     fault = status.get("fault")
     if fault:
         table.add_row("fault", Text(f"{fault['code']}: {fault['message']}", style="bold red"))
+    waiting = status.get("waiting")
+    if waiting:
+        values = ", ".join(f"{k}={v}" for k, v in waiting.get("values", {}).items())
+        line = f"{waiting['code']}: {waiting['message']}" + (f" ({values})" if values else "")
+        table.add_row("waiting", Text(line, style="yellow"))
     if status.get("locked"):
         table.add_row("locked", Text(str(status["locked"]), style="yellow"))
     if status.get("stop_reason"):

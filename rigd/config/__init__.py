@@ -40,8 +40,14 @@ class LoopConfig(_Section):
     pacer: Literal["auto", "timerfd", "call_at"] = Field(
         "auto", description="how the loop wakes: auto is timerfd on Linux"
     )
-    mode: Literal["fixed", "frame"] = Field(
-        "fixed", description="frame: a cycle per orientation frame, the deadline as watchdog"
+    mode: Literal["fixed", "frame", "locked"] = Field(
+        "fixed",
+        description="locked: the deadlines follow the device's frames (a DLL); "
+        "frame: a cycle per orientation frame, the deadline as watchdog",
+    )
+    lock_bandwidth_hz: float = Field(0.5, gt=0.0, le=20.0, description="the DLL's bandwidth")
+    lock_margin_us: float = Field(
+        200.0, ge=0.0, le=100_000.0, description="least time after a frame's expected arrival"
     )
     # Optional real-time settings for the control thread, each applied when permitted.
     rt_priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority; 0 = off")
@@ -70,7 +76,17 @@ class CalibrationConfig(_Section):
     mode: Literal["motor", "hand"] = "motor"
     still_window_s: float = Field(0.5, ge=0.05, le=10.0)
     still_tol_deg: float = Field(0.8, gt=0.0, le=10.0)
-    still_timeout_s: float = Field(10.0, gt=0.0, le=600.0)
+    still_timeout_s: float = Field(
+        3.0, gt=0.0, le=600.0, description="calibrating this long without a rest pose: say why"
+    )
+    swing_max_deg: float = Field(
+        6.0, ge=0.0, le=20.0, description="a swing up to this is a rest pose; 0: still only"
+    )
+    swing_window_s: float = Field(4.0, ge=0.5, le=60.0, description="longest swing looked at")
+    swing_off_axis_deg: float = Field(
+        0.6, gt=0.0, le=10.0, description="rms motion off one axis that is not a swing"
+    )
+    swing_axis_tol_deg: float = Field(5.0, gt=0.0, le=45.0, description="lift's axis vs swing's")
     min_lift_deg: float = Field(25.0, ge=5.0, le=120.0)
     lift_frames: int = Field(5, ge=1, le=100, description="frames averaged into M2")
     lift_ramp_per_s: float = Field(0.15, gt=0.0, le=2.0, description="throttle per second")

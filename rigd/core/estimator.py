@@ -20,7 +20,6 @@ from rigd.core.orientation import (
     AxisCalibration,
     Mat3,
     angle_between,
-    angles_between,
     axis_tilt,
     beam_angle,
     calibrate_axis,
@@ -28,41 +27,41 @@ from rigd.core.orientation import (
     project_to_rotation,
 )
 from rigd.core.protocol import Orientation
-from rigd.units import NS
+from rigd.core.restpose import RestPose
 
 
 @dataclass(frozen=True, slots=True)
 class AxisResult:
     calibration: AxisCalibration
-    ok: bool  # axis within tolerance of horizontal
+    ok: bool  # axis within tolerance of horizontal, and of the swing's if there was one
+    # How far the lift's axis is from the one the beam swung about at rest (None: it
+    # was still): the angle between the axis and the plane ⊥ the swing's direction.
+    off_swing_deg: float | None = None
 
 
 class Calibrator:
-    """Still window → M1; first ``lift_frames`` frames past the lift angle → M2."""
+    """Rest pose → M1 (:class:`RestPose`); first ``lift_frames`` frames past the
+    lift angle → M2; the axis from the two, checked."""
 
     def __init__(self, cfg: CalibrationConfig) -> None:
         self.cfg = cfg
-        self._window: deque[tuple[int, Mat3]] = deque()
+        self.rest = RestPose(cfg)
         self.m1: Mat3 | None = None
         self._lifted: list[Mat3] = []
         self.result: AxisResult | None = None
 
+    def reset(self) -> None:
+        """Start over (a refusal before the first arm): no rest pose, no lift."""
+        self.rest = RestPose(self.cfg)
+        self.m1, self.result = None, None
+        self._lifted.clear()
+
     def feed_still(self, t_ns: int, m: Mat3) -> bool:
-        """Add a rest frame; True once the window is still and M1 is set."""
-        win = self._window
-        win.append((t_ns, m))
-        horizon = t_ns - int(self.cfg.still_window_s * NS)
-        while win and win[0][0] < horizon:
-            win.popleft()
-        if win[0][0] > horizon + NS // 50 or len(win) < 3:
-            return False  # the window does not span the required time yet
-        stack = np.stack([w for _, w in win])
-        mean = project_to_rotation(stack.mean(axis=0))
-        # Every frame's angle from the window's mean pose, all at once.
-        if math.degrees(float(angles_between(stack, mean).max())) > self.cfg.still_tol_deg:
+        """Add a rest frame; True once M1 is set (still, or whole swing periods)."""
+        m1 = self.rest.feed(t_ns, m)
+        if m1 is None:
             return False
-        self.m1 = mean
-        win.clear()
+        self.m1 = m1
         return True
 
     def lift_angle(self, m: Mat3) -> float:
@@ -86,7 +85,13 @@ class Calibrator:
         if cal is None:
             return None
         ok = math.degrees(cal.axis_tilt_rad) <= self.cfg.axis_tol_deg
-        self.result = AxisResult(cal, ok)
+        swing, off_swing_deg = self.rest.swing, None
+        if swing is not None:
+            # The bearing turns "up" ⊥ itself: the swing's direction ⊥ the lift's axis.
+            dot = abs(float(swing.direction @ cal.axis_sensor))
+            off_swing_deg = math.degrees(math.asin(min(1.0, dot)))
+            ok = ok and off_swing_deg <= self.cfg.swing_axis_tol_deg
+        self.result = AxisResult(cal, ok, off_swing_deg)
         return self.result
 
 

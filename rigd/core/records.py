@@ -75,6 +75,35 @@ FaultEvent = TypedDict(
 )
 
 
+class PrearmEvent(TypedDict):
+    """Why the rig, not yet armed in this run, will not arm: each time the reason's
+    code changes ("" once the checks pass again). Never a fault: nothing latches."""
+
+    t: float
+    kind: Literal["prearm"]
+    cycle: int
+    state: str
+    code: str
+    message: str
+    values: dict[str, float | int | str]
+
+
+class CalibrationEvent(TypedDict):
+    """The axis calibration, once the lift has decided it: the rest pose it came from
+    (still, or the mean over whole periods of a swing) and the axis."""
+
+    t: float
+    kind: Literal["calibration"]
+    cycle: int
+    rest_up: Annotated[list[float], Field(description="up at rest, sensor coordinates")]
+    axis_sensor: Annotated[list[float], Field(description="the bearing axis, sensor coordinates")]
+    axis_tilt_deg: float
+    lift_deg: float
+    swing_deg: Annotated[float | None, Field(description="the swing at rest (null: still)")]
+    swing_period_s: float | None
+    off_swing_deg: Annotated[float | None, Field(description="lift's axis vs the swing's")]
+
+
 class NoticeEvent(TypedDict):
     t: float
     kind: Literal["notice"]
@@ -140,6 +169,8 @@ class TimingEvent(LoopSummary):
 LogEvent = (
     StateEvent
     | FaultEvent
+    | PrearmEvent
+    | CalibrationEvent
     | NoticeEvent
     | SetpointEvent
     | InputEvent

@@ -23,6 +23,7 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_FAULT = 3
 EXIT_LOG = 4  # landed because the log could not be written
+EXIT_NOT_ARMED = 5  # a bounded run ended without ever arming (the pre-arm checks refused)
 
 
 class Runner:
@@ -110,10 +111,18 @@ class Runner:
         return stopped and self.state in (State.DONE, State.FAULT)
 
     @property
+    def bounded(self) -> bool:
+        """A run that ends by itself: ``--duration``, or an experiment."""
+        return self.max_cycles is not None or self.experiment is not None
+
+    @property
     def exit_code(self) -> int:
-        if self.state is State.FAULT:
+        snap = self.cycle.snapshot
+        if snap.state is State.FAULT:
             return EXIT_FAULT
-        return EXIT_LOG if self.log_failed else EXIT_OK
+        if self.log_failed:
+            return EXIT_LOG
+        return EXIT_NOT_ARMED if self.bounded and not snap.armed_once else EXIT_OK
 
     def tick(
         self,

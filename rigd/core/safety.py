@@ -4,6 +4,10 @@ The table is the single source of truth (docs/safety.md is written from it, and
 a table-driven test walks it). FAULT is latched: no event leaves it; only a
 restart of the process does. Any (state, event) pair not in the table leaves the
 state unchanged, except that every fault event leads to FAULT from every state.
+
+Before the motor has first been armed in a run, nothing is a fault: what would
+be one is a :class:`Refusal` (the pre-arm checks of the flight stacks), which
+sends the rig back to WAIT, disarmed, with its reason, and it tries again.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from typing_extensions import TypedDict
 
 
 class State(StrEnum):
-    WAIT = "WAIT"  # disarmed, waiting for valid frames
+    WAIT = "WAIT"  # disarmed, waiting for valid frames, or refused to arm (and why)
     LOCKED = "LOCKED"  # disarmed, arming refused: an earlier run ended unclean (latch)
     CALIBRATE = "CALIBRATE"  # disarmed, waiting for the beam to be still at rest (M1)
     ARMING = "ARMING"  # ARM with throttle 0 until the device reports armed
@@ -47,13 +51,14 @@ class Event(StrEnum):
     LANDED = "landed"
     KILL = "kill"  # second signal: disarm at once
     RELEASE = "release"  # free-swing experiment: disarm while holding, keep measuring
+    REFUSED = "refused"  # a pre-arm check failed before the first arm: wait, retry
 
 
 class FaultCode(StrEnum):
     AXIS_TILT = "axis_tilt"
     AXIS_NOT_HORIZONTAL = "axis_not_horizontal"
+    AXIS_NOT_SWING = "axis_not_swing"  # the lift's axis is not the one the beam swung about
     LIFT_TIMEOUT = "lift_timeout"
-    STILL_TIMEOUT = "still_timeout"
     ARM_TIMEOUT = "arm_timeout"
     OVER_ANGLE = "over_angle"
     STALE = "stale"
@@ -79,6 +84,41 @@ class Fault:
         return {"code": self.code.value, "message": self.message, "values": self.values}
 
 
+class RefusalCode(StrEnum):
+    """Why a rig that has not armed yet will not: its own reasons, beside which a
+    monitor's fault before the first arm becomes a refusal with the fault's code."""
+
+    NO_FRAMES = "no_frames"
+    NOT_AT_REST = "not_at_rest"
+    IRREGULAR_MOTION = "irregular_motion"
+    SWING_TOO_WIDE = "swing_too_wide"
+    FRAME_TYPE_CHANGED = "frame_type_changed"
+    LATCHED = "latched"
+
+
+@dataclass(frozen=True, slots=True)
+class Refusal:
+    """Why the rig stays disarmed before its first arm: a code (a
+    :class:`RefusalCode`, or the :class:`FaultCode` of a monitor that tripped), a
+    human sentence and the values. It never latches."""
+
+    code: str
+    message: str
+    values: dict[str, float | int | str] = field(default_factory=dict)
+
+    @classmethod
+    def of_fault(cls, fault: Fault) -> Refusal:
+        return cls(fault.code.value, fault.message, fault.values)
+
+    def line(self) -> str:
+        """One line: the code, the sentence, the values."""
+        values = ", ".join(f"{k}={v}" for k, v in self.values.items())
+        return f"{self.code}: {self.message}" + (f" ({values})" if values else "")
+
+    def as_dict(self) -> FaultInfo:
+        return {"code": self.code, "message": self.message, "values": self.values}
+
+
 class FaultInfo(TypedDict):
     code: str
     message: str
@@ -97,6 +137,9 @@ TRANSITIONS: Final[dict[tuple[State, Event], State]] = {
     (State.CALIBRATE, Event.STILL_HAND): State.HAND_LIFT,
     (State.CALIBRATE, Event.STOP): State.DONE,
     (State.CALIBRATE, Event.KILL): State.DONE,
+    # Before the first arm: a failed check waits in WAIT, disarmed, and starts over.
+    (State.CALIBRATE, Event.REFUSED): State.WAIT,
+    (State.HAND_LIFT, Event.REFUSED): State.WAIT,
     # Motor lift: arm first, then ramp. Hand lift: lift first, then arm.
     (State.ARMING, Event.ARM_ACK): State.LIFT,
     (State.ARMING, Event.STOP): State.DONE,

@@ -26,6 +26,7 @@ from rigd.runtime.hostclock import MonotonicClock
 from rigd.runtime.link import SerialLink
 from rigd.runtime.pacing import Pacer, make_pacer
 from rigd.runtime.timing import CycleObserver, LoopTiming
+from rigd.service import latch
 from rigd.service.ctl_socket import CtlServer
 from rigd.service.sdnotify import SdNotify, watchdog_ns_from_env
 from rigd.service.supervisor import Supervisor
@@ -46,14 +47,17 @@ async def serve(
     paced: loops.PacedLoop | None = None,
     locked: str = "",
     ctl_path: Path | None = None,
+    state_dir: Path | None = None,
 ) -> Runner:
     """Run one session on an already-resolved port; returns the finished runner.
     ``pacer``, ``observe`` and ``paced`` default to the config's pacer, the daemon's
     own timing tally (logged at the end) and the config's loop mode; benchmarks
     pass theirs. ``locked`` is the fault latch's cause: the run never arms.
-    ``ctl_path``: where to serve the control socket (none: no socket)."""
+    ``ctl_path``: where to serve the control socket (none: no socket).
+    ``state_dir``: the fault latch's directory, marked when the motor first arms."""
     runner = Runner(cfg, sink, duration_s, experiment, locked)
     ctl = None if ctl_path is None else CtlServer(runner, ctl_path, clock)
+    marking = _mark_when_armed(runner, state_dir)
     if ctl is not None:
         await ctl.start()
     try:
@@ -61,7 +65,25 @@ async def serve(
     finally:
         if ctl is not None:
             await ctl.close()
+        if marking:  # done before the exit removes the marker, or it would outlive it
+            await asyncio.gather(*marking, return_exceptions=True)
     return runner
+
+
+def _mark_when_armed(runner: Runner, state_dir: Path | None) -> list[asyncio.Future[None]]:
+    """Once the motor is first armed, mark the run so in the latch's directory, in a
+    worker thread (an fsync has no place on the control path); the pending write."""
+    pending: list[asyncio.Future[None]] = []
+    if state_dir is None:
+        return pending
+
+    def after_cycle(now_ns: int, late_ns: int) -> None:
+        if not pending and runner.cycle.snapshot.armed_once:
+            loop = asyncio.get_running_loop()
+            pending.append(loop.run_in_executor(None, latch.mark_armed, state_dir))
+
+    runner.after_cycle.append(after_cycle)
+    return pending
 
 
 async def _session(

@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Awaitable, Callable
+from typing import Any
 
 import structlog
 
@@ -39,30 +40,42 @@ from rigd.units import NS
 log = structlog.get_logger("rigd")
 
 
+def _journal_line(ev: LogEvent) -> tuple[str, str, dict[str, Any]] | None:
+    """The diagnostics line of an event the operator should see: level, name, values."""
+    t = round(ev["t"], 4)
+    if ev["kind"] == "notice":
+        return "warning", "notice", {"message": ev["message"], "t": t}
+    if ev["kind"] == "fault":
+        return (
+            "error",
+            "fault",
+            {"code": ev["code"], "reason": ev["message"], "values": ev["values"], "t": t},
+        )
+    if ev["kind"] == "prearm":
+        if not ev["code"]:
+            return "info", "pre-arm checks pass", {"t": t}
+        why = {"code": ev["code"], "reason": ev["message"], "values": ev["values"]}
+        return "warning", "not arming", {**why, "action": "waits disarmed and retries", "t": t}
+    if ev["kind"] == "calibration":
+        keys = ("swing_deg", "swing_period_s", "axis_tilt_deg", "off_swing_deg")
+        return "info", "calibrated", {k: ev[k] for k in keys} | {"t": t}  # type: ignore[literal-required]
+    if ev["kind"] == "state":
+        return (
+            "info",
+            "state",
+            {"state": ev["to"], "previous": ev["from"], "cause": ev["event"], "t": t},
+        )
+    if ev["kind"] == "setpoint":
+        return "info", "setpoint", {"target_deg": round(math.degrees(ev["target"]), 3), "t": t}
+    return None
+
+
 def _log_events(events: list[LogEvent]) -> None:
     for ev in events:
-        if ev["kind"] == "notice":
-            log.warning("notice", message=ev["message"], t=round(ev["t"], 4))
-        elif ev["kind"] == "fault":
-            log.error(
-                "fault",
-                code=ev["code"],
-                reason=ev["message"],
-                values=ev["values"],
-                t=round(ev["t"], 4),
-            )
-        elif ev["kind"] == "state":
-            log.info(
-                "state",
-                state=ev["to"],
-                previous=ev["from"],
-                cause=ev["event"],
-                t=round(ev["t"], 4),
-            )
-        elif ev["kind"] == "setpoint":
-            log.info(
-                "setpoint", target_deg=round(math.degrees(ev["target"]), 3), t=round(ev["t"], 4)
-            )
+        line = _journal_line(ev)
+        if line is not None:
+            level, name, values = line
+            getattr(log, level)(name, **values)
 
 
 class Cycler:

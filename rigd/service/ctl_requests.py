@@ -85,6 +85,7 @@ def snapshot(runner: Runner, t_ns: int) -> dict[str, Any]:
         "cycles": snap.cycles,
         "missed_deadlines": snap.missed_deadlines,
         "fault": None if fault is None else fault.as_dict(),
+        "waiting": None if snap.waiting is None else snap.waiting.as_dict(),
         "locked": runner.locked or None,
         "stop_reason": runner.stop_reason or None,
     }

@@ -4,14 +4,17 @@ A motor must not come back on because a service manager restarted a process.
 Two files in the state directory (``$STATE_DIRECTORY`` under systemd) carry
 that across runs:
 
-- ``running``: written at start, removed at a clean exit. If it is there at the
-  next start, the previous run did not end cleanly (a crash, a kill, the
-  systemd watchdog), and a latch is written with that cause.
+- ``running``: written at start, marked ``armed`` when the motor is first armed,
+  removed at a clean exit. If it is there, armed, at the next start, the
+  previous run did not end cleanly with the motor armed at some point (a crash,
+  a kill, the systemd watchdog), and a latch is written with that cause. A run
+  that died before it ever armed latches nothing: the motor never ran.
 - ``fault.json``: the latch. A FAULT writes it with the fault's code, message and
   values. While it is there, the daemon starts, reads frames and logs, and stays
   in LOCKED: disarmed. ``rigd clear-fault`` shows the cause and removes it.
 
-Nothing here runs on the control path: only at start and at exit.
+Nothing here runs on the control path: at start, at exit, and the ``armed``
+mark in a worker thread.
 """
 
 from __future__ import annotations
@@ -95,14 +98,25 @@ def begin_run(directory: Path) -> Latch | None:
             previous = json.loads(marker.read_text())
         except (OSError, ValueError):
             previous = {}
-        if read(directory) is None:
+        if previous.get("armed", True) and read(directory) is None:
             write(
                 directory,
                 "the previous run did not end cleanly (a crash, a kill or the watchdog)",
                 {k: previous[k] for k in ("pid", "started_utc") if k in previous},
             )
-    _write_atomic(marker, json.dumps({"pid": os.getpid(), "started_utc": _utc()}) + "\n")
+    mark = {"pid": os.getpid(), "started_utc": _utc(), "armed": False}
+    _write_atomic(marker, json.dumps(mark) + "\n")
     return read(directory)
+
+
+def mark_armed(directory: Path) -> None:
+    """The motor has been armed in this run: from now on an unclean end latches."""
+    marker = directory / RUNNING
+    try:
+        mark = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        mark = {}
+    _write_atomic(marker, json.dumps({**mark, "armed": True}) + "\n")
 
 
 def end_run(directory: Path, fault: dict[str, Any] | None) -> None:

@@ -5,8 +5,8 @@
 
 - ``READY=1`` once: the port is open, valid frames arrived, and the state
   machine is still disarmed.
-- ``STATUS=…`` when the state changes, and once a second: ``RUN 90.0° u=0.11``,
-  ``FAULT axis_tilt 14.2°``.
+- ``STATUS=…`` when the state or the reason to wait changes, and once a second:
+  ``RUN 90.0° u=0.11``, ``FAULT axis_tilt 14.2°``, ``WAIT irregular_motion: …``.
 - ``WATCHDOG=1`` at half the ``WatchdogSec=`` interval, from the control path,
   and only while the cycles are on time and the frames fresh: a stalled loop or
   a dead link stops it, and systemd kills the service. Never from a timer of its
@@ -35,6 +35,7 @@ class Supervisor:
         self._next_watchdog_ns = 0
         self._next_status_ns = 0
         self._state: State | None = None
+        self._waiting = ""  # the code of the reason to wait last shown
 
     def after_cycle(
         self, snap: CycleSnapshot, now_ns: int, late_ns: int, stopping: bool
@@ -47,8 +48,9 @@ class Supervisor:
         if stopping and not self.stopping:
             self.stopping = True
             out.append("STOPPING=1")
-        if st is not self._state or now_ns >= self._next_status_ns:
-            self._state = st
+        waiting = "" if snap.waiting is None else snap.waiting.code
+        if st is not self._state or waiting != self._waiting or now_ns >= self._next_status_ns:
+            self._state, self._waiting = st, waiting
             self._next_status_ns = now_ns + STATUS_EVERY_NS
             out.append("STATUS=" + status_line(snap))
         if self.watchdog_ns is not None and now_ns >= self._next_watchdog_ns:
@@ -67,6 +69,6 @@ def status_line(snap: CycleSnapshot) -> str:
     angle = f"{math.degrees(theta):.1f}°" if math.isfinite(theta) else "—"
     if st is State.FAULT and snap.fault is not None:
         return f"FAULT {snap.fault.code.value} {angle}"
-    if st is State.LOCKED:
-        return "LOCKED: an earlier run ended unclean; see `rigd clear-fault`"
+    if snap.waiting is not None:
+        return f"{st.value} {snap.waiting.line()}"
     return f"{st.value} {angle} u={snap.u:.2f}"

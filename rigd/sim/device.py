@@ -65,6 +65,7 @@ class SimDevice:
         self.faults = faults or FaultPlan()
         self.plant = BeamPlant(cfg.plant)
         self.plant.blocked = self.faults.blocked
+        self.plant.s.theta = math.radians(self.faults.start_deg)
         self.rng = np.random.default_rng(cfg.seed)
         self.mount = random_rotation(cfg.mounting_seed)
         h = math.radians(cfg.heading_deg)
@@ -209,6 +210,9 @@ class SimDevice:
     def true_matrix(self, t_s: float) -> Mat3:
         """Sensor→world rotation of the ideal fusion at time ``t_s``."""
         tip = rot(self._across, self.faults.tip_rad(t_s))
+        across_rad, along_rad = self.faults.shake(t_s)
+        if across_rad or along_rad:
+            tip = rot(self._across, across_rad) @ rot(self.axis_world, along_rad) @ tip
         drift = rot(UP, math.radians(self.cfg.heading_drift_deg_s * t_s))
         beam = rot(self.axis_world, self.plant.s.theta)
         return np.asarray(drift @ tip @ beam @ self.mount, dtype=np.float64)

@@ -12,6 +12,9 @@ class FaultPlan(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    start_deg: float = Field(0.0, ge=-30.0, le=30.0, description="beam let go from here at boot")
+    shake_at_s: float | None = Field(None, ge=0.0, description="a hand shakes the stand")
+    shake_deg: float = Field(3.0, gt=0.0, le=30.0, description="about two horizontal axes")
     tip_at_s: float | None = Field(None, ge=0.0, description="the stand starts to tip over")
     tip_rate_deg_s: float = Field(300.0, gt=0.0, le=10_000.0, description="slow lean ≈ 5")
     tip_max_deg: float = Field(80.0, gt=0.0, le=90.0)
@@ -35,6 +38,14 @@ class FaultPlan(BaseModel):
         if self.tip_at_s is None or t_s < self.tip_at_s:
             return 0.0
         return math.radians(min(self.tip_max_deg, (t_s - self.tip_at_s) * self.tip_rate_deg_s))
+
+    def shake(self, t_s: float) -> tuple[float, float]:
+        """The stand's turn about the axis across the bearing and about the bearing
+        (rad): two incommensurate wobbles, as a hand or a carried stand makes."""
+        if self.shake_at_s is None or t_s < self.shake_at_s:
+            return 0.0, 0.0
+        a, tau = math.radians(self.shake_deg), t_s - self.shake_at_s
+        return a * math.sin(2 * math.pi * 0.9 * tau), a * math.sin(2 * math.pi * 1.7 * tau + 1.0)
 
     @staticmethod
     def active(at_s: float | None, t_s: float) -> bool:

@@ -30,7 +30,7 @@ from rigd.core.cycle.snapshot import CycleSnapshot
 from rigd.core.inputs import CycleInput
 from rigd.core.protocol import THROTTLE_FULL, encode_command
 from rigd.core.records import CycleRecord, LogEvent, StatsRecord
-from rigd.core.safety import Event, Fault, State
+from rigd.core.safety import Event, Fault, Refusal, RefusalCode, State
 from rigd.units import NS
 
 __all__ = ["ControlCycle", "CycleOutput", "CycleSnapshot"]
@@ -75,12 +75,16 @@ class ControlCycle:
         per.account_lateness(inp.t_ns, inp.late_ns)
         for arrival_ns in per.frames(inp.rx, self._cycles, self._events):
             seq.observe(per, arrival_ns)
+        if seq.state in (State.LIFT, State.HAND_LIFT):
+            decided = per.calibration_event(inp.t_ns, self._cycles)
+            if decided is not None:
+                self._events.append(decided)
         per.fit_rate(inp.t_ns)
-        event: Event | Fault | None = self._monitors.check(inp, self._ctl.u)
-        if event is None:
-            landed = seq.state is State.LANDING and self._landed(inp.t_ns)
-            event = seq.next_event(inp.run, per, landed)
+        per.lock.expire(inp.t_ns)
+        event = self._decide(inp)
         if event is not None and seq.transition(event, inp.t_ns, self._cycles, self._events):
+            if event is Event.REFUSED:
+                per.restart_calibration()
             calibrated = per.tracker.calibration is not None
             self._ctl.on_enter(seq.state, per.tracker.est, calibrated)
         self._ctl.u, arm = self._throttle(inp, dt_s)
@@ -91,6 +95,23 @@ class ControlCycle:
         self._snapshot = None
         events, self._events = self._events, []
         return tx, events
+
+    def _decide(self, inp: CycleInput) -> Event | Fault | None:
+        """This cycle's event: a monitor's, else the sequence's. Before the first arm
+        a fault is a refusal: wait disarmed, say why, start over; nothing latches."""
+        seq, per = self._seq, self._per
+        found = self._monitors.check(inp, self._ctl.u)
+        event: Event | Fault | Refusal | None = found
+        if found is None:
+            landed = seq.state is State.LANDING and self._landed(inp.t_ns)
+            event = seq.next_event(inp.run, per, landed)
+        if isinstance(event, Fault) and not seq.armed_once:
+            event = Refusal.of_fault(event)
+        if isinstance(event, Refusal):
+            return seq.refuse(event, inp.t_ns, self._cycles, self._events)
+        if event is None and seq.state is State.CALIBRATE:
+            seq.calibrating(per, inp.t_ns, self._cycles, self._events)
+        return event
 
     def _landed(self, t_ns: int) -> bool:
         """LANDING is over: timed out, or down below ``landing.done_deg``."""
@@ -147,7 +168,22 @@ class ControlCycle:
             invalid_frames=tracker.invalid_frames,
             missed_deadlines=per.missed_deadlines,
             late_streak=per.late_streak,
+            armed_once=seq.armed_once,
+            refusal=self._refusal_now(),
+            last_refusal=seq.last_refusal,
+            lock=per.lock.view(),
         )
+
+    def _refusal_now(self) -> Refusal | None:
+        """Why the rig is not armed now, before its first arm (None once it has been)."""
+        seq = self._seq
+        if seq.armed_once:
+            return None
+        if seq.state is State.LOCKED:
+            cause = self._last[0].run.locked if self._last else ""
+            why = "an earlier run ended unclean: `rigd clear-fault`, then restart"
+            return Refusal(RefusalCode.LATCHED, why, {"cause": cause})
+        return seq.refusal
 
     def counters(self, t_ns: int) -> StatsRecord:
         """The link's counters (the decoder's, the frames'), for the 1 Hz stats."""

@@ -14,19 +14,15 @@ from rigd.config import RigConfig
 from rigd.core.cycle.perception import Perception
 from rigd.core.cycle.sequencing import Sequencer
 from rigd.core.inputs import CycleInput
-from rigd.core.safety import Fault, FaultCode, State
+from rigd.core.safety import Fault, FaultCode, Refusal, RefusalCode, State
 from rigd.units import NS
 
 _AFTER_ARM_ACK = frozenset({State.LIFT, State.RUN, State.LANDING})
 
 
 _TIMEOUTS: dict[State, tuple[Callable[[RigConfig], float], FaultCode, str]] = {
-    # state: (its limit in the config, fault, message)
-    State.CALIBRATE: (
-        lambda cfg: cfg.calibration.still_timeout_s,
-        FaultCode.STILL_TIMEOUT,
-        "beam never came to rest",
-    ),
+    # state: (its limit in the config, fault, message). Not CALIBRATE: before the
+    # first arm a beam not at rest is a reason to wait (the calibrator's), not a fault.
     State.ARMING: (
         lambda cfg: cfg.safety.arm_timeout_s,
         FaultCode.ARM_TIMEOUT,
@@ -46,10 +42,13 @@ class Monitors:
     def __init__(self, cfg: RigConfig, per: Perception, seq: Sequencer) -> None:
         self.cfg, self.per, self.seq = cfg, per, seq
         self.tracker, self.safety = per.tracker, cfg.safety  # read by most, every cycle
-        self._order: tuple[Callable[[CycleInput, float], Fault | None], ...] = (
+        self._t0_ns: int | None = None  # the first cycle's time
+        self._order: tuple[Callable[[CycleInput, float], Fault | Refusal | None], ...] = (
             self._link,
             self._device,
             self._invalid,
+            self._no_frames,
+            self._frame_type,
             self._stale,
             self._frozen,
             self._geometry,
@@ -57,8 +56,9 @@ class Monitors:
             self._timeouts,
         )
 
-    def check(self, inp: CycleInput, u: float) -> Fault | None:
-        """The first monitor that trips (``u``: the last cycle's throttle)."""
+    def check(self, inp: CycleInput, u: float) -> Fault | Refusal | None:
+        """The first monitor that trips (``u``: the last cycle's throttle). A Fault
+        before the first arm is the caller's to turn into a refusal."""
         if self.seq.state is State.FAULT:
             return None
         for monitor in self._order:
@@ -76,8 +76,37 @@ class Monitors:
             {"error": inp.run.link_error or "closed", "rx_bytes": self.per.decoder.stats.bytes_in},
         )
 
+    def _no_frames(self, inp: CycleInput, u: float) -> Refusal | None:
+        """No valid frame yet, for longer than a stale frame may be old."""
+        if self._t0_ns is None:
+            self._t0_ns = inp.t_ns
+        if self.tracker.valid_frames or self.seq.state is not State.WAIT:
+            return None
+        waited_ms = (inp.t_ns - self._t0_ns) / 1e6
+        if waited_ms <= self.safety.stale_ms:
+            return None
+        values: dict[str, float | int | str] = {
+            "waited_s": round(waited_ms / 1e3, 1),
+            "rx_bytes": self.per.decoder.stats.bytes_in,
+        }
+        return Refusal(RefusalCode.NO_FRAMES, "no valid orientation frame yet", values)
+
+    def _frame_type(self, inp: CycleInput, u: float) -> Refusal | None:
+        """Before the first arm, the device changed its orientation frame type: the
+        calibration's frames were another resolution; start over with the new one."""
+        change = self.per.take_type_change()
+        if change is None or self.seq.armed_once:
+            return None
+        was, now = change
+        values: dict[str, float | int | str] = {"was": was, "now": now}
+        return Refusal(RefusalCode.FRAME_TYPE_CHANGED, "the device changed its frame type", values)
+
     def _device(self, inp: CycleInput, u: float) -> Fault | None:
         s = self.per.device_status
+        if s is not None and s.sensor_fault and not self.seq.armed_once:
+            # Before the first arm any STATUS counts: a refusal, retried as it clears.
+            flags: dict[str, float | int | str] = {"status_flags": s.flags, "status_seq": s.seq}
+            return Fault(FaultCode.DEVICE_SENSOR, "device reports a sensor fault", flags)
         if (
             self.seq.state not in _AFTER_ARM_ACK
             or s is None

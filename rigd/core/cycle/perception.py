@@ -13,8 +13,9 @@ from collections.abc import Iterator, Sequence
 
 from rigd.config import RigConfig
 from rigd.core.estimator import AxisResult, Calibrator, FrameTracker, slope
-from rigd.core.protocol import Decoder, Orientation, Status
-from rigd.core.records import LogEvent
+from rigd.core.framelock import FrameLock
+from rigd.core.protocol import Decoder, FrameType, Orientation, Status
+from rigd.core.records import CalibrationEvent, LogEvent
 from rigd.units import NS
 
 
@@ -37,7 +38,13 @@ class Perception:
         self.device_status: Status | None = None  # the device's latest STATUS frame
         self.device_status_ns = -1  # and when it arrived
         self.frame_type: str = cfg.serial.frame_type
+        self._seen_type: FrameType | None = None  # the type of the frames arriving
+        self._type_change: tuple[str, str] | None = None  # (was, now), until taken
+        self._new_calibration: AxisResult | None = None  # decided, not yet logged
         self.missed_deadlines = 0
+        self.lock = FrameLock(
+            self.period_ns, cfg.loop.lock_bandwidth_hz, round(cfg.loop.lock_margin_us * 1000)
+        )
         self.late_streak = 0
 
     def account_lateness(self, t_ns: int, late_ns: int) -> None:
@@ -57,18 +64,25 @@ class Perception:
         for arrival_ns, chunk in rx:
             for frame in self.decoder.feed(chunk):
                 if isinstance(frame, Orientation):
-                    if self.tracker.valid_frames == 0:  # the first valid frame still to come
-                        self._note_frame_type(frame, arrival_ns, cycle_index, events)
+                    if frame.frame_type is not self._seen_type:
+                        self._new_frame_type(frame, arrival_ns, cycle_index, events)
                     if self.tracker.feed(frame, arrival_ns):
+                        self.lock.feed(arrival_ns, frame.t_us)
                         yield arrival_ns
                 elif isinstance(frame, Status):
                     self.device_status, self.device_status_ns = frame, arrival_ns
 
-    def _note_frame_type(
+    def _new_frame_type(
         self, frame: Orientation, arrival_ns: int, cycle_index: int, events: list[LogEvent]
     ) -> None:
-        """The first valid frame's type wins over the config's, and says so."""
+        """The first frame's type wins over the config's, and says so; a later change
+        is kept for the monitors (before the first arm it is a refusal)."""
+        was, self._seen_type = self._seen_type, frame.frame_type
         seen = frame.frame_type.config_name
+        if was is not None:
+            self._type_change = (was.name, frame.frame_type.name)
+            self.frame_type = seen
+            return
         if seen == self.frame_type:
             return
         events.append(
@@ -82,6 +96,21 @@ class Perception:
         )
         self.frame_type = seen
 
+    def take_type_change(self) -> tuple[str, str] | None:
+        """A change of the frames' type since last asked: (was, now)."""
+        change, self._type_change = self._type_change, None
+        return change
+
+    def restart_calibration(self) -> None:
+        """Back to no rest pose and no axis (a refusal before the first arm)."""
+        self.calibrator.reset()
+        tracker = self.tracker
+        tracker.calibration = None
+        tracker.est.theta = tracker.est.tilt = math.nan
+        tracker.tilt_recent.clear()
+        tracker.tilt_over = False
+        self._cycle_angles.clear()
+
     def still(self, arrival_ns: int) -> bool:
         """Feed the rest pose; true once the beam has been still long enough."""
         m = self.tracker.est.matrix
@@ -92,10 +121,33 @@ class Perception:
         """Feed the lift; once it is decided, a good axis becomes the calibration."""
         m = self.tracker.est.matrix
         assert m is not None
+        had = self.tracker.calibration is not None
         res = self.calibrator.feed_lift(m)
-        if res is not None and res.ok:
+        if res is not None and res.ok and not had:
             self.tracker.set_calibration(res.calibration)
+            self._new_calibration = res
         return res
+
+    def calibration_event(self, t_ns: int, cycle_index: int) -> CalibrationEvent | None:
+        """The calibration decided since last asked, as its log event."""
+        res, self._new_calibration = self._new_calibration, None
+        if res is None:
+            return None
+        cal, swing = res.calibration, self.calibrator.rest.swing
+        return {
+            "t": t_ns / NS,
+            "kind": "calibration",
+            "cycle": cycle_index,
+            "rest_up": [round(float(x), 6) for x in cal.up_rest_sensor],
+            "axis_sensor": [round(float(x), 6) for x in cal.axis_sensor],
+            "axis_tilt_deg": round(math.degrees(cal.axis_tilt_rad), 3),
+            "lift_deg": round(math.degrees(cal.lift_rad), 3),
+            "swing_deg": None if swing is None else round(swing.amplitude_deg, 3),
+            "swing_period_s": None
+            if swing is None or swing.period_s is None
+            else round(swing.period_s, 4),
+            "off_swing_deg": None if res.off_swing_deg is None else round(res.off_swing_deg, 3),
+        }
 
     def lift_angle(self) -> float:
         """How far the beam has lifted from its rest pose (before the axis is known)."""

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from rigd.core.safety import Fault, State
+from rigd.core.framelock import LockView
+from rigd.core.safety import Fault, Refusal, State
 
 
 class CycleSnapshot(NamedTuple):
@@ -30,3 +31,15 @@ class CycleSnapshot(NamedTuple):
     invalid_frames: int
     missed_deadlines: int
     late_streak: int  # consecutive cycles that began more than a period late
+    armed_once: bool  # the motor has been armed in this run: faults latch from then on
+    refusal: Refusal | None  # before the first arm: the reason not to arm now
+    last_refusal: Refusal | None  # the latest reason there was (a run that never armed)
+    lock: LockView  # the frames' clock: period, expected next arrival, lock state
+
+    @property
+    def waiting(self) -> Refusal | None:
+        """Why the rig waits disarmed now (None when it does not, or has no reason)."""
+        return self.refusal if self.state in _WAITING else None
+
+
+_WAITING = frozenset({State.WAIT, State.LOCKED, State.CALIBRATE, State.HAND_LIFT})

@@ -1,0 +1,129 @@
+"""The loop locked to the device's clock: a delay-locked loop on the frames' arrival.
+
+The MCU's crystal and the host's clock are independent: 100 ppm apart, the phase
+between the device's frames and fixed host deadlines walks through a whole period
+every 10 000 periods, and the frame's age when a cycle uses it saw-tooths from
+zero to a period. A second-order DLL (F. Adriaensen, "Using a DLL to filter
+time", 2005; JACK2 filters sound-card interrupts with it) turns the jittery
+arrival times into the device's period and the expected time of its next frame.
+
+Each frame gives the error ``e = arrival − expected``; the expected time moves on
+by ``b·e + period`` and the period by ``c·e``, with ``ω = 2π·B·T``, ``b = √2·ω``,
+``c = ω²`` (critically damped, bandwidth B). The MCU's own timestamp says how many
+periods a frame is after the last one, so a lost frame is coasted over, not
+mistaken for a late one. Frames far off the prediction (a host stall, a burst)
+do not move it; a run of them, or no frame for a while, unlocks it, and the loop
+falls back to the nominal rate until it locks again.
+
+Pure: the cycle feeds it each valid orientation frame's arrival and MCU time,
+and replay, which feeds the same, re-computes it exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import NamedTuple
+
+from rigd.units import NS
+
+_U32 = 1 << 32
+LOCK_AFTER = 50  # frames within the tolerance before the lock is trusted
+UNLOCK_AFTER = 20  # consecutive frames off the prediction that unlock it
+MARGIN_WINDOW = 400  # residuals the margin is taken from (2 s at 200 Hz)
+
+
+class LockView(NamedTuple):
+    """What the loop schedules by, and what the log and ``rigd ctl`` show."""
+
+    locked: bool
+    next_ns: int  # the next frame's expected arrival (0 before any frame)
+    period_ns: float  # the device's frame period on the host's clock
+    margin_ns: int  # how long after the expected arrival the deadline is
+    ppm: float  # the device's clock against the host's: + runs fast
+    coasted: int  # lost frames coasted over, in all
+
+
+class FrameLock:
+    def __init__(
+        self,
+        period_ns: int,
+        bandwidth_hz: float = 0.5,
+        min_margin_ns: int = 200_000,
+    ) -> None:
+        self.nominal_ns = period_ns
+        omega = 2 * math.pi * bandwidth_hz * period_ns / NS
+        self._b, self._c = math.sqrt(2) * omega, omega * omega
+        self.min_margin_ns = min_margin_ns
+        self._next: float | None = None  # expected arrival of the next frame, ns
+        self._period = float(period_ns)
+        self._last_us = 0
+        self._good = 0  # consecutive frames within the tolerance
+        self._off = 0  # consecutive frames off the prediction
+        self._residuals: deque[float] = deque(maxlen=MARGIN_WINDOW)
+        self._margin_ns = max(min_margin_ns, period_ns // 10)
+        self.coasted = 0
+
+    @property
+    def locked(self) -> bool:
+        return self._next is not None and self._good >= LOCK_AFTER
+
+    def feed(self, arrival_ns: int, t_us: int) -> None:
+        """One valid orientation frame: its arrival on the host, its MCU time."""
+        if self._next is None:
+            self._restart(arrival_ns, t_us)
+            return
+        nominal_us = self.nominal_ns / 1000
+        periods = round(((t_us - self._last_us) % _U32) / nominal_us)
+        if periods < 1 or periods > 50:  # a repeat, or a gap too long to coast over
+            self._restart(arrival_ns, t_us)
+            return
+        self._last_us = t_us
+        self._next += (periods - 1) * self._period  # coast over the lost ones
+        self.coasted += periods - 1
+        err = arrival_ns - self._next
+        if abs(err) > self._period / 2:
+            self._off += 1
+            self._next += self._period  # keep the prediction: a stall or a burst
+            if self._off >= UNLOCK_AFTER:
+                self._restart(arrival_ns, t_us)
+            return
+        self._off = 0
+        self._good += 1
+        self._next += self._b * err + self._period
+        self._period += self._c * err
+        self._note_residual(err)
+
+    def _restart(self, arrival_ns: int, t_us: int) -> None:
+        self._next = arrival_ns + self._period
+        self._last_us = t_us
+        self._good = self._off = 0
+        self._residuals.clear()
+
+    def _note_residual(self, err_ns: float) -> None:
+        """The margin covers the late side of the arrivals: their 99th percentile
+        over the last window, looked at once a window (sorting costs ~0.1 ms)."""
+        res = self._residuals
+        res.append(err_ns)
+        if len(res) == res.maxlen and self._good % MARGIN_WINDOW == 0:
+            late = sorted(res)[int(0.99 * len(res))]
+            cap = int(self._period / 2)
+            self._margin_ns = max(self.min_margin_ns, min(cap, int(late)))
+
+    def expire(self, now_ns: int) -> None:
+        """No frame for a while (the loop asks): the lock is lost; it relocks on
+        the frames' return."""
+        if self._next is not None and now_ns - self._next > 10 * self._period:
+            self._next = None
+            self._good = 0
+
+    def view(self) -> LockView:
+        nxt = self._next
+        return LockView(
+            locked=self.locked,
+            next_ns=0 if nxt is None else round(nxt),
+            period_ns=self._period,
+            margin_ns=self._margin_ns,
+            ppm=(self.nominal_ns / self._period - 1.0) * 1e6,
+            coasted=self.coasted,
+        )
