@@ -1,4 +1,8 @@
-"""Each fault monitor at its boundary, one tick (or one frame) either side."""
+"""Each fault monitor at its boundary, one tick (or one frame) either side.
+
+A monitor that trips once the motor has been armed is a FAULT; before that, a
+refusal (WAIT, the reason kept, nothing latched: docs/safety.md, "Pre-arm
+checks"). The boundaries are the same either way."""
 
 from __future__ import annotations
 
@@ -18,11 +22,20 @@ def cfg(**sections: dict[str, object]) -> RigConfig:
     return RigConfig.model_validate(sections)
 
 
+def tripped(d: Driver) -> str | None:
+    """The code of the fault that latched, or before the first arm the refusal's."""
+    snap = d.cycle.snapshot
+    if snap.fault is not None:
+        return snap.fault.code.value
+    return None if snap.refusal is None else snap.refusal.code
+
+
 def assert_fault(d: Driver, code: FaultCode) -> None:
-    assert d.state is State.FAULT, d.state
-    assert d.cycle.snapshot.fault is not None and d.cycle.snapshot.fault.code is code, (
-        d.cycle.snapshot.fault
-    )
+    """The monitor tripped: a FAULT if the motor had been armed, else a refusal;
+    either way the command of that same cycle is disarmed."""
+    snap = d.cycle.snapshot
+    assert tripped(d) == code.value, (snap.fault, snap.refusal)
+    assert d.state is (State.FAULT if snap.armed_once else State.WAIT), d.state
     last = d.commands[-1]
     assert last.throttle == 0 and not last.arm
 
@@ -46,7 +59,7 @@ def test_stale_at_the_configured_age(extra_ns: int) -> None:
     if extra_ns:
         assert_fault(d, FaultCode.STALE)
     else:
-        assert d.state is not State.FAULT
+        assert tripped(d) is None
 
 
 def test_host_stall_is_not_counted_as_frame_age() -> None:
@@ -55,7 +68,7 @@ def test_host_stall_is_not_counted_as_frame_age() -> None:
     d = Driver(cfg(safety={"stale_ms": 100.0}))
     d.tick(d.pose_frame(0.0))
     d.tick(dt_ns=250_000_000, late_ns=245_000_000)
-    assert d.state is not State.FAULT
+    assert tripped(d) is None
     d.tick(dt_ns=101_000_000)
     assert_fault(d, FaultCode.STALE)
 
@@ -71,7 +84,7 @@ def test_invalid_streak_limit(n: int) -> None:
     if n == 10:
         assert_fault(d, FaultCode.INVALID_FRAMES)
     else:
-        assert d.state is not State.FAULT
+        assert tripped(d) is None
 
 
 def test_a_valid_frame_resets_the_invalid_streak() -> None:
@@ -80,7 +93,7 @@ def test_a_valid_frame_resets_the_invalid_streak() -> None:
     for _ in range(20):
         d.tick(d.raw_frame([0] * 9))
         d.tick(d.pose_frame(0.0))
-    assert d.state is not State.FAULT
+    assert tripped(d) is None
     assert d.cycle.snapshot.invalid_frames == 20
 
 
@@ -94,7 +107,7 @@ def test_frozen_clock(repeats: int) -> None:
     if repeats == 20:
         assert_fault(d, FaultCode.FROZEN)
     else:
-        assert d.state is not State.FAULT
+        assert tripped(d) is None
 
 
 @pytest.mark.parametrize("streak", [4, 5])
@@ -111,7 +124,7 @@ def test_missed_deadline_streak(streak: int) -> None:
         assert_fault(d, FaultCode.DEADLINES)
         assert d.cycle.snapshot.missed_deadlines == 5
     else:
-        assert d.state is not State.FAULT
+        assert tripped(d) is None
 
 
 @pytest.mark.parametrize("frames", [1, 2])
@@ -263,5 +276,5 @@ def test_frame_read_just_before_a_stall_is_not_stale_after_it() -> None:
     d.tick(
         d.pose_frame(0.0), dt_ns=d.period_ns + 250_000_000, late_ns=250_000_000, arrival_ns=arrival
     )
-    assert d.state is not State.FAULT
+    assert tripped(d) is None
     assert d.cycle.snapshot.frame_age_ns < 5_000_000

@@ -135,6 +135,9 @@ def test_a_latched_cycle_never_arms() -> None:
         d.tick(d.pose_frame(0.0), d.status(STATUS_ARMED), locked="FAULT axis_tilt")
     assert d.state is State.LOCKED
     assert all(not c.arm and c.throttle == 0 for c in d.commands)
+    waiting = d.cycle.snapshot.waiting
+    assert waiting is not None and waiting.code == "latched"
+    assert waiting.values == {"cause": "FAULT axis_tilt"}
 
 
 # -- the latch files --------------------------------------------------------------------

@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType as PyFrame
 from typing import Any
 
-from rigd.config import RigConfig, load
+from rigd.config import RigConfig, SimConfig, load
 from rigd.core.protocol import FrameType
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
@@ -45,6 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="rig.toml whose [sim] and serial.frame_type to use")
     p.add_argument("--frame-type", choices=("orient8", "orient16"))
     p.add_argument("--lifeline", action="store_true", help="exit when stdin closes")
+    p.add_argument(
+        "--clock-ppm",
+        type=float,
+        metavar="PPM",
+        help="the MCU's clock runs PPM fast (negative: slow) against the host's (sim.clock_ppm)",
+    )
     p.add_argument(
         "--firmware",
         nargs="?",
@@ -122,6 +128,9 @@ def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
         cfg = load(args.config) if args.config else RigConfig()
+        if args.clock_ppm is not None:
+            sim_cfg = cfg.sim.model_copy(update={"clock_ppm": args.clock_ppm})
+            cfg = cfg.model_copy(update={"sim": SimConfig.model_validate(sim_cfg.model_dump())})
         plan = _fault_plan(args)
         faults = FaultPlan.model_validate(plan)
     except ConfigError as exc:

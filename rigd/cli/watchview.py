@@ -60,6 +60,12 @@ def render(status: dict[str, Any]) -> Table:
     fault = status.get("fault")
     if fault:
         table.add_row("fault", Text(f"{fault['code']}: {fault['message']}", style="bold red"))
+    lock = status.get("lock")
+    if lock:
+        state = "locked" if lock["locked"] else "not locked"
+        table.add_row(
+            "frames' clock", f"{state}, {lock['ppm']:+.1f} ppm, margin {lock['margin_us']:.0f} µs"
+        )
     waiting = status.get("waiting")
     if waiting:
         values = ", ".join(f"{k}={v}" for k, v in waiting.get("values", {}).items())

@@ -189,6 +189,9 @@ class SimConfig(_Section):
     mounting_seed: int | None = Field(7, description="random sensor mounting; none = aligned")
     seed: int = Field(1, ge=0)
     watchdog_ms: float = Field(100.0, ge=10.0, le=10_000.0)
+    clock_ppm: float = Field(
+        0.0, ge=-10_000.0, le=10_000.0, description="the MCU's crystal against the host's clock"
+    )
 
 
 class ServiceConfig(_Section):

@@ -25,12 +25,15 @@ import math
 from collections import deque
 from typing import NamedTuple
 
+from rigd.core.records import LockStats
 from rigd.units import NS
 
 _U32 = 1 << 32
 LOCK_AFTER = 50  # frames within the tolerance before the lock is trusted
 UNLOCK_AFTER = 20  # consecutive frames off the prediction that unlock it
 MARGIN_WINDOW = 400  # residuals the margin is taken from (2 s at 200 Hz)
+ANCHOR_AFTER = 300  # frames into the lock when the rate's anchor is taken
+PPM_AFTER = 200  # periods after the lock before its rate is reported from the anchor
 
 
 class LockView(NamedTuple):
@@ -57,6 +60,11 @@ class FrameLock:
         self.min_margin_ns = min_margin_ns
         self._next: float | None = None  # expected arrival of the next frame, ns
         self._period = float(period_ns)
+        # The clock's rate as reported (ppm) is the device's periods over the filtered
+        # host time since the lock was trusted: the loop's own period estimate moves
+        # by tens of ppm with 100 µs of jitter, harmless over a period, noisy as a number.
+        self._periods = 0  # device periods since the last restart
+        self._anchor: tuple[float, int] | None = None  # (expected arrival, periods) at lock
         self._last_us = 0
         self._good = 0  # consecutive frames within the tolerance
         self._off = 0  # consecutive frames off the prediction
@@ -81,6 +89,7 @@ class FrameLock:
         self._last_us = t_us
         self._next += (periods - 1) * self._period  # coast over the lost ones
         self.coasted += periods - 1
+        self._periods += periods
         err = arrival_ns - self._next
         if abs(err) > self._period / 2:
             self._off += 1
@@ -92,12 +101,15 @@ class FrameLock:
         self._good += 1
         self._next += self._b * err + self._period
         self._period += self._c * err
+        if self._good == ANCHOR_AFTER:  # the loop has settled (5 time constants)
+            self._anchor = (self._next, self._periods)
         self._note_residual(err)
 
     def _restart(self, arrival_ns: int, t_us: int) -> None:
         self._next = arrival_ns + self._period
         self._last_us = t_us
-        self._good = self._off = 0
+        self._good = self._off = self._periods = 0
+        self._anchor = None
         self._residuals.clear()
 
     def _note_residual(self, err_ns: float) -> None:
@@ -117,6 +129,24 @@ class FrameLock:
             self._next = None
             self._good = 0
 
+    def _ppm(self) -> float:
+        """The device's clock against the host's, + when it runs fast."""
+        anchor, nxt = self._anchor, self._next
+        if anchor is None or nxt is None or self._periods - anchor[1] < PPM_AFTER:
+            return (self.nominal_ns / self._period - 1.0) * 1e6
+        device_ns = (self._periods - anchor[1]) * self.nominal_ns
+        return (device_ns / (nxt - anchor[0]) - 1.0) * 1e6
+
+    def stats(self) -> LockStats:
+        v = self.view()
+        return {
+            "locked": v.locked,
+            "ppm": round(v.ppm, 2),
+            "period_us": round(v.period_ns / 1000, 4),
+            "margin_us": round(v.margin_ns / 1000, 1),
+            "coasted": v.coasted,
+        }
+
     def view(self) -> LockView:
         nxt = self._next
         return LockView(
@@ -124,6 +154,6 @@ class FrameLock:
             next_ns=0 if nxt is None else round(nxt),
             period_ns=self._period,
             margin_ns=self._margin_ns,
-            ppm=(self.nominal_ns / self._period - 1.0) * 1e6,
+            ppm=self._ppm(),
             coasted=self.coasted,
         )

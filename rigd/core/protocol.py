@@ -244,3 +244,34 @@ class Decoder:
         if last is not None:
             stats.seq_gaps += (seq - last - 1) & 0xFF
         self._last_seq[frame_type] = seq
+
+
+_ORIENTATION_SIZES: Final = {int(t): frame_size(t) for t in (FrameType.ORIENT8, FrameType.ORIENT16)}
+
+
+class FrameSpotter:
+    """Counts the orientation frames (either type) that the bytes so far complete,
+    for the loops that wake on one. It checks the sync and the type, not the CRC:
+    the cycle's decoder decides what a frame is worth; a false wake-up only runs a
+    cycle a little early."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> int:
+        buf = self._buf
+        buf += data
+        found, i = 0, buf.find(SYNC)
+        while i >= 0 and i + HEADER_LEN <= len(buf):
+            size = _ORIENTATION_SIZES.get(buf[i + 2])
+            if size is None:  # another frame type, or noise: look further
+                i = buf.find(SYNC, i + 1)
+            elif i + size > len(buf):
+                break  # a frame begun, not yet complete
+            else:
+                found += 1
+                i = buf.find(SYNC, i + size)
+        # Keep what may still become a frame: from its start, or a last byte that may
+        # be the first half of a sync.
+        del buf[: (len(buf) - 1 if i < 0 else i)]
+        return found

@@ -183,6 +183,16 @@ LogEvent = (
 EVENT_KINDS: tuple[type, ...] = typing.get_args(LogEvent)
 
 
+class LockStats(TypedDict):
+    """The delay-locked loop on the frames: the loop's slots follow it in "locked" mode."""
+
+    locked: bool
+    ppm: Annotated[float, Field(description="the device's clock against the host's: + fast")]
+    period_us: float
+    margin_us: Annotated[float, Field(description="the slot's end after the expected arrival")]
+    coasted: Annotated[int, Field(description="lost frames coasted over, in all")]
+
+
 class StatsRecord(TypedDict):
     """Once a second and at the end (channel ``/rigd/stats``)."""
 
@@ -192,5 +202,7 @@ class StatsRecord(TypedDict):
     valid_frames: int
     invalid_frames: int
     decoder: dict[str, object]  # the fields of rigd.core.protocol.DecoderStats
+    # the frames' clock as the cycle's DLL sees it (rigd/core/framelock.py)
+    lock: LockStats
     # records the log itself had to drop (its queue full), added by the MCAP sinks
     log_dropped: NotRequired[int]

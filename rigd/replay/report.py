@@ -71,6 +71,7 @@ def to_dict(s: Summary, against: RigConfig | None = None) -> dict[str, Any]:
             "missed_deadlines": s.missed,
             "over_budget_share": (s.over_budget / s.cycles) if s.cycles else None,
             "log_dropped": st.get("log_dropped"),
+            "lock": st.get("lock"),  # the frames' DLL at the end (logs before 17: none)
         },
         "control": {
             "steps": s.steps,
@@ -205,6 +206,18 @@ def _timing_lines(fr: dict[str, Any], lp: dict[str, Any]) -> list[str]:
         f"max {_ms(late['max'])}; {lp['missed_deadlines']} missed deadlines; "
         f"{_num(100 * (lp['over_budget_share'] or 0), '.2f')} % of cycles over budget "
         "(> half a period late)",
+        *_lock_lines(lp.get("lock")),
+    ]
+
+
+def _lock_lines(lock: dict[str, Any] | None) -> list[str]:
+    if lock is None:
+        return []
+    state = "locked" if lock["locked"] else "not locked"
+    return [
+        f"  frames' clock: {state}, device {lock['ppm']:+.1f} ppm against the host "
+        f"(period {lock['period_us']:.3f} µs), slot margin {lock['margin_us']:.0f} µs, "
+        f"{lock['coasted']} lost frames coasted"
     ]
 
 

@@ -24,6 +24,7 @@ from rigd.core.sink import Sink
 from rigd.runtime import loops, rt
 from rigd.runtime.hostclock import MonotonicClock
 from rigd.runtime.link import SerialLink
+from rigd.runtime.locked import locked
 from rigd.runtime.pacing import Pacer, make_pacer
 from rigd.runtime.timing import CycleObserver, LoopTiming
 from rigd.service import latch
@@ -33,6 +34,12 @@ from rigd.service.supervisor import Supervisor
 from rigd.units import NS
 
 log = structlog.get_logger("rigd")
+
+PACED_LOOPS: dict[str, loops.PacedLoop] = {
+    "fixed": loops.fixed_rate,
+    "frame": loops.frame_synchronised,
+    "locked": locked,
+}
 
 
 async def serve(
@@ -116,8 +123,7 @@ async def _session(
         )
         try:
             if paced is None:
-                frame = cfg.loop.mode == "frame"
-                paced = loops.frame_synchronised if frame else loops.fixed_rate
+                paced = PACED_LOOPS[cfg.loop.mode]
             await paced(runner, link, clock, pacer, observe or timing)
             # Belt and braces: the last command on the wire is a disarm.
             link.send(runner.cycle.disarm_frame())

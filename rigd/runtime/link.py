@@ -15,6 +15,7 @@ import serial
 import serial_asyncio_fast
 
 from rigd.core.clock import Clock
+from rigd.core.protocol import FrameSpotter
 from rigd.errors import LinkError
 
 
@@ -44,9 +45,11 @@ class SerialLink:
         self.rx_event: asyncio.Event | None = None  # set when bytes are waiting
         self.pending_bytes = 0  # received since the last take_rx
         self.last_arrival_ns = 0
-        # Frame-synchronised loops: called once pending_bytes reaches ready_bytes.
+        # The loops that wake on frames: called when bytes complete an orientation
+        # frame (either type); frames_ready counts them since the last take_rx.
         self.on_ready: Callable[[], None] | None = None
-        self.ready_bytes = 0
+        self.frames_ready = 0
+        self._spotter = FrameSpotter()
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -67,8 +70,11 @@ class SerialLink:
         self.bytes_rx += len(data)
         self.pending_bytes += len(data)
         self.last_arrival_ns = now
-        if self.on_ready is not None and self.pending_bytes >= self.ready_bytes:
-            self.on_ready()
+        if self.on_ready is not None:
+            found = self._spotter.feed(data)
+            self.frames_ready += found
+            if found:
+                self.on_ready()
         if self.rx_event is not None:
             self.rx_event.set()
 
@@ -81,6 +87,7 @@ class SerialLink:
     def take_rx(self) -> list[tuple[int, bytes]]:
         chunks, self._rx = self._rx, []
         self.pending_bytes = 0
+        self.frames_ready = 0
         if self.rx_event is not None:
             self.rx_event.clear()
         return chunks

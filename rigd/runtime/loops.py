@@ -28,7 +28,6 @@ from typing import Any
 
 import structlog
 
-from rigd.core.protocol import FrameType, frame_size
 from rigd.core.records import LogEvent
 from rigd.core.runner import Runner
 from rigd.runtime.hostclock import MonotonicClock
@@ -121,7 +120,7 @@ PacedLoop = Callable[
 ]
 
 
-class _End:
+class LoopEnd:
     """How a callback-driven loop ends: the coroutine awaits this, the callbacks
     resolve it (finished, or the exception a cycle raised, which is not the event
     loop's to swallow)."""
@@ -162,7 +161,7 @@ async def fixed_rate(
     runs in the pacer's own callback: nothing between the wake-up and the cycle."""
     period = runner.period_ns
     cycler = Cycler(runner, link, clock, observe)
-    end = _End(pacer, link)
+    end = LoopEnd(pacer, link)
     deadline = clock.now_ns() + period
 
     def tick() -> None:
@@ -200,9 +199,8 @@ async def frame_synchronised(
     callback runs the cycle.
     """
     watchdog = runner.period_ns * 3 // 2
-    link.ready_bytes = frame_size(FrameType.orientation(runner.cfg.serial.frame_type))
     cycler = Cycler(runner, link, clock, observe)
-    end = _End(pacer, link)
+    end = LoopEnd(pacer, link)
     last = clock.now_ns()
 
     def cycle(by_frame: bool) -> None:
@@ -223,7 +221,7 @@ async def frame_synchronised(
             end.stop(exc)
 
     def on_watchdog() -> None:
-        cycle(by_frame=link.pending_bytes >= link.ready_bytes)
+        cycle(by_frame=link.frames_ready > 0)
 
     def frame_ready() -> None:
         if not end.done:

@@ -86,6 +86,11 @@ def snapshot(runner: Runner, t_ns: int) -> dict[str, Any]:
         "missed_deadlines": snap.missed_deadlines,
         "fault": None if fault is None else fault.as_dict(),
         "waiting": None if snap.waiting is None else snap.waiting.as_dict(),
+        "lock": {
+            "locked": snap.lock.locked,
+            "ppm": round(snap.lock.ppm, 2),
+            "margin_us": round(snap.lock.margin_ns / 1000, 1),
+        },
         "locked": runner.locked or None,
         "stop_reason": runner.stop_reason or None,
     }

@@ -81,7 +81,11 @@ class SimDevice:
         self.last_cmd_ns = 0
         self.closed = False
         self._seq = {FrameType.STATUS: 0, frame_type: 0}
-        self._next_frame_ns = round(NS / cfg.frame_rate_hz)
+        # The MCU runs on its own crystal: its loop ticks, frame schedule and
+        # timestamps are in device time, clock_ppm off the host's.
+        self._dev_ns = 0
+        self._rate = 1.0 + cfg.clock_ppm * 1e-6
+        self._next_frame_ns = round(NS / cfg.frame_rate_hz)  # device time
         self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
         self._invalid_left = self.faults.invalid_frames
@@ -112,20 +116,28 @@ class SimDevice:
         self.throttle = cmd.throttle
 
     # -- device → host --------------------------------------------------------
+    def _host_ns(self, dev_ns: int) -> int:
+        """The host's time of a device time (they differ by clock_ppm)."""
+        return dev_ns if self._rate == 1.0 else round(dev_ns / self._rate)
+
     def next_event_ns(self) -> int:
-        """When the device next has something to send."""
-        return min(self._next_frame_ns, self._next_status_ns)
+        """When (host time) the device next has something to send."""
+        return self._host_ns(min(self._next_frame_ns, self._next_status_ns))
 
     def advance(self, t_ns: int) -> list[tuple[int, bytes]]:
-        """Run the MCU up to ``t_ns``; the frames it sent, with their send times."""
+        """Run the MCU up to host time ``t_ns``; the frames it sent, with their send times."""
         out: list[tuple[int, bytes]] = []
-        while self.t_ns + STEP_NS <= t_ns and not self.closed:
-            self.t_ns += STEP_NS
+        while not self.closed:
+            tick_ns = self._host_ns(self._dev_ns + STEP_NS)
+            if tick_ns > t_ns:
+                break
+            self._dev_ns += STEP_NS
+            self.t_ns = tick_ns
             self._tick(out)
         return out
 
     def _tick(self, out: list[tuple[int, bytes]]) -> None:
-        t_ns, t_s, f = self.t_ns, self.t_ns / NS, self.faults
+        t_ns, t_s, f = self.t_ns, self._dev_ns / NS, self.faults
         if f.active(f.close_at_s, t_s):
             self.closed = True
             return
@@ -139,11 +151,11 @@ class SimDevice:
         self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
         if f.active(f.push_at_s, t_s):
             self._push()
-        if t_ns >= self._next_frame_ns:
+        if self._dev_ns >= self._next_frame_ns:
             self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)
             if not f.active(f.stop_at_s, t_s):
                 self._emit(out, self._orientation_frame(t_ns, t_s))
-        if t_ns >= self._next_status_ns:
+        if self._dev_ns >= self._next_status_ns:
             self._next_status_ns += round(NS / self.cfg.status_rate_hz)
             self._emit(out, self._status_frame())
 
@@ -221,7 +233,7 @@ class SimDevice:
         f = self.faults
         seq = self._next_seq(self.frame_type)
         if self.trace is not None:
-            self.trace.append((t_ns // 1000, math.degrees(self.plant.s.theta)))
+            self.trace.append((self._dev_ns // 1000, math.degrees(self.plant.s.theta)))
         if self._frozen is not None:  # the link still works; clock and content do not
             return encode_orientation(seq, self._frozen[0], self._frozen[1], self.frame_type)
         m = self.true_matrix(t_s)
@@ -233,5 +245,5 @@ class SimDevice:
         scale, lim = (127.0, 127) if self.frame_type is FrameType.ORIENT8 else (16384.0, 32767)
         raw = np.clip(np.rint(m * scale), -lim, lim).astype(int).ravel().tolist()
         if f.active(f.freeze_at_s, t_s):
-            self._frozen = (t_ns // 1000, raw)
-        return encode_orientation(seq, t_ns // 1000, raw, self.frame_type)
+            self._frozen = (self._dev_ns // 1000, raw)
+        return encode_orientation(seq, self._dev_ns // 1000, raw, self.frame_type)

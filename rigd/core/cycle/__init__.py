@@ -30,7 +30,7 @@ from rigd.core.cycle.snapshot import CycleSnapshot
 from rigd.core.inputs import CycleInput
 from rigd.core.protocol import THROTTLE_FULL, encode_command
 from rigd.core.records import CycleRecord, LogEvent, StatsRecord
-from rigd.core.safety import Event, Fault, Refusal, RefusalCode, State
+from rigd.core.safety import Event, Fault, Refusal, State
 from rigd.units import NS
 
 __all__ = ["ControlCycle", "CycleOutput", "CycleSnapshot"]
@@ -177,13 +177,7 @@ class ControlCycle:
     def _refusal_now(self) -> Refusal | None:
         """Why the rig is not armed now, before its first arm (None once it has been)."""
         seq = self._seq
-        if seq.armed_once:
-            return None
-        if seq.state is State.LOCKED:
-            cause = self._last[0].run.locked if self._last else ""
-            why = "an earlier run ended unclean: `rigd clear-fault`, then restart"
-            return Refusal(RefusalCode.LATCHED, why, {"cause": cause})
-        return seq.refusal
+        return None if seq.armed_once else seq.refusal
 
     def counters(self, t_ns: int) -> StatsRecord:
         """The link's counters (the decoder's, the frames'), for the 1 Hz stats."""
@@ -197,6 +191,7 @@ class ControlCycle:
             "valid_frames": per.tracker.valid_frames,
             "invalid_frames": per.tracker.invalid_frames,
             "decoder": dec,
+            "lock": per.lock.stats(),
         }
 
     def record(self) -> CycleRecord:

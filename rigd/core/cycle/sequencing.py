@@ -34,6 +34,7 @@ class Sequencer:
         self.last_refusal: Refusal | None = None  # the latest there was, kept to the end
         # What a frame showed, waiting for the cycle's decision (the first per cycle)
         self._pending: Event | Fault | None = None
+        self._latch_cause = ""  # the fault latch's, once LOCKED
 
     def observe(self, per: Perception, arrival_ns: int) -> None:
         """A valid frame arrived: what it means in this state."""
@@ -77,6 +78,7 @@ class Sequencer:
         if run.release and self.state is State.RUN:
             return Event.RELEASE
         if pending is Event.FRAMES_OK and run.locked:
+            self._latch_cause = run.locked
             return Event.FRAMES_OK_LOCKED
         if pending is not None:
             return pending
@@ -173,5 +175,9 @@ class Sequencer:
             self.note(None, t_ns, cycle_index, events)
         elif new is State.CALIBRATE:
             self.note(None, t_ns, cycle_index, events)  # the frames are good again
+        elif new is State.LOCKED:
+            why = "an earlier run ended unclean: `rigd clear-fault`, then restart"
+            latched = Refusal(RefusalCode.LATCHED, why, {"cause": self._latch_cause})
+            self.note(latched, t_ns, cycle_index, events)
         self.state, self.state_since_ns = new, t_ns
         return True

@@ -1,0 +1,90 @@
+"""The delay-locked loop on the frames (rigd/core/framelock.py) and the frame
+spotter the frame-waking loops use: pure, so driven here frame by frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rigd.core.framelock import LOCK_AFTER, FrameLock
+from rigd.core.protocol import FrameSpotter, FrameType, encode_orientation, encode_status
+
+PERIOD_NS = 5_000_000
+
+
+def device_frames(
+    n: int, ppm: float, jitter_ns: float, seed: int = 1, drop_every: int = 0
+) -> list[tuple[int, int]]:
+    """(arrival on the host, MCU µs) of a device whose clock runs ``ppm`` fast, the
+    arrivals jittered (late only, as a transfer is), every ``drop_every``-th lost."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(1, n + 1):
+        if drop_every and k % drop_every == 0:
+            continue
+        host = k * PERIOD_NS / (1 + ppm * 1e-6) + abs(rng.normal(0, jitter_ns)) + 1e9
+        out.append((round(host), k * PERIOD_NS // 1000))
+    return out
+
+
+@pytest.mark.parametrize("ppm", [-200.0, 0.0, 200.0, 1000.0])
+def test_the_lock_finds_the_device_s_clock_and_predicts_its_frames(ppm: float) -> None:
+    """A device 200 ppm fast (or slow, or 1000 ppm fast), arrivals jittered by
+    100 µs: after 10 s the period is the device's within 5 ppm, and the next
+    frame's expected arrival is within the jitter of where it comes."""
+    lock = FrameLock(PERIOD_NS)
+    frames = device_frames(2001, ppm, 100_000)
+    for arrival, t_us in frames[:-1]:
+        lock.feed(arrival, t_us)
+    view = lock.view()
+    assert view.locked
+    assert view.ppm == pytest.approx(ppm, abs=5.0)
+    true_next = 2001 * PERIOD_NS / (1 + ppm * 1e-6) + 1e9
+    assert abs(view.next_ns - true_next) < 200_000, view.next_ns - true_next
+    # the margin covers the late side of the arrivals (their 99th percentile)
+    assert 200_000 <= view.margin_ns <= 400_000, view.margin_ns
+
+
+def test_lost_frames_are_coasted_not_taken_for_late_ones() -> None:
+    """One frame in ten lost: the MCU's time says how many periods passed, the lock
+    holds and counts them."""
+    lock = FrameLock(PERIOD_NS)
+    for arrival, t_us in device_frames(2000, 200.0, 50_000, drop_every=10):
+        lock.feed(arrival, t_us)
+    view = lock.view()
+    assert view.locked and view.coasted == 199
+    assert view.ppm == pytest.approx(200.0, abs=5.0)
+
+
+def test_a_stall_does_not_move_the_lock_and_a_long_one_unlocks_it() -> None:
+    """Five frames 30 ms late (the host stalled, then read them in a burst) leave the
+    prediction where it was; frames that stop for ten periods unlock it; it locks
+    again on their return, after LOCK_AFTER frames."""
+    lock = FrameLock(PERIOD_NS)
+    frames = device_frames(1500, 200.0, 20_000)
+    for arrival, t_us in frames[:1000]:
+        lock.feed(arrival, t_us)
+    before = lock.view()
+    for arrival, t_us in frames[1000:1005]:
+        lock.feed(arrival + 30_000_000 - (arrival - frames[1000][0]), t_us)
+    after = lock.view()
+    assert after.locked and after.period_ns == before.period_ns
+    lock.expire(frames[1005][0] + 20 * PERIOD_NS)
+    assert not lock.view().locked
+    for arrival, t_us in frames[1010 : 1010 + LOCK_AFTER + 1]:
+        lock.feed(arrival, t_us)
+    assert lock.view().locked
+
+
+def test_the_spotter_counts_complete_orientation_frames_of_either_type() -> None:
+    """Frames split anywhere across chunks, either type, a STATUS frame and noise
+    between them: each orientation frame is counted once, when its last byte is in."""
+    o8 = encode_orientation(1, 5000, [127, 0, 0, 0, 127, 0, 0, 0, 127], FrameType.ORIENT8)
+    o16 = encode_orientation(2, 10000, [16384, 0, 0, 0, 16384, 0, 0, 0, 16384], FrameType.ORIENT16)
+    stream = b"\x00\xa5" + o8 + encode_status(3, 1, 0) + b"\xa5\x5a\x7f" + o16 + o8
+    for cut in range(1, len(stream)):
+        spotter = FrameSpotter()
+        first, second = spotter.feed(stream[:cut]), spotter.feed(stream[cut:])
+        assert first + second == 3, cut
+    spotter = FrameSpotter()
+    assert spotter.feed(o16[:-1]) == 0 and spotter.feed(o16[-1:]) == 1
