@@ -22,9 +22,12 @@ from ptykit import device, rigd, run_until, send, sim, state_is
 from cyclekit import Driver
 from logcheck import only_log, read_log
 from rigd.config import RigConfig, load
+from rigd.core.protocol import Decoder, FrameType, Orientation
+from rigd.core.restpose import RestPose
 from rigd.core.runner import EXIT_NOT_ARMED, EXIT_OK
 from rigd.core.safety import RefusalCode, State
 from rigd.service import latch
+from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import VirtualRig
 
@@ -216,3 +219,21 @@ def test_a_kill_latches_only_once_the_motor_has_armed(
         held = latch.begin_run(state)
         assert (held is not None) is latched, held
         latch.end_run(state, None)
+
+
+def test_a_beam_at_rest_is_never_taken_for_a_swing() -> None:
+    """The simulated device's frames of a beam at rest, ORIENT8, over 60 noise seeds
+    and sensor mountings, straight into the rest-pose finder: the pose is always the
+    still one, never a "swing" of the noise. (Before the swing was looked for only
+    where the still test had had its whole window, 5 of these 60 were: a pty run
+    then failed the lift's axis check against the noise's random direction.)"""
+    for seed in range(60):
+        dev = SimDevice(
+            SIM.sim.model_copy(update={"seed": seed, "mounting_seed": seed}), FrameType.ORIENT8
+        )
+        rest, dec, m1 = RestPose(SIM.calibration), Decoder(), None
+        for t_ns, chunk in dev.advance(2_000_000_000):
+            for frame in dec.feed(chunk):
+                if isinstance(frame, Orientation) and m1 is None:
+                    m1 = rest.feed(t_ns, np.asarray(frame.matrix()))
+        assert m1 is not None and rest.swing is None, seed

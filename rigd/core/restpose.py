@@ -29,6 +29,7 @@ from rigd.units import NS
 
 ANALYSE_EVERY_NS = NS // 20  # the swing is looked at 20 times a second, not every frame
 _PERIOD_SPREAD = 1.25  # whole periods that differ more than this are not one swing
+_SWING_OVER_NOISE = 3.0  # a swing's amplitude against the rms motion off its line
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +76,11 @@ def fit_swing(
         values["accepts_deg"] = cfg.swing_off_axis_deg
         why = "the beam turns about more than one axis (handled, or the stand moved)"
         return SwingFit(swing, None, Refusal(RefusalCode.IRREGULAR_MOTION, why, values))
+    if amp_deg < max(cfg.still_tol_deg / 2, _SWING_OVER_NOISE * off_deg):
+        # No swing to speak of: motion the size of the noise, whose crossings and
+        # direction are the noise's. Not at rest either (the still test said so).
+        why = "the beam is not still, and moves too little to be a swing"
+        return SwingFit(swing, None, Refusal(RefusalCode.NOT_AT_REST, why, values))
     if len(periods) == 0 or float(periods.max()) > _PERIOD_SPREAD * float(periods.min()):
         why = "the beam is not at rest, and no whole swing period yet"
         return SwingFit(swing, None, Refusal(RefusalCode.NOT_AT_REST, why, values))
@@ -109,6 +115,7 @@ class RestPose:
         self._still: deque[tuple[int, Mat3]] = deque()
         self._long: deque[tuple[int, Mat3]] = deque()
         self._next_fit_ns = 0
+        self._still_rejected = False  # the still test had a whole window and said no
         self.fit: SwingFit | None = None  # the latest look at the swing
         self.swing: Swing | None = None  # the swing M1 came from (None: still)
 
@@ -131,7 +138,9 @@ class RestPose:
         win.append((t_ns, m))
         while win[0][0] < t_ns - int(self.cfg.swing_window_s * NS):
             win.popleft()
-        if t_ns < self._next_fit_ns or len(win) < 8:
+        # A swing is looked for only where the still test has had its window and
+        # said no: before, a beam at rest could pass noise off as a swing.
+        if t_ns < self._next_fit_ns or not self._still_rejected:
             return None
         self._next_fit_ns = t_ns + ANALYSE_EVERY_NS
         t_s = np.array([t for t, _ in win], dtype=np.float64) / NS
@@ -149,12 +158,14 @@ class RestPose:
         horizon = t_ns - int(self.cfg.still_window_s * NS)
         while win and win[0][0] < horizon:
             win.popleft()
+        self._still_rejected = False
         if win[0][0] > horizon + NS // 50 or len(win) < 3:
             return None  # the window does not span the required time yet
         stack = np.stack([w for _, w in win])
         mean = project_to_rotation(stack.mean(axis=0))
         # Every frame's angle from the window's mean pose, all at once.
         if math.degrees(float(angles_between(stack, mean).max())) > self.cfg.still_tol_deg:
+            self._still_rejected = True
             return None
         self.reset()
         return mean
