@@ -81,8 +81,10 @@ def loop_of(cfg: RigConfig) -> LoopSpec:
         noise_rad=cfg.sim.noise,
         rate_window=cfg.control.rate_window_frames,
         # the frame-synchronised loop answers each frame at once (frame → command
-        # about 0.13 ms); a fixed-rate one up to a period late
-        delay_frames=1 if cfg.loop.mode == "fixed" else 0,
+        # about 0.13 ms); a fixed-rate one up to a period late. The locked loop
+        # answers at once too, but runs as a fixed one until it has locked (and
+        # after a loss of lock): the tune takes that worse end.
+        delay_frames=0 if cfg.loop.mode == "frame" else 1,
     )
 
 

@@ -41,7 +41,7 @@ class LoopConfig(_Section):
         "auto", description="how the loop wakes: auto is timerfd on Linux"
     )
     mode: Literal["fixed", "frame", "locked"] = Field(
-        "fixed",
+        "locked",
         description="locked: the deadlines follow the device's frames (a DLL); "
         "frame: a cycle per orientation frame, the deadline as watchdog",
     )
