@@ -169,15 +169,10 @@ class ControlCycle:
             missed_deadlines=per.missed_deadlines,
             late_streak=per.late_streak,
             armed_once=seq.armed_once,
-            refusal=self._refusal_now(),
+            refusal=seq.refusal,  # cleared at ARMING, and never set after it
             last_refusal=seq.last_refusal,
             lock=per.lock.view(),
         )
-
-    def _refusal_now(self) -> Refusal | None:
-        """Why the rig is not armed now, before its first arm (None once it has been)."""
-        seq = self._seq
-        return None if seq.armed_once else seq.refusal
 
     def counters(self, t_ns: int) -> StatsRecord:
         """The link's counters (the decoder's, the frames'), for the 1 Hz stats."""
