@@ -180,15 +180,21 @@ def test_burst_of_non_rotations_is_rejected_then_faults_at_the_streak(tmp_path: 
 
 
 def test_short_burst_of_non_rotations_is_counted_without_a_fault(tmp_path: Path) -> None:
-    """A burst shorter than the streak limit: every frame rejected and counted,
-    no FAULT, the hold goes on."""
+    """A burst shorter than the streak limit, while holding: every frame rejected and
+    counted, no FAULT, the hold goes on. The burst comes 9 s into the device's time,
+    inside the judged hold (3 s into RUN to the landing, 12.5 s into the daemon's)
+    however long the daemon takes to start, up to 4.5 s; the test checks it did."""
     n = CFG.safety.invalid_streak // 2
-    with device(sim("--invalid-at", "5", "--invalid-frames", str(n))) as dev:
-        r = rigd("--port", dev.port, "--duration", "8", "--log-dir", str(tmp_path))
+    with device(sim("--invalid-at", "9", "--invalid-frames", str(n))) as dev:
+        r = rigd("--port", dev.port, "--duration", "16", "--log-dir", str(tmp_path))
     assert r.returncode == 0, r.stderr[-2000:]
     log = read_log(only_log(tmp_path))
     assert not log.faults()
     assert log.stats[-1]["invalid_frames"] == n
+    run = [c["t"] for c in log.cycles if c["state"] == "RUN"]
+    seen_s = next(s["t"] for s in log.stats if s["invalid_frames"] > 0)
+    # The stats come about once a second, so the burst was before the first that shows it.
+    assert run[0] + 3.0 < seen_s and seen_s - 1.5 < run[-1], (run[0], seen_s, run[-1])
     assert log.hold_error_deg(after_s=3.0, target_deg=90.0) < 1.0
 
 
@@ -213,6 +219,10 @@ def test_one_percent_of_bytes_corrupted_for_a_minute(tmp_path: Path) -> None:
     log = read_log(only_log(logs))
     assert not log.faults()
     assert dev.summary["frames_corrupted"] > 1000
+    # No more than one cycle per frame period: a corrupted frame wakes no cycle of its
+    # own (the locked loop, the default, once ran 15 % more cycles than the rate here).
+    span_s = log.cycles[-1]["t"] - log.cycles[0]["t"]
+    assert len(log.cycles) <= span_s * CFG.loop.rate_hz * 1.005 + 1, (len(log.cycles), span_s)
     assert true_hold_error_deg(log, trace, after_s=3.0, target_deg=90.0) < 1.0
     assert log.hold_error_deg(after_s=3.0, target_deg=90.0) < 1.0
 

@@ -88,3 +88,15 @@ def test_the_spotter_counts_complete_orientation_frames_of_either_type() -> None
         assert first + second == 3, cut
     spotter = FrameSpotter()
     assert spotter.feed(o16[:-1]) == 0 and spotter.feed(o16[-1:]) == 1
+
+
+def test_the_spotter_does_not_count_a_corrupted_frame() -> None:
+    """A frame with one byte flipped is not counted (the decoder drops it, and a
+    wake-up on it would run a cycle with nothing new), the good frame after it is,
+    and so is a good frame that begins inside the corrupted one's bytes."""
+    o8 = encode_orientation(1, 5000, [127, 0, 0, 0, 127, 0, 0, 0, 127], FrameType.ORIENT8)
+    bad = bytearray(o8)
+    bad[7] ^= 0x10
+    assert FrameSpotter().feed(bytes(bad) + o8) == 1
+    truncated = o8[:-4]  # a frame cut short: the next one's bytes complete "its" length
+    assert FrameSpotter().feed(truncated + o8) == 1

@@ -41,6 +41,7 @@ class LockView(NamedTuple):
 
     locked: bool
     next_ns: int  # the next frame's expected arrival (0 before any frame)
+    next_us: int  # its MCU time
     period_ns: float  # the device's frame period on the host's clock
     margin_ns: int  # how long after the expected arrival the deadline is
     ppm: float  # the device's clock against the host's: + runs fast
@@ -152,6 +153,7 @@ class FrameLock:
         return LockView(
             locked=self.locked,
             next_ns=0 if nxt is None else round(nxt),
+            next_us=(self._last_us + self.nominal_ns // 1000) % _U32,
             period_ns=self._period,
             margin_ns=self._margin_ns,
             ppm=self._ppm(),

@@ -251,12 +251,16 @@ _ORIENTATION_SIZES: Final = {int(t): frame_size(t) for t in (FrameType.ORIENT8, 
 
 class FrameSpotter:
     """Counts the orientation frames (either type) that the bytes so far complete,
-    for the loops that wake on one. It checks the sync and the type, not the CRC:
-    the cycle's decoder decides what a frame is worth; a false wake-up only runs a
-    cycle a little early."""
+    for the loops that wake on one. It checks the sync, the type and the CRC, as the
+    decoder does: a wake-up on a frame the decoder then drops would run a cycle
+    with no new frame in it, early in its slot (with 1 % of the bytes corrupted, a
+    quarter of the frames). What a good frame is worth is still the decoder's call.
+    ``newest_us`` is the MCU time of the newest frame counted: the locked loop runs
+    a cycle on the frame its slot is for, not on an old one that came late."""
 
     def __init__(self) -> None:
         self._buf = bytearray()
+        self.newest_us: int | None = None
 
     def feed(self, data: bytes) -> int:
         buf = self._buf
@@ -268,8 +272,13 @@ class FrameSpotter:
                 i = buf.find(SYNC, i + 1)
             elif i + size > len(buf):
                 break  # a frame begun, not yet complete
+            elif crc16(memoryview(buf)[i + 2 : i + size - CRC_LEN]) != int.from_bytes(
+                buf[i + size - CRC_LEN : i + size], "little"
+            ):  # corrupt: resynchronise from the next sync, as the decoder does
+                i = buf.find(SYNC, i + 1)
             else:
                 found += 1
+                self.newest_us = int.from_bytes(buf[i + HEADER_LEN : i + HEADER_LEN + 4], "little")
                 i = buf.find(SYNC, i + size)
         # Keep what may still become a frame: from its start, or a last byte that may
         # be the first half of a sync.

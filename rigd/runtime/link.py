@@ -78,6 +78,11 @@ class SerialLink:
         if self.rx_event is not None:
             self.rx_event.set()
 
+    @property
+    def newest_frame_us(self) -> int | None:
+        """The MCU time of the newest orientation frame in (the spotter's)."""
+        return self._spotter.newest_us
+
     def on_lost(self, exc: Exception | None) -> None:
         self.up = False
         self.lost_reason = str(exc) if exc else "closed"

@@ -5,9 +5,11 @@ arrival, from the delay-locked loop the cycle keeps on the frames
 (:mod:`rigd.core.framelock`): the slot opens half a period before the next
 frame is expected and closes a margin after (the margin covers the late side of
 the arrivals: their 99th percentile, at least ``loop.lock_margin_us``). The
-cycle runs the moment an orientation frame is in within the slot, or at the
-slot's end, its deadline, without one. A deadline stays a deadline: a lost
-frame is coasted, and the cycle runs anyway.
+cycle runs the moment the slot's frame (by the MCU's timestamp, or a newer one)
+is in within the slot, or at the slot's end, its deadline, without it. A
+deadline stays a deadline: a lost frame is coasted, and the cycle runs anyway;
+a late one is taken by the next slot's cycle. One cycle per slot, whatever
+wakes it: the loop's rate is the device's.
 
 So the loop's rate is the device's, whatever its crystal (no phase walking
 through the period, no saw-tooth in the frames' age), a frame is answered as
@@ -26,20 +28,35 @@ from rigd.runtime.loops import Cycler, LoopEnd
 from rigd.runtime.pacing import Pacer
 from rigd.runtime.timing import CycleObserver
 
+_U32 = 1 << 32
+
 
 class _Slots:
-    """Where the next cycle may run: from ``open_ns`` (a frame in runs it) to
-    ``deadline_ns`` (it runs regardless)."""
+    """Where the next cycle may run: from ``open_ns`` (its frame in runs it) to
+    ``deadline_ns`` (it runs regardless). Its frame is the one the device sends at
+    ``frame_us`` on its own clock, or a newer one: a frame that missed its own
+    slot's deadline and comes in the next slot's is used by the next cycle, and
+    does not run one early on a half-period-old frame."""
 
     def __init__(self, runner: Runner, first_deadline_ns: int) -> None:
         self.runner = runner
         self.period_ns = runner.period_ns
         self.open_ns = self.deadline_ns = first_deadline_ns
+        self.frame_us: int | None = None  # None: any frame (not locked)
+        self._slot_ns: float | None = None  # the expected arrival the last cycle's slot was for
+
+    def wants(self, t_us: int | None) -> bool:
+        """Is a frame sent at ``t_us`` this slot's, or newer (half a period's slack)?"""
+        if self.frame_us is None or t_us is None:
+            return True
+        half_us = self.period_ns // 2000
+        return (t_us - self.frame_us + half_us) % _U32 < _U32 // 2
 
     def plan(self, now_ns: int) -> None:
         """The slot after a cycle that ran at ``now_ns``."""
         lock = self.runner.cycle.snapshot.lock
         if not lock.locked:  # the nominal grid, as the fixed-rate loop
+            self._slot_ns = self.frame_us = None
             nxt = self.deadline_ns + self.period_ns
             if now_ns >= nxt:  # overran past the next slot: skip to the next future one
                 nxt += ((now_ns - nxt) // self.period_ns + 1) * self.period_ns
@@ -47,8 +64,14 @@ class _Slots:
             return
         period = lock.period_ns
         expected = float(lock.next_ns)  # the next frame not yet used, if it came in time
-        while expected + lock.margin_ns <= now_ns:  # lost or late: the one after
+        frame_us = lock.next_us
+        # One cycle per slot: a cycle that ran on a frame the cycle then refused (not a
+        # rotation) leaves that frame "not yet used", and must not earn its slot a second.
+        floor = -float("inf") if self._slot_ns is None else self._slot_ns + period / 2
+        while expected + lock.margin_ns <= now_ns or expected < floor:  # lost, late, or run
             expected += period
+            frame_us += self.period_ns // 1000
+        self._slot_ns, self.frame_us = expected, frame_us % _U32
         self.open_ns = round(expected - period / 2)
         self.deadline_ns = round(expected) + lock.margin_ns
 
@@ -79,17 +102,20 @@ async def locked(
         except Exception as exc:
             end.stop(exc)
 
+    def slot_frame_in() -> bool:
+        return link.frames_ready > 0 and slots.wants(link.newest_frame_us)
+
     def on_timer() -> None:
         if clock.now_ns() >= slots.deadline_ns:
             run(by_frame=False)
-        elif link.frames_ready:  # the slot opened on a frame that came early
+        elif slot_frame_in():  # the slot opened on its frame, which came early
             run(by_frame=True)
         else:
             pacer.call_at(clock.origin_ns + slots.deadline_ns, on_timer)
 
     def frame_ready() -> None:
-        if end.done:
-            return
+        if end.done or not slots.wants(link.newest_frame_us):
+            return  # an old frame, late: the slot's cycle takes it, on its frame or deadline
         if clock.now_ns() >= slots.open_ns:
             run(by_frame=True)
         else:  # early (a burst): its slot opens soon
