@@ -91,6 +91,7 @@ def _measure(log: Any, rate_hz: int, mode: str) -> dict[str, Any]:
         "frame_to_command_us": timing["frame_to_command_us"],
         "lateness_us": timing["lateness_us"],
         "work_us": timing["work_us"],
+        "write_us": timing.get("write_us"),  # the port write, part of the work
         "lock": lock,
         "series": (t - t0).round(3).tolist()[::10],
         "series_age_us": age.round(1).tolist()[::10],

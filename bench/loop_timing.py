@@ -74,7 +74,9 @@ class Recorder:
     def __init__(self) -> None:
         self.deadline, self.woke, self.sent, self.frame = (array("q") for _ in range(4))
 
-    def __call__(self, deadline_ns: int, woke_ns: int, sent_ns: int, frame_ns: int) -> None:
+    def __call__(
+        self, deadline_ns: int, woke_ns: int, ready_ns: int, sent_ns: int, frame_ns: int
+    ) -> None:
         self.deadline.append(deadline_ns)
         self.woke.append(woke_ns)
         self.sent.append(sent_ns)

@@ -398,3 +398,5 @@ def test_frame_synchronised_mode_holds_and_answers_each_frame_at_once(tmp_path: 
     assert abs(new_frame - len(log.cycles)) <= 0.01 * len(log.cycles)
     (timing,) = [e for e in log.events if e["kind"] == "timing"]
     assert timing["frame_to_command_us"]["p50"] < 5000 / 2  # well inside one period
+    # The port write is part of the cycle's work, each cycle, so at every quantile.
+    assert all(timing["write_us"][q] <= timing["work_us"][q] for q in ("p50", "p90", "p99"))

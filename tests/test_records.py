@@ -116,7 +116,7 @@ def test_the_events_only_the_daemon_writes_validate_too() -> None:
     ctl = [e for e in sink.events if e["kind"] == "ctl"]
     assert [e["cmd"] for e in ctl] == ["setpoint", "land"]  # type: ignore[typeddict-item]
     timing = LoopTiming()
-    timing(0, 10_000, 60_000, 5_000)
+    timing(0, 10_000, 40_000, 60_000, 5_000)
     events = [*ctl, {"t": 1.0, "kind": "timing", **timing.summary()}]
     schema = channels()["/rigd/event"]
     for event in events:

@@ -157,7 +157,8 @@ class LoopSummary(TypedDict):
     """How well the loop kept time over a run (:class:`rigd.runtime.timing.LoopTiming`)."""
 
     lateness_us: Quantiles
-    work_us: Quantiles
+    work_us: Quantiles  # from the wake-up to the port's write returned
+    write_us: Quantiles  # the port write alone (part of the work)
     frame_to_command_us: Quantiles
 
 

@@ -90,11 +90,13 @@ class Cycler:
 
     def run(self, deadline_ns: int, now_ns: int, late_ns: int) -> None:
         runner, link = self.runner, self.link
-        link.send(runner.command(now_ns, late_ns, link.take_rx(), link.up, link.lost_reason))
+        tx = runner.command(now_ns, late_ns, link.take_rx(), link.up, link.lost_reason)
+        ready_ns = self.clock.now_ns() if self.observe is not None else 0
+        link.send(tx)
         if self.observe is not None:
             arrival = runner.cycle.snapshot.frame_arrival_ns
             new = arrival if arrival != self._last_arrival else -1
-            self.observe(deadline_ns, now_ns, self.clock.now_ns(), new)
+            self.observe(deadline_ns, now_ns, ready_ns, self.clock.now_ns(), new)
             self._last_arrival = arrival
         # After the command: the log's bookkeeping and its pipe never delay it.
         runner.record()
