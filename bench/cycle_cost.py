@@ -1,8 +1,15 @@
-"""How long one ControlCycle.step takes, on the in-process simulated rig.
+"""How long one cycle takes, on the in-process simulated rig: warm, and cold.
 
 Plain command, not a test: `python bench/cycle_cost.py`. Prints the median and
-p99 of the step time over a 20 s run (4000 cycles), for five repeats, and
-writes bench/results/cycle_cost.json.
+p99 of `Runner.tick` (the whole cycle: command, record, hand-off to an
+in-memory sink) over a 20 s run (4000 cycles), for five repeats, and writes
+bench/results/cycle_cost.json.
+
+"Warm" runs the cycles back to back, as this bench always did. "Cold" sleeps one
+loop period before each, as the daemon does between cycles: on a shared VM the
+caches are someone else's by then, and the same code takes several times as
+long. Only the command part (`Runner.command`, frame → command) is timed cold,
+against the same part warm, in the same run (their ratio is the figure to quote).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from rigd.sim.virtual import VirtualLink
 
 
 def one_run(duration_s: float = 20.0) -> list[float]:
+    """`Runner.tick`, back to back (µs per cycle)."""
     cfg = RigConfig()
     clock = SimClock(3_000_000)
     link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT8), clock)
@@ -38,27 +46,61 @@ def one_run(duration_s: float = 20.0) -> list[float]:
     return costs
 
 
+def command_run(sleep_s: float, duration_s: float = 12.0) -> list[float]:
+    """`Runner.command` in RUN (µs), each after sleeping ``sleep_s`` (0: warm)."""
+    cfg = RigConfig()
+    clock = SimClock(3_000_000)
+    link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT8), clock)
+    runner = Runner(cfg, MemorySink(), duration_s)
+    costs = []
+    while not runner.finished:
+        rx = link.take_rx()
+        if sleep_s:
+            time.sleep(sleep_s)
+        t0 = time.perf_counter_ns()
+        tx = runner.command(clock.t_ns, 0, rx, link.up)
+        cost = (time.perf_counter_ns() - t0) / 1000
+        if runner.cycle.snapshot.state.value == "RUN":
+            costs.append(cost)
+        runner.record()
+        link.send(tx)
+        clock.advance(runner.period_ns)
+    return costs
+
+
+def _stats(costs: list[float]) -> dict[str, float]:
+    costs = sorted(costs)
+    return {
+        "p50_us": statistics.median(costs),
+        "p99_us": costs[int(0.99 * len(costs))],
+        "max_us": costs[-1],
+    }
+
+
 def main() -> None:
-    runs = []
-    for _ in range(5):
-        costs = sorted(one_run())
-        runs.append(
-            {
-                "p50_us": statistics.median(costs),
-                "p99_us": costs[int(0.99 * len(costs))],
-                "max_us": costs[-1],
-            }
-        )
+    runs = [_stats(one_run()) for _ in range(5)]
+    period_s = 1.0 / RigConfig().loop.rate_hz
+    pairs = []
+    for _ in range(3):  # interleaved: the machine's speed drifts within minutes
+        warm, cold = _stats(command_run(0.0)), _stats(command_run(period_s))
+        pairs.append({"warm": warm, "cold": cold, "ratio_p50": cold["p50_us"] / warm["p50_us"]})
     result = {
         "what": "Runner.tick (ControlCycle.step + hand-off to an in-memory sink), 4000 cycles",
         "machine": f"{platform.machine()}, {platform.python_implementation()} "
         f"{platform.python_version()}",
         "median_of_runs": {k: statistics.median(r[k] for r in runs) for k in runs[0]},
         "runs": runs,
+        "command_warm_cold": {
+            "what": "Runner.command in RUN, back to back (warm) and after sleeping one "
+            f"period, {period_s * 1e3:.0f} ms (cold); 3 interleaved pairs",
+            "median_ratio_p50": statistics.median(p["ratio_p50"] for p in pairs),
+            "pairs": pairs,
+        },
     }
     out = Path(__file__).parent / "results" / "cycle_cost.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result["median_of_runs"], indent=2))
+    print(json.dumps({k: v for k, v in result["command_warm_cold"].items() if k != "pairs"}))
 
 
 if __name__ == "__main__":

@@ -26,13 +26,15 @@ def _config(tmp_path: Path, mode: str, frame_type: str = "orient8") -> Path:
 
 
 def test_the_locked_loop_follows_a_fast_device_and_replays_exactly(tmp_path: Path) -> None:
-    """A device whose clock runs 200 ppm fast, 2 % of its frames lost: the loop
-    locks (the log's stats), reads the device's rate (within 100 ppm of 200: the
-    simulator takes its own pauses out of the device's time), coasts the lost
-    frames, answers the frames as they come (each new frame's age when its cycle
-    runs, p50 under a quarter of a period), holds, and `rigd replay --verify`
-    re-executes the run exactly, lost frames included."""
-    with device(sim("--clock-ppm", "200", "--drop-rate", "0.02")) as dev:
+    """A device whose clock runs 200 ppm fast, 2 % of its frames lost and 0.2 % of
+    its bytes corrupted: the loop locks (the log's stats), reads the device's rate
+    (within 100 ppm of 200: the simulator takes its own pauses out of the device's
+    time), coasts the lost frames, runs one cycle per frame period (a corrupted
+    frame wakes none), answers the frames as they come (each new frame's age when
+    its cycle runs, p50 under a quarter of a period), holds, and `rigd replay
+    --verify` re-executes the run exactly, lost and corrupted frames included."""
+    flags = ["--clock-ppm", "200", "--drop-rate", "0.02", "--corrupt-rate", "0.002"]
+    with device(sim(*flags)) as dev:
         r = rigd(
             "--port", dev.port, "--config", str(_config(tmp_path, "locked")),
             "--duration", "16", "--raw", "--log-dir", str(tmp_path),
@@ -43,6 +45,9 @@ def test_the_locked_loop_follows_a_fast_device_and_replays_exactly(tmp_path: Pat
     lock = log.stats[-1]["lock"]
     assert lock["locked"] and abs(lock["ppm"] - 200) < 100, lock
     assert lock["coasted"] >= 0.01 * dev.summary["frames_sent"], (lock, dev.summary)
+    assert dev.summary["frames_corrupted"] > 0, dev.summary
+    span_s = log.cycles[-1]["t"] - log.cycles[0]["t"]
+    assert len(log.cycles) <= span_s / PERIOD_S * 1.005 + 1, (len(log.cycles), span_s)
     assert log.hold_error_deg(after_s=6.0, target_deg=90.0) < 1.0
     fresh = [b["frame_age"] for a, b in pairwise(log.cycles) if a["frame_seq"] != b["frame_seq"]]
     fresh.sort()
