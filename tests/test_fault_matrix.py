@@ -179,6 +179,25 @@ def test_burst_of_non_rotations_is_rejected_then_faults_at_the_streak(tmp_path: 
     assert_motor_off_from(log, faulted, dev.summary)
 
 
+def test_a_push_while_holding_is_reported_by_replay(tmp_path: Path) -> None:
+    """`rigd sim --push-at 9 --push-for 0.1`: a hand pushes the held beam up for a
+    tenth of a second and lets go; no FAULT (the PID brings it back), and `rigd
+    replay` reports one disturbance while holding 90°, with its peak and recovery
+    (tests/test_replay.py checks the figures' definitions)."""
+    with device(sim("--push-at", "9", "--push-for", "0.1")) as dev:
+        r = rigd("--port", dev.port, "--duration", "16", "--log-dir", str(tmp_path))
+    assert r.returncode == 0, r.stderr[-2000:]
+    path = only_log(tmp_path)
+    assert not read_log(path).faults()
+    rep = subprocess.run(
+        [*RIGD, "replay", str(path), "--json"], capture_output=True, text=True, timeout=120
+    )
+    assert rep.returncode == 0, rep.stderr
+    (d,) = json.loads(rep.stdout)["control"]["disturbances"]
+    assert abs(d["target_deg"] - 90.0) < 0.01 and d["peak_deviation_deg"] > 4.0, d
+    assert d["recovery_s"] is not None and d["recovery_s"] < 3.0, d
+
+
 def test_short_burst_of_non_rotations_is_counted_without_a_fault(tmp_path: Path) -> None:
     """A burst shorter than the streak limit, while holding: every frame rejected and
     counted, no FAULT, the hold goes on. The burst comes 9 s into the device's time,

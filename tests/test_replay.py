@@ -294,3 +294,32 @@ def test_verify_says_why_a_log_without_raw_bytes_cannot_be_re_executed(
     err = capsys.readouterr().err
     assert "log.raw = false" in err and len(err.strip().splitlines()) == 1
     assert summarize(path)["sanity"]["empty_channels"] == []
+
+
+def test_a_push_while_holding_is_one_disturbance_with_its_recovery(tmp_path: Path) -> None:
+    """A hand pushes the held beam up at 90°/s for 0.1 s (the simulated rig's
+    `--push-at 8 --push-for 0.1`): one disturbance, from the push, above the
+    setpoint, recovered; every sample from its recovery to the hold's end is inside
+    its band and the one before is not (the settling time's definition)."""
+    path = simulated_log(tmp_path / "push.mcap", 14.0, FaultPlan(push_at_s=8.0, push_for_s=0.1))
+    control = summarize(path)["control"]
+    found = control["disturbances"]  # type: ignore[index]
+    assert len(found) == 1, found
+    (d,) = found
+    climb = control["steps"][0]  # type: ignore[index]
+    assert climb["t_start"] + climb["duration_s"] < d["t_start"]  # the push is not its overshoot
+    assert abs(d["t_start"] - 8.0) < 0.05, d
+    assert d["target_deg"] == pytest.approx(90.0, abs=1e-3) and d["peak_deviation_deg"] > 4.0, d
+    assert d["recovery_s"] is not None and 0.0 < d["recovery_s"] < 3.0, d
+    cycles, _ = independent_read(path)
+    held = [c for c in cycles if c["state"] == "RUN" and c["t"] >= d["t_start"]]
+    back = d["t_start"] + d["recovery_s"]
+    off = [abs(math.degrees(c["theta"]) - 90.0) for c in held]
+    after = [e for c, e in zip(held, off, strict=True) if c["t"] >= back - 1e-9]
+    before = [e for c, e in zip(held, off, strict=True) if c["t"] < back - 1e-9]
+    assert max(after) < d["band_deg"] <= before[-1]
+
+
+def test_steps_are_not_disturbances(steps_log: Path) -> None:
+    """The profile's three steps (90°, 60°, 120°) and their holds: no disturbance."""
+    assert summarize(steps_log)["control"]["disturbances"] == []  # type: ignore[index]

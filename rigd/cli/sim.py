@@ -37,6 +37,7 @@ _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--shake-at": ("shake_at_s", float, "a hand shakes the stand about two axes from SECONDS"),
     "--shake-deg": ("shake_deg", float, "how far it shakes, deg"),
     "--push-rate": ("push_deg_s", float, "how fast the hand pushes, deg/s"),
+    "--push-for": ("push_for_s", float, "the hand lets go after SECONDS (default: to the stop)"),
 }
 
 

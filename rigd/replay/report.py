@@ -75,6 +75,7 @@ def to_dict(s: Summary, against: RigConfig | None = None) -> dict[str, Any]:
         },
         "control": {
             "steps": s.steps,
+            "disturbances": s.disturbances,
             "saturated_s": s.saturated_s,
             "i_clamped_s": s.i_clamped_s,
             "max_tilt_deg": s.max_tilt_deg,
@@ -236,6 +237,17 @@ def _control_lines(c: dict[str, Any]) -> list[str]:
             f"{_num(st['settling_time_s'])} s, overshoot {st['overshoot_pct']:.2f} %, "
             f"steady-state error {_num(st['steady_state_error_deg'])}°, peak "
             f"{st['peak_deg']:.2f}° (offset-corrected)"
+        )
+    for k, d in enumerate(c.get("disturbances", []), 1):
+        back = d["recovery_s"]
+        lines.append(
+            f"  disturbance {k} holding {d['target_deg']:.1f}° at {d['t_start']:.3f} s: peak "
+            f"{d['peak_deviation_deg']:+.2f}° after {d['peak_time_s']:.3f} s, "
+            + (
+                f"back within ±{d['band_deg']:.2f}° after {back:.3f} s"
+                if back is not None
+                else "not back within the band before the hold ended"
+            )
         )
     return lines
 

@@ -25,6 +25,7 @@ from rigd.core.records import (
     StateEvent,
     StatsRecord,
 )
+from rigd.replay.disturbances import DisturbanceTracker
 from rigd.replay.mcapscan import ScanReport
 from rigd.replay.steps import StepTracker
 from rigd.runtime.timing import Histogram
@@ -66,6 +67,7 @@ class Summary:
     end: EndEvent | None = None
     stats: StatsRecord | None = None
     steps: list[dict[str, Any]] = field(default_factory=list)
+    disturbances: list[dict[str, Any]] = field(default_factory=list)  # while holding
     late: Histogram = field(default_factory=Histogram)
     age: Histogram = field(default_factory=Histogram)
     over_budget: int = 0
@@ -88,6 +90,7 @@ class Summarizer:
         self.s = Summary(report)
         self._recent: deque[CycleRecord] = deque(maxlen=10)
         self._step: StepTracker | None = None
+        self._disturbances = DisturbanceTracker()
         self._series: list[tuple[float, float]] | None = None
         self._period = 0.005
         self._i_limit = math.inf
@@ -120,6 +123,8 @@ class Summarizer:
                 handler(orjson.loads(data))
         self._close_step()
         self._close_state()
+        self._disturbances.close()
+        self.s.disturbances = self._disturbances.found
         return self.s
 
     # -- per message ------------------------------------------------------------
@@ -146,10 +151,11 @@ class Summarizer:
             if tilt is not None:
                 s.max_tilt_deg = max(s.max_tilt_deg, abs(math.degrees(tilt)))
         self._recent.append(c)
+        pushed = self._disturbances.add(t, theta, c["setpoint"], state == "RUN")
         if self._step is not None:
-            if flying and theta is not None:
+            if flying and theta is not None and not pushed:
                 self._add_to_step(t, theta)
-            else:
+            else:  # landed, lost, or its hold disturbed: the step's response is over
                 self._close_step()
         pid = (c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"])
         s.series.add((t, theta, *pid, c["frame_age"], c["late"], state))

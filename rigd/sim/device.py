@@ -149,7 +149,7 @@ class SimDevice:
             self.armed, self.throttle, self.watchdog_flag = False, 0, True
         self.plant.gravity_scale = math.cos(f.tip_rad(t_s))
         self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
-        if f.active(f.push_at_s, t_s):
+        if f.pushing(t_s):
             self._push()
         if self._dev_ns >= self._next_frame_ns:
             self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)

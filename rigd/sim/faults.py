@@ -25,6 +25,7 @@ class FaultPlan(BaseModel):
     blocked: bool = Field(False, description="the beam cannot move")
     push_at_s: float | None = Field(None, ge=0.0, description="a hand pushes the beam up")
     push_deg_s: float = Field(90.0, gt=0.0, le=10_000.0, description="how fast it pushes")
+    push_for_s: float | None = Field(None, gt=0.0, description="then lets go; None: to the stop")
     sensor_fault_at_s: float | None = Field(None, ge=0.0, description="STATUS sensor-fault bit")
     invalid_at_s: float | None = Field(None, ge=0.0, description="burst of non-rotations")
     invalid_frames: int = Field(20, ge=1, le=1_000_000)
@@ -46,6 +47,10 @@ class FaultPlan(BaseModel):
             return 0.0, 0.0
         a, tau = math.radians(self.shake_deg), t_s - self.shake_at_s
         return a * math.sin(2 * math.pi * 0.9 * tau), a * math.sin(2 * math.pi * 1.7 * tau + 1.0)
+
+    def pushing(self, t_s: float) -> bool:
+        at, length = self.push_at_s, self.push_for_s
+        return at is not None and t_s >= at and (length is None or t_s < at + length)
 
     @staticmethod
     def active(at_s: float | None, t_s: float) -> bool:
