@@ -1,14 +1,20 @@
 """Disturbances while holding: a push, a gust, a hand on the beam.
 
-A hold is a setpoint that has stopped moving, with the beam inside the band
-around it (2 % of the angle from rest, as the step's settling band, and at least
-``MIN_BAND_DEG``, so that a small angle's band is not narrower than ORIENT8's
-quantisation) for ``QUIET_S``. A disturbance begins at the first sample outside
-the band; it is over once the beam has been back inside for ``QUIET_S``, and its
-recovery time runs to the first sample of that return (the step's settling
-time, measured from the first sample out). Its peak is the largest deviation
-from the setpoint, signed (+ above it). A setpoint that moves ends a hold and
-the disturbance in it, which is then not recovered: a step is not one.
+A hold is a setpoint that has stopped moving, in RUN, with the beam inside the
+band around it for ``QUIET_S``. The band is the settling band of the step that
+reached the hold (2 % of its size, as in :mod:`.steps`), or 2 % of the angle from
+rest where no step did; at least ``MIN_BAND_DEG`` either way, so that a small
+step's band is not narrower than the measured angle's own noise (ORIENT8's
+quantisation and the sensor's: peaks of 0.6–0.8° while holding still; with a
+floor of 0.5° a 30° step's holds showed five "disturbances"). So a hold begins only
+where its step has settled, and an underdamped tail is the step's, not a
+disturbance. A disturbance begins at the first sample outside the band; it is
+over once the beam has been back inside for ``QUIET_S``, and its recovery time
+runs to the first sample of that return (the step's settling time, measured from
+the first sample out). Its peak is the largest deviation from the setpoint,
+signed (+ above it). A setpoint that moves, or a state other than RUN, ends a
+hold and the disturbance in it, which is then not recovered: a step is not one.
+Samples without an angle (a non-finite estimate) are skipped.
 
 Only the running extremes are kept, so a log of any length costs constant memory.
 """
@@ -22,11 +28,12 @@ from typing import Any
 from rigd.replay.steps import SETTLING
 
 QUIET_S = 0.5
-MIN_BAND_DEG = 0.5
+MIN_BAND_DEG = 1.0
 
 
-def band_rad(setpoint_rad: float) -> float:
-    return max(SETTLING * abs(setpoint_rad), math.radians(MIN_BAND_DEG))
+def band_rad(size_rad: float) -> float:
+    """The band for a hold reached by a step of ``size_rad`` (or that far from rest)."""
+    return max(SETTLING * abs(size_rad), math.radians(MIN_BAND_DEG))
 
 
 @dataclass
@@ -50,37 +57,60 @@ class _Open:
 
 
 class DisturbanceTracker:
-    """Feed it every cycle (``holding``: the state is RUN); read :attr:`found`."""
+    """Feed it every cycle; read :attr:`found`."""
 
     def __init__(self) -> None:
         self.found: list[dict[str, Any]] = []
         self._setpoint: float | None = None
-        self._inside_since: float | None = None
+        self._band = 0.0
+        self._inside: tuple[float, float] | None = None  # (first, last) inside, this stretch
         self._open: _Open | None = None
 
-    def add(self, t: float, theta: float | None, setpoint: float | None, holding: bool) -> bool:
-        """One cycle; True when a disturbance begins at it (the step it interrupts
-        is over: its metrics must not count the push)."""
-        if not holding or theta is None or setpoint is None or setpoint != self._setpoint:
+    def add(
+        self,
+        t: float,
+        theta: float | None,
+        setpoint: float | None,
+        holding: bool,
+        step_rad: float | None = None,
+    ) -> bool:
+        """One cycle (``holding``: in RUN; ``step_rad``: the size of the step that
+        set this setpoint, if one did). True when a disturbance begins at it: the
+        step it interrupts is over, and its metrics must not count the push."""
+        if holding and theta is None:
+            return False
+        if not holding or setpoint is None or setpoint != self._setpoint:
             self.close()
-            self._setpoint = setpoint if holding and theta is not None else None
-            self._inside_since = None
+            self._setpoint = setpoint if holding else None
+            if setpoint is not None:
+                self._band = band_rad(setpoint if step_rad is None else step_rad)
+            self._inside = None
             if self._setpoint is None:
                 return False
         assert setpoint is not None and theta is not None
-        band = band_rad(setpoint)
         err = theta - setpoint
-        inside = abs(err) < band
-        d = self._open
-        if d is None:
-            if inside:
-                self._inside_since = t if self._inside_since is None else self._inside_since
-            elif self._inside_since is not None and t - self._inside_since >= QUIET_S:
-                self._open = _Open(t, setpoint, band, err, t)
-                return True
-            else:
-                self._inside_since = None  # not yet holding: still settling from a step
+        inside = abs(err) < self._band
+        if self._open is None:
+            return self._watch(t, err, inside)
+        self._follow(t, err, inside)
+        return False
+
+    def _watch(self, t: float, err: float, inside: bool) -> bool:
+        """Holding, or settling into it: True when a disturbance begins."""
+        span = self._inside
+        if inside:
+            self._inside = (t, t) if span is None else (span[0], t)
             return False
+        self._inside = None
+        if span is None or span[1] - span[0] < QUIET_S:
+            return False  # not yet holding: still settling from a step
+        assert self._setpoint is not None
+        self._open = _Open(t, self._setpoint, self._band, err, t)
+        return True
+
+    def _follow(self, t: float, err: float, inside: bool) -> None:
+        d = self._open
+        assert d is not None
         if abs(err) > abs(d.peak):
             d.peak, d.peak_t = err, t
         if not inside:
@@ -89,8 +119,7 @@ class DisturbanceTracker:
             d.back_t = t
         elif t - d.back_t >= QUIET_S:
             self.found.append(d.metrics(recovered=True))
-            self._open, self._inside_since = None, d.back_t  # holding again since then
-        return False
+            self._open, self._inside = None, (d.back_t, t)  # holding again since then
 
     def close(self) -> None:
         """The hold ended (a new setpoint, a landing, the log's end)."""

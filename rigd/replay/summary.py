@@ -90,6 +90,7 @@ class Summarizer:
         self.s = Summary(report)
         self._recent: deque[CycleRecord] = deque(maxlen=10)
         self._step: StepTracker | None = None
+        self._last_step: StepTracker | None = None  # the step that reached the hold
         self._disturbances = DisturbanceTracker()
         self._series: list[tuple[float, float]] | None = None
         self._period = 0.005
@@ -151,7 +152,11 @@ class Summarizer:
             if tilt is not None:
                 s.max_tilt_deg = max(s.max_tilt_deg, abs(math.degrees(tilt)))
         self._recent.append(c)
-        pushed = self._disturbances.add(t, theta, c["setpoint"], state == "RUN")
+        step = self._step if self._step is not None else self._last_step
+        sp = c["setpoint"]  # logged to 6 digits, the step's target exact
+        reached = step is not None and sp is not None and abs(step.target - sp) < 1e-5
+        size = step.y_final if reached and step is not None else None
+        pushed = self._disturbances.add(t, theta, c["setpoint"], state == "RUN", size)
         if self._step is not None:
             if flying and theta is not None and not pushed:
                 self._add_to_step(t, theta)
@@ -224,7 +229,7 @@ class Summarizer:
     def _close_step(self) -> None:
         if self._step is not None:
             self.s.steps.append(self._step.metrics())
-            self._step = None
+            self._last_step, self._step = self._step, None
 
     def _close_state(self) -> None:
         if self.s.states and self.s.t_last is not None:

@@ -29,6 +29,7 @@ from rigd.runtime.pacing import Pacer
 from rigd.runtime.timing import CycleObserver
 
 _U32 = 1 << 32
+_MAX_AHEAD_PERIODS = 50  # as far as the lock coasts over lost frames
 
 
 class _Slots:
@@ -43,37 +44,52 @@ class _Slots:
         self.period_ns = runner.period_ns
         self.open_ns = self.deadline_ns = first_deadline_ns
         self.frame_us: int | None = None  # None: any frame (not locked)
-        self._slot_ns: float | None = None  # the expected arrival the last cycle's slot was for
 
     def wants(self, t_us: int | None) -> bool:
         """Is a frame sent at ``t_us`` this slot's, or newer (half a period's slack)?"""
-        if self.frame_us is None or t_us is None:
-            return True
-        half_us = self.period_ns // 2000
-        return (t_us - self.frame_us + half_us) % _U32 < _U32 // 2
+        return (
+            self.frame_us is None
+            or t_us is None
+            or _at_or_after(t_us, self.frame_us, self.period_ns)
+        )
 
-    def plan(self, now_ns: int) -> None:
-        """The slot after a cycle that ran at ``now_ns``."""
+    def plan(self, now_ns: int, consumed_us: int | None) -> None:
+        """The slot after a cycle that ran at ``now_ns`` and was handed the frames
+        up to the one sent at ``consumed_us`` (None: none yet)."""
         lock = self.runner.cycle.snapshot.lock
         if not lock.locked:  # the nominal grid, as the fixed-rate loop
-            self._slot_ns = self.frame_us = None
+            self.frame_us = None
             nxt = self.deadline_ns + self.period_ns
             if now_ns >= nxt:  # overran past the next slot: skip to the next future one
                 nxt += ((now_ns - nxt) // self.period_ns + 1) * self.period_ns
             self.open_ns = self.deadline_ns = nxt
             return
-        period = lock.period_ns
+        period, step_us = lock.period_ns, self.period_ns // 1000
         expected = float(lock.next_ns)  # the next frame not yet used, if it came in time
         frame_us = lock.next_us
-        # One cycle per slot: a cycle that ran on a frame the cycle then refused (not a
-        # rotation) leaves that frame "not yet used", and must not earn its slot a second.
-        floor = -float("inf") if self._slot_ns is None else self._slot_ns + period / 2
-        while expected + lock.margin_ns <= now_ns or expected < floor:  # lost, late, or run
+        while expected + lock.margin_ns <= now_ns:  # lost or late: the one after
             expected += period
-            frame_us += self.period_ns // 1000
-        self._slot_ns, self.frame_us = expected, frame_us % _U32
+            frame_us += step_us
+        # One cycle per slot: a frame already handed to a cycle that refused it (not a
+        # rotation) is "not yet used" by the lock, and must not earn its slot a second.
+        # A consumed time far ahead is no frame of this run's (a CRC that passed by
+        # chance on garbage): the lock restarts on such, the slots do not chase it.
+        if consumed_us is not None:
+            ahead_us = (consumed_us - frame_us + step_us // 2) % _U32
+            if ahead_us < _MAX_AHEAD_PERIODS * step_us:
+                skip = ahead_us // step_us + 1
+                expected += skip * period
+                frame_us += skip * step_us
+        frame_us %= _U32
+        self.frame_us = frame_us
         self.open_ns = round(expected - period / 2)
         self.deadline_ns = round(expected) + lock.margin_ns
+
+
+def _at_or_after(t_us: int, ref_us: int, period_ns: int) -> bool:
+    """MCU time ``t_us`` is ``ref_us``'s frame or later (uint32 µs, which wrap; half a
+    period's slack for the device's own jitter)."""
+    return (t_us - ref_us + period_ns // 2000) % _U32 < _U32 // 2
 
 
 async def locked(
@@ -94,7 +110,7 @@ async def locked(
             deadline = slots.deadline_ns
             # For the observer a frame's arrival is its deadline: lateness is the wake-up.
             cycler.run(link.last_arrival_ns if by_frame else deadline, now, max(0, now - deadline))
-            slots.plan(now)
+            slots.plan(now, link.newest_frame_us)  # every complete frame went to that cycle
             if runner.finished:
                 end.stop()
             else:
