@@ -133,10 +133,13 @@ def run_until(
     act: Callable[[subprocess.Popen[str]], None],
     *,
     new_session: bool = False,
+    timeout_s: float = 180.0,
 ) -> tuple[int, list[dict[str, Any]]]:
     """Start the daemon with ``args``; at the first JSON log line for which
     ``when`` holds, call ``act(proc)``; then wait for the end of its output (the
-    log writer and the device share it, so that is when the last has exited)."""
+    log writer and the device share it, so that is when the last has exited).
+    A daemon still running after ``timeout_s`` is killed (the test then fails on
+    its exit status): a line that never comes must not hang the suite."""
     proc = subprocess.Popen(
         [*RIGD, *args, "--log-format", "json"],
         stderr=subprocess.PIPE,
@@ -148,13 +151,27 @@ def run_until(
     assert proc.stderr is not None
     lines: list[dict[str, Any]] = []
     acted = False
-    for line in proc.stderr:
-        rec = json.loads(line)
-        lines.append(rec)
-        if not acted and when(rec):
-            acted = True
-            act(proc)
-    return proc.wait(60), lines
+    timed_out = threading.Event()
+
+    def kill() -> None:
+        timed_out.set()
+        proc.kill()
+
+    watchdog = threading.Timer(timeout_s, kill)
+    watchdog.start()
+    try:
+        for line in proc.stderr:
+            if timed_out.is_set():
+                raise AssertionError(f"daemon killed after {timeout_s} s: {lines[-3:]}")
+            rec = json.loads(line)
+            lines.append(rec)
+            if not acted and when(rec):
+                acted = True
+                act(proc)
+        assert not timed_out.is_set(), f"daemon killed after {timeout_s} s: {lines[-3:]}"
+        return proc.wait(60), lines
+    finally:
+        watchdog.cancel()
 
 
 def state_is(name: str) -> Callable[[dict[str, Any]], bool]:

@@ -161,10 +161,12 @@ def test_daemon_stall_alone_trips_the_device_watchdog(tmp_path: Path) -> None:
 
 
 def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) -> None:
-    """The pty closes mid-run: FAULT(link lost), the daemon stays up in FAULT and
-    keeps logging to the end of the run, the log is complete, exit status 3."""
-    log, _, _ = faulted_run(tmp_path, ["--close-at", "3"], 5, "link_lost")
-    assert log.counts["/rigd/cycle"] == 5 * 200
+    """The pty closes mid-run (6 s into the device's time, after the arm however
+    slowly the daemon starts; before it, a lost link is a reason to wait): FAULT(link
+    lost), the daemon stays up in FAULT and keeps logging to the end of the run, the
+    log is complete, exit status 3."""
+    log, _, _ = faulted_run(tmp_path, ["--close-at", "6"], 9, "link_lost")
+    assert log.counts["/rigd/cycle"] == 9 * 200
     assert log.cycles[-1]["state"] == "FAULT"
     assert log.events[-1]["kind"] == "end"
 

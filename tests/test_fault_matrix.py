@@ -295,10 +295,12 @@ def true_hold_error_deg(log: RunLog, trace: Path, after_s: float, target_deg: fl
 
 
 def test_device_unplugged_then_sigterm_exits_with_the_fault_status(tmp_path: Path) -> None:
-    """`--close-at 3` with no --duration: FAULT(link lost); the daemon stays up in
-    FAULT (the 5 s run of tests/test_e2e_pty.py logs to its end) and SIGTERM then
-    ends it with the FAULT status and a complete log."""
-    with device(sim("--close-at", "3")) as dev:
+    """`--close-at 6` with no --duration: FAULT(link lost); the daemon stays up in
+    FAULT (the run of tests/test_e2e_pty.py logs to its end) and SIGTERM then
+    ends it with the FAULT status and a complete log. The device's 6 s are 4 to 5.5 s
+    into the daemon's run, after the arm: a link lost before it is a reason to wait,
+    not a fault (at 3 s, a daemon slow to start had not armed yet, and waited)."""
+    with device(sim("--close-at", "6")) as dev:
         code, lines = run_until(
             ["--port", dev.port, "--log-dir", str(tmp_path)],
             lambda rec: rec.get("event") == "fault",
