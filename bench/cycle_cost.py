@@ -29,12 +29,17 @@ from rigd.sim.device import SimDevice
 from rigd.sim.virtual import VirtualLink
 
 
-def one_run(duration_s: float = 20.0) -> list[float]:
-    """`Runner.tick`, back to back (µs per cycle)."""
+def _rig(duration_s: float) -> tuple[SimClock, VirtualLink, Runner]:
+    """The daemon's runner against the simulated rig, on a simulated clock."""
     cfg = RigConfig()
     clock = SimClock(3_000_000)
     link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT8), clock)
-    runner = Runner(cfg, MemorySink(), duration_s)
+    return clock, link, Runner(cfg, MemorySink(), duration_s)
+
+
+def one_run(duration_s: float = 20.0) -> list[float]:
+    """`Runner.tick`, back to back (µs per cycle)."""
+    clock, link, runner = _rig(duration_s)
     costs = []
     while not runner.finished:
         rx = link.take_rx()
@@ -48,10 +53,7 @@ def one_run(duration_s: float = 20.0) -> list[float]:
 
 def command_run(sleep_s: float, duration_s: float = 12.0) -> list[float]:
     """`Runner.command` in RUN (µs), each after sleeping ``sleep_s`` (0: warm)."""
-    cfg = RigConfig()
-    clock = SimClock(3_000_000)
-    link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT8), clock)
-    runner = Runner(cfg, MemorySink(), duration_s)
+    clock, link, runner = _rig(duration_s)
     costs = []
     while not runner.finished:
         rx = link.take_rx()
