@@ -29,6 +29,7 @@ from rigd.core.records import LockStats
 from rigd.units import NS
 
 _U32 = 1 << 32
+MAX_COAST_PERIODS = 50  # the longest gap in the frames coasted over, not restarted on
 LOCK_AFTER = 50  # frames within the tolerance before the lock is trusted
 UNLOCK_AFTER = 20  # consecutive frames off the prediction that unlock it
 MARGIN_WINDOW = 400  # residuals the margin is taken from (2 s at 200 Hz)
@@ -84,7 +85,7 @@ class FrameLock:
             return
         nominal_us = self.nominal_ns / 1000
         periods = round(((t_us - self._last_us) % _U32) / nominal_us)
-        if periods < 1 or periods > 50:  # a repeat, or a gap too long to coast over
+        if periods < 1 or periods > MAX_COAST_PERIODS:  # a repeat, or a gap too long
             self._restart(arrival_ns, t_us)
             return
         self._last_us = t_us

@@ -223,8 +223,7 @@ class Decoder:
             if n - pos < size:
                 break
             end = pos + size
-            (crc_rx,) = struct.unpack_from("<H", buf, end - CRC_LEN)
-            if crc16(memoryview(buf)[pos + 2 : end - CRC_LEN]) != crc_rx:
+            if not _intact(buf, pos, end):
                 self.stats.crc_errors += 1
                 self.stats.skipped_bytes += 1
                 pos += 1
@@ -246,6 +245,14 @@ class Decoder:
         self._last_seq[frame_type] = seq
 
 
+def _intact(buf: bytearray, start: int, end: int) -> bool:
+    """The frame in ``buf[start:end]`` (from its sync) has the CRC it carries."""
+    crc_rx: int = _CRC.unpack_from(buf, end - CRC_LEN)[0]
+    return crc16(memoryview(buf)[start + 2 : end - CRC_LEN]) == crc_rx
+
+
+_CRC: Final = struct.Struct("<H")
+_T_US: Final = struct.Struct("<I")  # an orientation body's first field
 _ORIENTATION_SIZES: Final = {int(t): frame_size(t) for t in (FrameType.ORIENT8, FrameType.ORIENT16)}
 
 
@@ -272,13 +279,11 @@ class FrameSpotter:
                 i = buf.find(SYNC, i + 1)
             elif i + size > len(buf):
                 break  # a frame begun, not yet complete
-            elif crc16(memoryview(buf)[i + 2 : i + size - CRC_LEN]) != int.from_bytes(
-                buf[i + size - CRC_LEN : i + size], "little"
-            ):  # corrupt: resynchronise from the next sync, as the decoder does
-                i = buf.find(SYNC, i + 1)
+            elif not _intact(buf, i, i + size):
+                i = buf.find(SYNC, i + 1)  # corrupt: resynchronise, as the decoder does
             else:
                 found += 1
-                self.newest_us = int.from_bytes(buf[i + HEADER_LEN : i + HEADER_LEN + 4], "little")
+                (self.newest_us,) = _T_US.unpack_from(buf, i + HEADER_LEN)
                 i = buf.find(SYNC, i + size)
         # Keep what may still become a frame: from its start, or a last byte that may
         # be the first half of a sync.

@@ -21,6 +21,7 @@ there.
 
 from __future__ import annotations
 
+from rigd.core.framelock import MAX_COAST_PERIODS
 from rigd.core.runner import Runner
 from rigd.runtime.hostclock import MonotonicClock
 from rigd.runtime.link import SerialLink
@@ -29,7 +30,6 @@ from rigd.runtime.pacing import Pacer
 from rigd.runtime.timing import CycleObserver
 
 _U32 = 1 << 32
-_MAX_AHEAD_PERIODS = 50  # as far as the lock coasts over lost frames
 
 
 class _Slots:
@@ -76,7 +76,7 @@ class _Slots:
         # chance on garbage): the lock restarts on such, the slots do not chase it.
         if consumed_us is not None:
             ahead_us = (consumed_us - frame_us + step_us // 2) % _U32
-            if ahead_us < _MAX_AHEAD_PERIODS * step_us:
+            if ahead_us < MAX_COAST_PERIODS * step_us:
                 skip = ahead_us // step_us + 1
                 expected += skip * period
                 frame_us += skip * step_us
