@@ -20,7 +20,7 @@ from rigd.config import RigConfig, load
 from rigd.errors import ConfigError
 
 
-@pytest.mark.parametrize("name", ["rig.toml", "sim.toml"])
+@pytest.mark.parametrize("name", ["rig.toml", "sim.toml", "sim-tuned.toml", "sim-trajectory.toml"])
 def test_shipped_configs_validate(name: str) -> None:
     """config/rig.toml and config/sim.toml load without errors."""
     cfg = load(ROOT / "config" / name)

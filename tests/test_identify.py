@@ -111,7 +111,7 @@ def test_steps_identify_the_motor_lag(tmp_path: Path, tau_s: float) -> None:
     )
     windows, skipped = motorlag.step_windows(steps_log(tmp_path / "steps.mcap", tau_s))
     res = motorlag.identify(plant, windows)
-    assert res["steps"] >= 5 and skipped == {"not from a hold": 1, "not in RUN": 1}
+    assert res["steps"] >= 6 and skipped == {"not in RUN": 1}  # the landing
     assert res["motor_tau_s"] == pytest.approx(tau_s, rel=0.10)
     assert math.degrees(res["rms_rad"]) < 0.5 and res["r2"] > 0.999
 

@@ -83,10 +83,11 @@ def test_a_run_s_log_validates_against_the_schemas_it_carries(logged: Path) -> N
 def test_each_record_has_exactly_the_fields_of_its_type() -> None:
     sink = MemorySink()
     run_virtual(CFG, 12.0, TIP, sink)
-    cycle_keys = set(typing.get_type_hints(CycleRecord))
+    # omega_ref is the trajectory mode's, log_dropped the MCAP sinks' own (pydantic
+    # reads NotRequired; under PEP 563 the class's own __required_keys__ cannot)
+    cycle_keys = set(TypeAdapter(CycleRecord).json_schema()["required"])
+    assert set(typing.get_type_hints(CycleRecord)) - cycle_keys == {"omega_ref"}
     assert all(set(c) == cycle_keys for c in sink.cycles)
-    # log_dropped is the MCAP sinks' own (pydantic reads NotRequired; under PEP 563
-    # the class's own __required_keys__ cannot)
     required = set(TypeAdapter(StatsRecord).json_schema()["required"])
     assert all(set(s) == required for s in sink.stats_records)
     for event in sink.events:

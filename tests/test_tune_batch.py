@@ -140,3 +140,43 @@ def test_full_tune_meets_the_seed_targets() -> None:
     assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.6, after
     assert result.confirmed, result.report()
     assert before["overshoot_pct"] > 10.0 and before["settling_time_s"] > 1.5
+
+
+def test_batch_predicts_the_daemons_trajectory_step() -> None:
+    """The trajectory mode, its default pilot and gains, 0→90° from rest
+    (`rigd experiment step-from-rest` on the simulated rig, the seed's beam as
+    [model]): the tune's prediction of rise time, settling time and peak is within
+    10 % of what the daemon flew (its overshoot, a fraction of a degree through
+    ORIENT8's 0.45° steps, within 0.5 points)."""
+    from rigd.cli.tune import loop_of, plant_of
+    from rigd.core.experiments import StepFromRest
+    from rigd.core.sink import MemorySink
+    from rigd.tune.tuner import PARAMS_TRAJECTORY, step_metrics
+
+    p = RigConfig().sim.plant
+    model = {
+        "mass_kg": p.mass_kg,
+        "l_m_m": p.l_m_m,
+        "l_t_m": p.l_t_m,
+        "f_max_n": p.f_max_n,
+        "j_kgm2": p.j_kgm2,
+        "k_v": p.k_v,
+        "k_a": p.k_a,
+        "motor_tau_s": p.motor_tau_s,
+    }
+    cfg = RigConfig.model_validate({"control": {"mode": "trajectory"}, "model": model})
+    sink = MemorySink()
+    exp = StepFromRest(90.0, hold_s=2.0, max_wait_s=40.0)
+    run_virtual(cfg, None, None, sink, experiment=exp)
+    assert exp.stepped_at is not None
+    flown = [c for c in sink.cycles if c["t"] >= exp.stepped_at and c["state"] == "RUN"]
+    daemon = StepTracker(flown[0]["t"], flown[0]["theta"], math.pi / 2)
+    for c in flown:
+        daemon.add(c["t"], c["theta"])
+    plant, loop = plant_of(cfg, False, "model"), loop_of(cfg)
+    tr = cfg.control.trajectory
+    gains = {name: float(getattr(tr, name)) for name in PARAMS_TRAJECTORY}
+    d, b = daemon.metrics(), step_metrics(gains, plant, loop, 90.0, trajectory=tr)
+    for key in ("rise_time_s", "settling_time_s", "peak_deg"):
+        assert b[key] == pytest.approx(d[key], rel=0.10), (key, b[key], d[key])
+    assert b["overshoot_pct"] == pytest.approx(d["overshoot_pct"], abs=0.5)

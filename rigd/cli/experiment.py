@@ -52,9 +52,8 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, Any], Experiment | None, f
     if args.kind == "step-from-rest":
         return {"profile": []}, StepFromRest(args.target_deg, args.dwell_s), None
     angles = [float(a) for a in args.angles_deg.split(",") if a.strip()]
-    if args.kind == "steps":  # up and down: each angle, then back to the first
-        angles = [x for a in angles[1:] for x in (a, angles[0])] or angles
-        angles = [angles[0], *angles] if angles else angles
+    if args.kind == "steps" and len(angles) > 1:  # up and down: each angle, then back to the first
+        angles = [angles[0], *(x for a in angles[1:] for x in (a, angles[0]))]
     profile = [{"t_s": k * args.dwell_s, "setpoint_deg": a} for k, a in enumerate(angles)]
     # Lift, calibrate and climb take a few seconds; then the plan; then the landing.
     return {"profile": profile}, None, len(angles) * args.dwell_s + 8.0

@@ -1,4 +1,6 @@
-"""``rigd tune``: choose the PID gains on the model by batched closed-loop simulation."""
+"""``rigd tune``: choose the PID gains on the model by batched closed-loop simulation,
+for the mode in the config (``control.mode``: the pid mode's [control] gains, or
+the trajectory mode's [control.trajectory] feedback gains on its reference)."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rigd.cli import tunefly
 from rigd.config import RigConfig, load
 from rigd.config.write import update_config
 from rigd.core.runner import EXIT_USAGE
@@ -15,6 +18,18 @@ from rigd.errors import ConfigError
 from rigd.tune.batch import LoopSpec
 from rigd.tune.search import MAXITER, RESTARTS, TuneResult, tune
 from rigd.tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics
+
+# The trajectory mode's scenario: the goals' steps, 0→90° and a large step down
+TRAJECTORY_TARGETS_DEG = (90.0, 30.0, 120.0)
+# ...and its overshoot on every model ±20 %, on each of the three steps. Without
+# reverse thrust a beam 20 % heavier than its model (or 20 % lighter in gravity)
+# coasts past whatever the reference planned unless the pilot's floor keeps room to
+# brake harder, and that room is paid for in the nominal step: bounding every step
+# at 3 % (issue 18's goal for 0→90°) made the search raise the floor to 0.045 and
+# slowed the nominal 0→90° to 0.46 s and 90→30° to 0.73 s, the restarts 127–1489 %
+# apart. At 8 % it finds floor 0.035: nominal 0.37 s and 0.33 s, and with ±20 % the
+# 0→90° step stays within 1.7 % and 0.6 s, the restarts within 1 % of each other.
+ROBUST_OVERSHOOT_PCT = 8.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--maxiter", type=int, default=MAXITER, help="generations per restart")
     p.add_argument("--jobs", type=int, help="restarts at once (default: one per core)")
+    tunefly.add_arguments(p)
     return p
 
 
@@ -99,27 +115,76 @@ def main(argv: Sequence[str]) -> int:
         print(f"rigd tune: {exc}", file=sys.stderr)
         return EXIT_USAGE
     loop = loop_of(cfg)
-    current = {p: float(getattr(cfg.control, p)) for p in PARAMS}
-    result = _search(args, plant, loop)
-    chosen = result.gains
-    before = step_metrics(current, plant, loop, args.target_deg)
-    after = step_metrics(chosen, plant, loop, args.target_deg)
-    _print_table(plant, loop, current, chosen, before, after, args.target_deg)
-    for line in result.report():
+    sc = scenario_of(cfg, args.max_overshoot_pct)
+    section = cfg.control if sc.trajectory is None else cfg.control.trajectory
+    current = {p: float(getattr(section, p)) for p in sc.params}
+    result: TuneResult | None = None
+    if args.candidate:
+        try:
+            chosen = tunefly.parse_candidate(args.candidate, current)
+        except ValueError as exc:
+            print(f"rigd tune: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    else:
+        result = _search(args, plant, loop, sc)
+        chosen = result.gains
+    before = step_metrics(current, plant, loop, args.target_deg, trajectory=sc.trajectory)
+    after = step_metrics(chosen, plant, loop, args.target_deg, trajectory=sc.trajectory)
+    _print_table(plant, loop, sc, current, chosen, before, after, args.target_deg)
+    for line in [] if result is None else result.report():
         print(line)
     if args.plot:
-        _plot(before, after, args.plot, args.target_deg)
+        curves = [(before, "current"), (after, "tuned")]
+        if sc.trajectory is not None:  # and what the pid mode's gains fly, to compare
+            pid = {p: float(getattr(cfg.control, p)) for p in PARAMS}
+            curves.insert(0, (step_metrics(pid, plant, loop, args.target_deg), "pid mode"))
+        _plot(curves, args.plot, args.target_deg)
+    if args.fly:
+        return _fly(args, cfg, plant, loop, sc, chosen)
     if args.write:
         try:
-            _write(args.config, chosen, plant.hover_gain)
+            where = _write(args.config, chosen, plant.hover_gain, sc)
         except ConfigError as exc:
             print(f"rigd tune: --write: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        print(f"wrote [control] in {args.config}")
+        print(f"wrote [{where}] in {args.config}")
     return 0
 
 
-def _search(args: argparse.Namespace, plant: Plant, loop: LoopSpec) -> TuneResult:
+def _fly(
+    args: argparse.Namespace,
+    cfg: RigConfig,
+    plant: Plant,
+    loop: LoopSpec,
+    sc: Scenario,
+    chosen: dict[str, float],
+) -> int:
+    plan, predicted = tunefly.plan_flight(args, chosen, plant, loop, sc)
+    flight, code = tunefly.fly(cfg, args, plan)
+    verdict = tunefly.judge(flight, code, plan, predicted)
+    written = None
+    if verdict.ok:
+        try:
+            _write(args.config, chosen, plant.hover_gain, sc)
+        except ConfigError as exc:
+            print(f"rigd tune: --write: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        written = args.config
+    return tunefly.report(verdict, written)
+
+
+def scenario_of(cfg: RigConfig, max_overshoot_pct: float) -> Scenario:
+    if cfg.control.mode == "trajectory":
+        return Scenario(
+            targets_deg=TRAJECTORY_TARGETS_DEG,
+            max_overshoot_pct=max_overshoot_pct,
+            trajectory=cfg.control.trajectory,
+            robust_overshoot_pct=ROBUST_OVERSHOOT_PCT,
+        )
+    return Scenario(max_overshoot_pct=max_overshoot_pct)
+
+
+def _search(args: argparse.Namespace, plant: Plant, loop: LoopSpec, sc: Scenario) -> TuneResult:
     from tqdm import tqdm
 
     with tqdm(
@@ -132,7 +197,7 @@ def _search(args: argparse.Namespace, plant: Plant, loop: LoopSpec) -> TuneResul
         return tune(
             plant,
             loop,
-            Scenario(max_overshoot_pct=args.max_overshoot_pct),
+            sc,
             seed=args.seed,
             restarts=args.restarts,
             maxiter=args.maxiter,
@@ -144,6 +209,7 @@ def _search(args: argparse.Namespace, plant: Plant, loop: LoopSpec) -> TuneResul
 def _print_table(
     plant: Plant,
     loop: LoopSpec,
+    sc: Scenario,
     current: dict[str, float],
     chosen: dict[str, float],
     before: dict[str, Any],
@@ -154,8 +220,9 @@ def _print_table(
         f"model: hover gain {plant.hover_gain:.4f}, motor lag {plant.motor_tau_s * 1e3:.0f} ms,"
         f" {loop.rate_hz:.0f} Hz loop, {loop.frame_rate_hz:.0f} Hz frames"
     )
-    print(f"{'':>22}{'current':>12}{'tuned':>12}   tuned, over noise draws")
-    for p in PARAMS:
+    mode = "pid" if sc.trajectory is None else "trajectory"
+    print(f"{mode + ' mode':>22}{'current':>12}{'tuned':>12}   tuned, over noise draws")
+    for p in sc.params:
         print(f"{p:>22}{current[p]:12.4f}{chosen[p]:12.4f}")
     for key, label in (
         ("rise_time_s", "rise time (s)"),
@@ -176,13 +243,17 @@ def _fmt(x: Any) -> str:
     return "—" if x is None else f"{x:.3f}"
 
 
-def _write(path: Path, gains: dict[str, float], hover_gain: float) -> None:
+def _write(path: Path, gains: dict[str, float], hover_gain: float, sc: Scenario) -> str:
     values = {key: round(value, 5) for key, value in gains.items()}
+    if sc.trajectory is not None:
+        update_config(path, {"control.trajectory": values}, "rigd tune")
+        return "control.trajectory"
     values["ks"] = round(hover_gain, 5)
     update_config(path, {"control": values}, "rigd tune")
+    return "control"
 
 
-def _plot(before: dict[str, Any], after: dict[str, Any], out: Path, target_deg: float) -> None:
+def _plot(curves: list[tuple[dict[str, Any], str]], out: Path, target_deg: float) -> None:
     import math
 
     import matplotlib
@@ -191,7 +262,7 @@ def _plot(before: dict[str, Any], after: dict[str, Any], out: Path, target_deg: 
     import matplotlib.pyplot as plt
 
     fig, (ax, ax_u) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, layout="constrained")
-    for m, label in ((before, "current"), (after, "tuned")):
+    for m, label in curves:
         t, th, u = m["trace"]
         ax.plot(
             t,

@@ -121,7 +121,31 @@ def in_time_order(steps: list[StepConfig]) -> list[StepConfig]:
     return steps
 
 
+class TrajectoryConfig(_Section):
+    """``control.mode = "trajectory"``: the reference the model can fly
+    (:mod:`rigd.core.trajectory`) and the PID's gains on what is left of it. The
+    defaults are ``rigd tune``'s on the seed's beam (as the pid mode's are the
+    seed's gains): tune them on yours."""
+
+    margin: float = Field(0.1, ge=0.0, le=0.5, description="the reference's throttle ≤ 1 − this")
+    floor: float = Field(
+        0.035, ge=0.0, le=0.5, description="...and ≥ this: upward it brakes with gravity against it"
+    )
+    descent_brake: float = Field(
+        0.15, gt=0.0, le=1.0, description="a descent brakes with this share of the headroom"
+    )
+    capture_hz: float = Field(5.0, gt=0.0, le=50.0, description="the capture's triple pole")
+    kp: float = Field(0.43, ge=0.0, le=100.0, description="per rad of θ − θ_ref")
+    ki: float = Field(1.15, ge=0.0, le=100.0, description="per rad·s")
+    kd: float = Field(0.068, ge=0.0, le=100.0, description="per rad/s of ω − ω_ref")
+    d_filter_hz: float = Field(53.5, gt=0.0, le=1000.0)
+    i_band_deg: float = Field(7.7, gt=0.0, le=180.0, description="beyond it, I bleeds to 0")
+
+
 class ControlConfig(_Section):
+    mode: Literal["pid", "trajectory"] = Field(
+        "pid", description="pid: a ramped setpoint; trajectory: the model's reference + PID"
+    )
     setpoint_deg: float = Field(90.0, ge=0.0, le=179.0)
     profile: list[StepConfig] = Field(default_factory=list, max_length=10_000)
     setpoint_rate_deg_s: float = Field(120.0, gt=0.0, le=3600.0)
@@ -133,6 +157,7 @@ class ControlConfig(_Section):
     rate_window_frames: int = Field(4, ge=2, le=100, description="cycles in the rate fit")
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
     i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="beyond it, I bleeds to 0")
+    trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
 
     _profile_sorted = field_validator("profile")(in_time_order)
 
@@ -246,7 +271,7 @@ def _key(loc: tuple[int | str, ...]) -> str:
 def validate(data: dict[str, Any], path: str) -> RigConfig:
     """Validate a parsed document; the first problem becomes one ConfigError."""
     try:
-        return RigConfig.model_validate(data)
+        cfg = RigConfig.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         msg = err["msg"]
@@ -256,6 +281,22 @@ def validate(data: dict[str, Any], path: str) -> RigConfig:
         if err["type"] != "extra_forbidden" and not isinstance(value, dict | list):
             msg = f"{msg} (got {value!r})"
         raise ConfigError(path, _key(tuple(err["loc"])), msg) from None
+    _check_mode(cfg, path)
+    return cfg
+
+
+def _check_mode(cfg: RigConfig, path: str) -> None:
+    """The trajectory mode flies the identified model: without its dynamics there is
+    nothing to fly (said at load, not at the first step)."""
+    if cfg.control.mode != "trajectory":
+        return
+    m = cfg.model
+    if m is None or None in (m.j_kgm2, m.k_v, m.k_a, m.motor_tau_s):
+        raise ConfigError(
+            path,
+            "control.mode",
+            "'trajectory' needs [model] with j_kgm2, k_v, k_a and motor_tau_s (rigd identify)",
+        )
 
 
 def load(path: str | Path, overrides: Overrides | None = None) -> RigConfig:

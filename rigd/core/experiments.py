@@ -30,6 +30,8 @@ class Experiment(Protocol):
     def land(self) -> bool: ...  # finished: land and disarm, then end the run
     @property
     def done(self) -> bool: ...  # end the run now (the motor is already off)
+    @property
+    def gains(self) -> str: ...  # gains to fly instead of the config's (JSON; "": its own)
     def observe(self, record: CycleRecord) -> None: ...
 
 
@@ -43,6 +45,7 @@ class _Requests:
         self.target_rad: float | None = None
         self.target_rate_rad_s: float | None = None
         self.rest = False
+        self.gains = ""
 
 
 class _Window:

@@ -33,6 +33,10 @@ class RunInputs(NamedTuple):
     # An experiment asks the beam to rest at 0°: motor idle but for braking a
     # swing's downswings, integrator cleared (rigd.core.restbrake)
     rest: bool = False
+    # Gains to fly instead of the config's, for its mode (`rigd tune --fly`'s
+    # candidate): a JSON object of [control] or [control.trajectory] keys; "" = the
+    # config's. A string, so that the input event logs it as it is compared.
+    gains: str = ""
 
     def event_fields(self) -> dict[str, Any]:
         """Every field by name, for the ``input`` event."""

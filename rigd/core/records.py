@@ -39,7 +39,13 @@ class CycleRecord(TypedDict):
     theta: Radians
     omega: Annotated[float | None, Field(description="rad/s")]
     tilt: Annotated[float | None, Field(description="axis vs horizontal, rad")]
-    setpoint: Radians
+    setpoint: Annotated[
+        float | None,
+        Field(description="rad: what the PID steers to, the ramp or the trajectory's reference"),
+    ]
+    omega_ref: NotRequired[
+        Annotated[float, Field(description="rad/s: the trajectory's reference rate, lagged as ω")]
+    ]
     error: Radians
     p: PidTerm
     i: PidTerm

@@ -197,6 +197,7 @@ class Runner:
             target_rate_rad_s=None if exp is None else exp.target_rate_rad_s,
             locked=self.locked,
             rest=exp is not None and exp.rest,
+            gains="" if exp is None else exp.gains,
         )
 
     def record(self) -> None:

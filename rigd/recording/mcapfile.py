@@ -38,7 +38,7 @@ from rigd.recording.schemas import channels
 
 _SECONDS = ("t", "frame_age", "late")  # kept to the microsecond
 _ANGLES = ("theta", "setpoint")  # 6 significant digits
-_DERIVED = ("omega", "tilt", "error", "p", "i", "d", "ff", "u")  # 5 significant digits
+_DERIVED = ("omega", "omega_ref", "tilt", "error", "p", "i", "d", "ff", "u")  # 5 significant digits
 
 
 def compact_cycle(record: CycleRecord) -> dict[str, Any]:

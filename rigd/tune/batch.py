@@ -44,7 +44,7 @@ class Gains:
     i_band_rad: Arr | float = np.inf
 
 
-@dataclass
+@dataclass(frozen=True)
 class LoopSpec:
     rate_hz: float = 200.0
     frame_rate_hz: float = 200.0
@@ -64,6 +64,27 @@ class LoopSpec:
     # rig does it at 1 kHz, was within 1e-2°).
     substeps: int = 1
     seed: int = 0
+
+
+@dataclass(frozen=True)
+class RefTrace:
+    """The trajectory mode's references, one row a loop period: θ_ref, ω_ref as the
+    rate fit sees it, and the feed-forward. A reference is the model the daemon
+    believes, flown by its virtual pilot: it depends on the pilot's limits, not on
+    the gains, so a few columns serve every loop (``column``: each loop's; None:
+    one reference, arrays of shape (T,))."""
+
+    theta: Arr
+    omega_seen: Arr
+    u_ff: Arr
+    column: npt.NDArray[np.intp] | None = None
+
+    def at(self, k: int) -> tuple[Arr, Arr, Arr]:
+        """Period ``k``'s θ_ref, ω_ref seen and feed-forward, per loop."""
+        if self.column is None:
+            return self.theta[k], self.omega_seen[k], self.u_ff[k]
+        c = self.column
+        return self.theta[k, c], self.omega_seen[k, c], self.u_ff[k, c]
 
 
 @dataclass
@@ -123,6 +144,7 @@ def simulate(
     i_term0: float = 0.0,
     noise_block: int = 1,
     exact: Arr | None = None,
+    reference: RefTrace | None = None,
 ) -> Trace:
     """Run every loop for ``duration_s``; the target switches to ``targets[k]`` at
     ``step_times[k]`` (seconds, ascending; ``step_times[0]`` = 0). ``setpoint_rate``
@@ -131,7 +153,10 @@ def simulate(
     are then compared on their gains, not on their luck with the noise). Loops where
     ``exact`` (per loop) is true see the angle without noise or quantisation, and
     get the throttle that the noise would give on average: a smooth function of
-    the gains, where the noisy loops' outcomes are chaotic in them."""
+    the gains, where the noisy loops' outcomes are chaotic in them. With a
+    ``reference`` (the trajectory mode) the PID steers to it, with its feed-forward,
+    and its D term works on the rate less the reference's; ``targets`` are then
+    the reference's business, and the ramp is not used."""
     n = np.broadcast(model.j_kgm2, gains.kp).shape or (1,)
     dt_loop = 1.0 / loop.rate_hz
     dt = dt_loop / loop.substeps
@@ -173,10 +198,17 @@ def simulate(
         # element-wise, not a matrix product: a loop's result must not depend on how
         # many others share its batch (BLAS may block a product by its size)
         rate = sum((slope_w[i] * seen[i] for i in range(w)), np.zeros(n))
-        sp = sp + np.clip(target - sp, -ramp, ramp)
+        if reference is None:
+            sp = sp + np.clip(target - sp, -ramp, ramp)
+            ff = gains.ks * np.sin(sp)
+        else:
+            theta_ref, omega_seen, u_ff = reference.at(k)
+            sp = np.broadcast_to(theta_ref, n).copy()
+            ff = np.broadcast_to(u_ff, n)
+            rate = rate - omega_seen
         rate_f = rate_f + alpha * (rate - rate_f)
         err = sp - meas
-        p, d, ff = gains.kp * err, -gains.kd * rate_f, gains.ks * np.sin(sp)
+        p, d = gains.kp * err, -gains.kd * rate_f
         unclamped = p + i_term + d + ff
         frozen = ((unclamped >= 1.0) & (err > 0)) | ((unclamped <= 0.0) & (err < 0))
         # as rigd.core.pid: far from the setpoint the integrator bleeds toward zero

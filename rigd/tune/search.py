@@ -21,7 +21,7 @@ import numpy as np
 
 from rigd.tune.batch import Arr, LoopSpec
 from rigd.tune.lockstep import run_lockstep
-from rigd.tune.tuner import PARAMS, SEARCH, Plant, Scenario, cost, gains_of
+from rigd.tune.tuner import Plant, Scenario, cost, gains_of
 
 AGREE_PCT = 5.0
 RESTARTS = 8
@@ -90,8 +90,9 @@ def search_once(
     seed: int,
     budget: Budget,
     gains_at: Callable[[Arr], dict[str, float]],
+    search: tuple[tuple[str, float, float], ...],
 ) -> Restart:
-    """One differential evolution over SEARCH's log coordinates, then a second one
+    """One differential evolution over ``search``'s log coordinates, then a second one
     in a box of ±:data:`POLISH_BOX` around its best (starting from it): the global
     search finds the basin in a few dozen generations but creeps within it.
     ``cost_z`` costs candidates (S, 6) in those coordinates; ``gains_at`` turns
@@ -101,7 +102,7 @@ def search_once(
     def objective(z: Arr) -> Arr:  # scipy hands (parameters, candidates)
         return cost_z(np.ascontiguousarray(np.asarray(z).T))
 
-    bounds = np.log([(lo, hi) for _, lo, hi in SEARCH])
+    bounds = np.log([(lo, hi) for _, lo, hi in search])
     common = {"vectorized": True, "updating": "deferred", "polish": False, "seed": seed}
     found = differential_evolution(
         objective,
@@ -134,13 +135,15 @@ def search_group(
     a generation for all of them."""
 
     def evaluate(z: Arr) -> Arr:
-        return cost(gains_of(z, plant), plant, loop, sc)
+        return cost(gains_of(z, plant, sc), plant, loop, sc)
 
     def gains_at(z: Arr) -> dict[str, float]:
-        x = gains_of(np.asarray(z)[None, :], plant)[0]
-        return dict(zip(PARAMS, (float(v) for v in x), strict=True))
+        x = gains_of(np.asarray(z)[None, :], plant, sc)[0]
+        return dict(zip(sc.params, (float(v) for v in x), strict=True))
 
-    return run_lockstep(lambda cost_z, s: search_once(cost_z, s, budget, gains_at), evaluate, seeds)
+    return run_lockstep(
+        lambda cost_z, s: search_once(cost_z, s, budget, gains_at, sc.search), evaluate, seeds
+    )
 
 
 def groups_of(seeds: Sequence[int], jobs: int, lockstep: int = LOCKSTEP) -> list[list[int]]:

@@ -12,14 +12,17 @@ gains (docs/identification.md, "The objective").
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from rigd.config import TrajectoryConfig
 from rigd.replay.steps import StepTracker
-from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, simulate
+from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, RefTrace, simulate
+from rigd.tune.reference import dynamics_of, reference_trace
 
 PARAMS = ("kp", "ki", "kd", "d_filter_hz", "setpoint_rate_deg_s", "i_band_deg")
 # The search runs in the loop's own terms, each on a log scale: the PD pair as the
@@ -35,6 +38,21 @@ SEARCH = (
     ("ramp_share", 0.1, 2.0),
     ("i_band_deg", 1.0, 30.0),
 )
+# The trajectory mode's PID works on what the reference leaves: the same loop terms,
+# without the ramp (the reference is the ramp's business: its margins are the
+# config's, [control.trajectory]).
+# Its pilot's thrust floor and capture are searched too: the floor is the PID's only
+# room to brake harder than planned (there is no reverse thrust), so robustness to
+# a beam 20 % stronger than the model costs braking; that trade is the tune's. They
+# are snapped to a grid (0.005 of throttle, 0.5 Hz) so that the references, one
+# per grid point, are flown once and cached.
+PARAMS_TRAJECTORY = ("kp", "ki", "kd", "d_filter_hz", "i_band_deg", "floor", "capture_hz")
+SEARCH_TRAJECTORY = (
+    *(s for s in SEARCH if s[0] != "ramp_share"),
+    ("floor", 0.005, 0.09),
+    ("capture_hz", 2.0, 12.0),
+)
+FLOOR_STEP, CAPTURE_STEP_HZ = 0.005, 0.5
 # The daemon enters RUN with the integrator seeded for a bumpless start; what is left
 # of that seed is a disturbance the integrator must remove. Typical: a few % throttle.
 I_SEED = 0.0
@@ -73,6 +91,17 @@ class Scenario:
     targets_deg: tuple[float, ...] = (90.0, 60.0, 120.0)
     segment_s: float = 2.5
     max_overshoot_pct: float = MAX_OVERSHOOT_PCT  # on the nominal model
+    trajectory: TrajectoryConfig | None = None  # tune the trajectory mode's PID on it
+    # overshoot bound on every model variant (None: only the nominal one's is bound)
+    robust_overshoot_pct: float | None = None
+
+    @property
+    def params(self) -> tuple[str, ...]:
+        return PARAMS if self.trajectory is None else PARAMS_TRAJECTORY
+
+    @property
+    def search(self) -> tuple[tuple[str, float, float], ...]:
+        return SEARCH if self.trajectory is None else SEARCH_TRAJECTORY
 
     @property
     def duration_s(self) -> float:
@@ -87,15 +116,72 @@ def fastest_ramp_rad_s(plant: Plant, step_rad: float = math.pi / 2) -> float:
     return math.sqrt(2.0 * step_rad * up * down / (up + down))
 
 
-def gains_of(z: Arr, plant: Plant) -> Arr:
-    """Search coordinates (S, 6), the logs of SEARCH's quantities, to gains (S, 6)
-    in PARAMS' order."""
-    wc, zeta, wi, f_hz, share, band = np.exp(np.asarray(z, dtype=np.float64)).T
+def gains_of(z: Arr, plant: Plant, sc: Scenario | None = None) -> Arr:
+    """Search coordinates (S, P), the logs of the scenario's SEARCH quantities, to
+    gains (S, P) in its PARAMS' order."""
+    cols = np.exp(np.asarray(z, dtype=np.float64)).T
+    trajectory = sc is not None and sc.trajectory is not None
+    if trajectory:
+        wc, zeta, wi, f_hz, band, floor, capture = cols
+    else:
+        wc, zeta, wi, f_hz, share, band = cols
     per_torque = plant.j_kgm2 / plant.thrust_nm  # throttle per rad/s² of acceleration
     kp = per_torque * wc**2
     kd = 2.0 * zeta * per_torque * wc
+    if trajectory:
+        floor = np.round(floor / FLOOR_STEP) * FLOOR_STEP
+        capture = np.round(capture / CAPTURE_STEP_HZ) * CAPTURE_STEP_HZ
+        return np.stack([kp, kp * wi, kd, f_hz, band, floor, capture], axis=1)
     ramp = share * math.degrees(fastest_ramp_rad_s(plant))
     return np.stack([kp, kp * wi, kd, f_hz, ramp, band], axis=1)
+
+
+@functools.lru_cache(maxsize=256)
+def _reference(
+    plant: Plant,
+    loop: LoopSpec,
+    pilot: TrajectoryConfig,
+    targets_deg: tuple[float, ...],
+    segment_s: float,
+) -> RefTrace:
+    dyn = dynamics_of(
+        plant.j_kgm2, plant.mgl_nm, plant.thrust_nm, plant.k_v, plant.k_a, plant.motor_tau_s
+    )
+    times = np.arange(len(targets_deg), dtype=np.float64) * segment_s
+    duration = segment_s * len(targets_deg)
+    return reference_trace(dyn, pilot, loop, np.radians(targets_deg), times, duration)
+
+
+def reference_of(
+    plant: Plant,
+    loop: LoopSpec,
+    sc: Scenario,
+    pilots: list[tuple[float, float]],
+    reps: int,
+) -> RefTrace | None:
+    """The scenario's references on the nominal model for the candidates' pilots
+    ((floor, capture_hz) each), every loop pointed at its candidate's (loops are
+    the candidates ``reps`` times over); None in the pid mode."""
+    if sc.trajectory is None:
+        return None
+    distinct = sorted(set(pilots))
+    refs = [
+        _reference(
+            plant,
+            loop,
+            sc.trajectory.model_copy(update={"floor": f, "capture_hz": c}),
+            sc.targets_deg,
+            sc.segment_s,
+        )
+        for f, c in distinct
+    ]
+    column = np.tile([distinct.index(p) for p in pilots], reps)
+    return RefTrace(
+        np.stack([r.theta for r in refs], axis=1),
+        np.stack([r.omega_seen for r in refs], axis=1),
+        np.stack([r.u_ff for r in refs], axis=1),
+        column,
+    )
 
 
 def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
@@ -112,25 +198,25 @@ def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
 
 
 def run_batch(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[Any, int]:
-    """Simulate candidates ``x`` (shape (S, 6)) on every model variant; a variant's
-    sensor noise is the same for every candidate and every call."""
+    """Simulate candidates ``x`` (shape (S, P), the scenario's PARAMS) on every model
+    variant; a variant's sensor noise is the same for every candidate and every call."""
     s = x.shape[0]
     model, reps = _models(plant, s)
+    col = {name: np.tile(x[:, k], reps) for k, name in enumerate(sc.params)}
     g = Gains(
-        np.tile(x[:, 0], reps),
-        np.tile(x[:, 1], reps),
-        np.tile(x[:, 2], reps),
+        col["kp"],
+        col["ki"],
+        col["kd"],
         np.full(s * reps, plant.hover_gain),
-        np.tile(x[:, 3], reps),
+        col["d_filter_hz"],
         np.full(s * reps, 0.5),
-        np.radians(np.tile(x[:, 5], reps)),
+        np.radians(col["i_band_deg"]),
     )
-    lp = replace(loop, setpoint_rate_rad_s=0.0)
-    rate = np.radians(np.tile(x[:, 4], reps))
+    rate = np.radians(col["setpoint_rate_deg_s"]) if "setpoint_rate_deg_s" in col else None
     trace = simulate(
         model,
         g,
-        lp,
+        replace(loop, setpoint_rate_rad_s=0.0),
         np.radians(sc.targets_deg),
         np.arange(len(sc.targets_deg), dtype=np.float64) * sc.segment_s,
         sc.duration_s,
@@ -138,8 +224,15 @@ def run_batch(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[Any, 
         i_term0=I_SEED,
         noise_block=s,
         exact=np.arange(s * reps) < s,
+        reference=reference_of(plant, loop, sc, _pilots(col, s), reps),
     )
     return trace, reps
+
+
+def _pilots(col: dict[str, Arr], s: int) -> list[tuple[float, float]]:
+    if "floor" not in col:
+        return []
+    return [(float(col["floor"][k]), float(col["capture_hz"][k])) for k in range(s)]
 
 
 def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> Arr:
@@ -167,7 +260,19 @@ def _segment_cost(
     smooth = err[:, SMOOTH, :]
     tau = np.arange(th.shape[0]) / loop.rate_hz
     itae = np.sum(tau[:, None] * smooth, axis=0) / loop.rate_hz
-    over_pct = np.max(np.sign(span) * (th[:, SMOOTH, :] - target), axis=0) / abs(span) * 100
+    beyond = np.max(np.sign(span) * (th - target), axis=0) / abs(span) * 100  # (variants, S)
+    over_pct = beyond[SMOOTH]
+    robust = 0.0
+    if sc.robust_overshoot_pct is not None:
+        # and the worst model's time outside the band, as the nominal one's counts
+        worst_s = np.max(
+            _time_outside_s(err.reshape(err.shape[0], -1), 0.02 * abs(span), loop.rate_hz).reshape(
+                err.shape[1:]
+            ),
+            axis=0,
+        )
+        robust = 500.0 * np.maximum(0.0, np.max(beyond, axis=0) - sc.robust_overshoot_pct)
+        robust = robust + SETTLE_WEIGHT * worst_s
     # every model must be inside ±2 % of the step over the segment's last 0.5 s;
     # the penalty grows with the distance (a flat one is a plateau on which the
     # search's population converges, far from any feasible gains)
@@ -182,7 +287,8 @@ def _segment_cost(
         + SETTLE_WEIGHT * _time_outside_s(smooth, 0.02 * abs(span), loop.rate_hz)
         + 500.0 * np.maximum(0.0, over_pct - sc.max_overshoot_pct)
         + UNSETTLED_WEIGHT * unsettled
-        + 0.5 * np.maximum(0, chatter - 2),
+        + 0.5 * np.maximum(0, chatter - 2)
+        + robust,
         dtype=np.float64,
     )
 
@@ -204,25 +310,38 @@ def step_metrics(
     target_deg: float = 90.0,
     duration_s: float = 4.0,
     draws: int = 16,
+    trajectory: TrajectoryConfig | None = None,
 ) -> dict[str, Any]:
     """The predicted 0→target step of one gain set on the nominal model: the metrics
     of the expected step (exact sensor, the noise's mean effect on the throttle: what
     the search optimised), and under ``"noise"`` the range of each over ``draws``
-    runs through the sensor's noise and quantisation, as the daemon sees it."""
-    x = np.array([gains[p] for p in PARAMS])
+    runs through the sensor's noise and quantisation, as the daemon sees it. With
+    ``trajectory``, the gains are the trajectory mode's, flying its reference."""
     n = 1 + draws
-    values = (x[0], x[1], x[2], plant.hover_gain, x[3], 0.5, math.radians(x[5]))
+    values = (
+        gains["kp"],
+        gains["ki"],
+        gains["kd"],
+        plant.hover_gain,
+        gains["d_filter_hz"],
+        0.5,
+        math.radians(gains["i_band_deg"]),
+    )
     g = Gains(*(np.full(n, v) for v in values))
     model = BeamModel(**{name: np.full(n, getattr(plant, name)) for name in PERTURBED})
+    ramp = gains.get("setpoint_rate_deg_s", 0.0)
+    sc = Scenario(targets_deg=(target_deg,), segment_s=duration_s, trajectory=trajectory)
+    pilot = (gains["floor"], gains["capture_hz"]) if trajectory is not None else None
     trace = simulate(
         model,
         g,
-        replace(loop, setpoint_rate_rad_s=math.radians(x[4])),
+        replace(loop, setpoint_rate_rad_s=math.radians(ramp)),
         np.array([math.radians(target_deg)]),
         np.array([0.0]),
         duration_s,
         i_term0=I_SEED,
         exact=np.arange(n) == 0,
+        reference=None if pilot is None else reference_of(plant, loop, sc, [pilot], n),
     )
     runs = [_metrics(trace.t, trace.theta[:, k], target_deg) for k in range(n)]
     m = runs[0]
@@ -241,3 +360,44 @@ def _metrics(t: Arr, theta: Arr, target_deg: float) -> dict[str, Any]:
     for tt, th in zip(t, theta, strict=True):
         st.add(float(tt), float(th))
     return st.metrics()
+
+
+def flight_prediction(
+    gains: dict[str, float],
+    plant: Plant,
+    loop: LoopSpec,
+    up_deg: float,
+    down_deg: float,
+    hold_s: float,
+    trajectory: TrajectoryConfig | None = None,
+) -> tuple[Arr, Arr, Arr]:
+    """What ``rigd tune --fly`` flies, predicted on the nominal model (exact sensor,
+    the noise's mean effect on the throttle): a step from rest to ``up_deg``, then
+    after ``hold_s`` one to ``down_deg``, held as long. (t, θ, setpoint) arrays,
+    t from the first step."""
+    values = (
+        gains["kp"],
+        gains["ki"],
+        gains["kd"],
+        plant.hover_gain,
+        gains["d_filter_hz"],
+        0.5,
+        math.radians(gains["i_band_deg"]),
+    )
+    g = Gains(*(np.full(1, v) for v in values))
+    model = BeamModel(**{name: np.full(1, getattr(plant, name)) for name in PERTURBED})
+    targets = (up_deg, down_deg)
+    sc = Scenario(targets_deg=targets, segment_s=hold_s, trajectory=trajectory)
+    pilot = (gains["floor"], gains["capture_hz"]) if trajectory is not None else None
+    trace = simulate(
+        model,
+        g,
+        replace(loop, setpoint_rate_rad_s=math.radians(gains.get("setpoint_rate_deg_s", 0.0))),
+        np.radians(targets),
+        np.array([0.0, hold_s]),
+        2.0 * hold_s,
+        i_term0=I_SEED,
+        exact=np.ones(1, dtype=bool),
+        reference=None if pilot is None else reference_of(plant, loop, sc, [pilot], 1),
+    )
+    return trace.t, trace.theta[:, 0], trace.setpoint[:, 0]

@@ -213,7 +213,7 @@ class ControlCycle:
         i_clamped: bool | None
         if terms is not None and self._seq.state in (State.RUN, State.LANDING):
             setpoint, error, p, i, d, ff = (
-                ctl.ramp.value,
+                ctl.setpoint,
                 terms.error,
                 terms.p,
                 terms.i,
@@ -223,7 +223,7 @@ class ControlCycle:
             saturated, i_clamped = terms.saturated, terms.i_clamped
         else:
             setpoint = error = p = i = d = ff = saturated = i_clamped = None
-        return {
+        record: CycleRecord = {
             "t": inp.t_ns / NS,
             "frame_seq": est.seq,
             "frame_us": est.t_us,  # the MCU's clock (uint32 µs): immune to host stalls
@@ -245,3 +245,6 @@ class ControlCycle:
             "state": self._seq.state.value,
             "late": inp.late_ns / NS,
         }
+        if ctl.omega_ref is not None and setpoint is not None:
+            record["omega_ref"] = ctl.omega_ref  # the trajectory mode's (setpoint: θ_ref)
+        return record

@@ -5,9 +5,12 @@ Which of them runs is the state's (the sequencer's); what they compute is here.
 
 from __future__ import annotations
 
+import json
 import math
 
-from rigd.config import RigConfig
+from pydantic import ValidationError
+
+from rigd.config import ControlConfig, RigConfig, TrajectoryConfig
 from rigd.core.estimator import Estimate
 from rigd.core.inputs import RunInputs
 from rigd.core.pid import Pid, PidGains, PidTerms
@@ -15,6 +18,7 @@ from rigd.core.records import SetpointEvent
 from rigd.core.restbrake import RestBrake
 from rigd.core.safety import State
 from rigd.core.setpoint import Ramp, SetpointProfile
+from rigd.core.trajectory import Dynamics, LaggedRate, Reference
 from rigd.units import NS
 
 
@@ -22,9 +26,26 @@ class Controller:
     def __init__(self, cfg: RigConfig) -> None:
         self.cfg = cfg
         c = cfg.control
-        self.pid = Pid(
-            PidGains(c.kp, c.ki, c.kd, c.d_filter_hz, c.i_limit, i_band=math.radians(c.i_band_deg))
-        )
+        # The mode's own gains: in the trajectory mode the PID works on what the
+        # reference leaves (θ − θ_ref, ω − ω_ref), a different loop from the pid mode's.
+        g = c.trajectory if c.mode == "trajectory" else c
+        self.pid = Pid(self._pid_gains(g))
+        self._gains = ""  # the run's gains override (RunInputs.gains): none
+        self.reference: Reference | None = None
+        if c.mode == "trajectory" and cfg.model is not None:
+            self.reference = Reference(Dynamics.of(cfg.model), c.trajectory)
+        self._tracking = False  # the reference is flying this cycle (RUN, not resting)
+        self._ref_live = False  # the reference's state is the beam's (started since)
+        self._omega_ref_seen = LaggedRate(c.rate_window_frames)
+        self.omega_ref: float | None = None
+        self._theta_ref = 0.0
+        # Where a reference starts: out of the lift, the beam's own rate (it is
+        # climbing); after the ramp has flown (a rest, a slow descent), the ramp's:
+        # the measured rate of a still beam is ORIENT8's noise (0.5 rad/s from one
+        # 0.45° step in the rate fit), and a reference started on it lagged the
+        # prediction by 1.6° all through the climb.
+        self._from_lift = False
+        self._ramp_rate = 0.0
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)
         # The throttle that holds 90°: the model's when there is one, else ks.
         self._hover_gain = c.ks if cfg.model is None else cfg.model.hover_gain
@@ -35,6 +56,34 @@ class Controller:
         self.terms: PidTerms | None = None
         self.target: float | None = None  # the setpoint the ramp is heading for (rad)
 
+    def _pid_gains(self, g: ControlConfig | TrajectoryConfig) -> PidGains:
+        i_band = math.radians(g.i_band_deg)
+        return PidGains(g.kp, g.ki, g.kd, g.d_filter_hz, self.cfg.control.i_limit, i_band=i_band)
+
+    def retune(self, gains: str) -> None:
+        """Fly other gains for the mode than the config's (``rigd tune --fly``'s
+        candidate, or back to the config's with ""), from this cycle on. The
+        integrator keeps its trim; a reference in flight re-aims under its new
+        limits. Gains that do not validate leave the config's: this runs inside the
+        cycle, where an exception would stop the loop."""
+        self._gains = gains
+        c = self.cfg.control
+        section: ControlConfig | TrajectoryConfig = c.trajectory if self.reference else c
+        try:
+            update = json.loads(gains) if gains else {}
+            g = type(section).model_validate({**section.model_dump(), **update})
+        except (ValueError, TypeError, ValidationError):
+            g = section
+        self.pid.gains = self._pid_gains(g)
+        if isinstance(g, TrajectoryConfig) and self.reference is not None:
+            self.reference.limits(g)
+            if self._ref_live:
+                self.reference.aim(self.reference.target)
+        elif isinstance(g, ControlConfig):
+            self._setpoint_rate = math.radians(g.setpoint_rate_deg_s)
+            if self.cfg.model is None:
+                self._hover_gain = g.ks
+
     def feed_forward(self, setpoint: float) -> float:
         return self._hover_gain * math.sin(setpoint)
 
@@ -44,9 +93,15 @@ class Controller:
             self.ramp.reset(est.theta)
             ff = self.feed_forward(est.theta)
             self.pid.seed(self.u, est.theta, est.theta, est.omega, ff)
+            self._ref_live = False
+            self._from_lift = True
         elif st is State.LANDING:
             self.ramp.rate = math.radians(self.cfg.landing.rate_deg_s)
-            if calibrated and self.terms is None:
+            # The landing is the ramp's, in either mode: slow and known. Out of the
+            # trajectory mode the integrator held a trim on the reference's
+            # feed-forward, not on the ramp's, so the PID is seeded afresh.
+            if calibrated and (self.terms is None or self._ref_live):
+                self._ref_live = False
                 # Stopped straight out of the lift: land from where the beam is.
                 ff = self.feed_forward(est.theta)
                 self.ramp.reset(est.theta)
@@ -67,15 +122,23 @@ class Controller:
         """Where the ramp heads, whether to rest, and the event of a new final value
         (replay measures each step by it). 0° when landing or resting, else the
         operator's or the experiment's target, else the profile's."""
+        if run.gains != self._gains:
+            self.retune(run.gains)
         rest = running and run.rest
         target = 0.0
         if running and not rest:
             target = self.profile.target(in_state_s) if run.target_rad is None else run.target_rad
             rate = run.target_rate_rad_s
             self.ramp.rate = self._setpoint_rate if rate is None else rate
+        # An asked-for rate (an experiment's slow descent) is the ramp's to keep.
+        self._tracking = (
+            self.reference is not None and running and not rest and run.target_rate_rad_s is None
+        )
         if target == self.target:
             return target, rest, None
         self.target = target
+        if self.reference is not None and self._ref_live:
+            self.reference.aim(target)
         event: SetpointEvent = {
             "t": t_ns / NS,
             "kind": "setpoint",
@@ -85,14 +148,48 @@ class Controller:
         }
         return target, rest, event
 
+    @property
+    def setpoint(self) -> float:
+        """What the PID steers to: the reference, or the ramp."""
+        if self._tracking and self.reference is not None:
+            return self._theta_ref
+        return self.ramp.value
+
     def fly(self, target: float, rest: bool, est: Estimate, t_ns: int, dt_s: float) -> float:
-        """The ramp's step toward the target, then the PID, or resting, the rest brake."""
+        """The ramp's step toward the target, then the PID, or resting, the rest brake;
+        in the trajectory mode, the reference's step and the PID on what it leaves."""
+        if self._tracking:
+            return self._track(target, est, dt_s)
+        self._ref_live, self.omega_ref, self._from_lift = False, None, False
+        before = self.ramp.value
         sp = self.ramp.step(target, dt_s)
+        self._ramp_rate = (sp - before) / dt_s if dt_s > 0.0 else 0.0
         ff = self.feed_forward(sp)
         # Resting, the PID runs with a ceiling of 0, which holds its integrator at
         # zero at 0° (no feed-forward there), so that the hand-back is bumpless.
         self.terms = self.pid.update(sp, est.theta, est.omega, ff, dt_s, 0.0 if rest else None)
         if rest:
             return self.rest_brake.update(t_ns / NS, est.theta)
+        self.rest_brake.reset()
+        return self.terms.u
+
+    def _track(self, target: float, est: Estimate, dt_s: float) -> float:
+        ref = self.reference
+        assert ref is not None
+        if not self._ref_live:
+            # from where the beam is (bumpless: the PID seeded on entering RUN)
+            omega = est.omega if self._from_lift else self._ramp_rate
+            ref.start(est.theta, omega, self.u)
+            ref.aim(target)
+            self._omega_ref_seen.clear()
+            self._ref_live, self._from_lift = True, False
+        # The beam now against the reference now; then the reference steps on.
+        self._theta_ref = ref.theta
+        self.omega_ref = self._omega_ref_seen.push(ref.omega)
+        point = ref.step(dt_s)
+        self.ramp.reset(self._theta_ref)  # a hand-back to the ramp starts here
+        self.terms = self.pid.update(
+            self._theta_ref, est.theta, est.omega - self.omega_ref, point.u_ff, dt_s
+        )
         self.rest_brake.reset()
         return self.terms.u
