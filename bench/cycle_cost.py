@@ -1,6 +1,7 @@
 """How long one cycle takes, on the in-process simulated rig: warm, and cold.
 
-Plain command, not a test: `python bench/cycle_cost.py`. Prints the median and
+Plain command, not a test: `python bench/cycle_cost.py` (`--modes`: only the
+pid mode against the trajectory mode, on the same steps, into the same file). Prints the median and
 p99 of `Runner.tick` (the whole cycle: command, record, hand-off to an
 in-memory sink) over a 20 s run (4000 cycles), for five repeats, and writes
 bench/results/cycle_cost.json.
@@ -17,10 +18,11 @@ from __future__ import annotations
 import json
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
-from rigd.config import RigConfig
+from rigd.config import ModelConfig, RigConfig
 from rigd.core.clock import SimClock
 from rigd.core.protocol import FrameType
 from rigd.core.runner import Runner
@@ -28,18 +30,27 @@ from rigd.core.sink import MemorySink
 from rigd.sim.device import SimDevice
 from rigd.sim.virtual import VirtualLink
 
+# Steps every 2 s, so that the trajectory mode's costly cycles (toward the target:
+# a rollout of the lag a cycle; the switch: two) are in the sample, not only holds.
+STEPS = [{"t_s": 2.0 * k, "setpoint_deg": (90.0, 30.0)[k % 2]} for k in range(10)]
 
-def _rig(duration_s: float) -> tuple[SimClock, VirtualLink, Runner]:
+
+def _mode_config(mode: str) -> RigConfig:
+    model = ModelConfig.of_plant(RigConfig().sim.plant).model_dump()
+    return RigConfig.model_validate({"control": {"mode": mode, "profile": STEPS}, "model": model})
+
+
+def _rig(duration_s: float, cfg: RigConfig | None = None) -> tuple[SimClock, VirtualLink, Runner]:
     """The daemon's runner against the simulated rig, on a simulated clock."""
-    cfg = RigConfig()
+    cfg = cfg or RigConfig()
     clock = SimClock(3_000_000)
     link = VirtualLink(SimDevice(cfg.sim, FrameType.ORIENT8), clock)
     return clock, link, Runner(cfg, MemorySink(), duration_s)
 
 
-def one_run(duration_s: float = 20.0) -> list[float]:
+def one_run(duration_s: float = 20.0, cfg: RigConfig | None = None) -> list[float]:
     """`Runner.tick`, back to back (µs per cycle)."""
-    clock, link, runner = _rig(duration_s)
+    clock, link, runner = _rig(duration_s, cfg)
     costs = []
     while not runner.finished:
         rx = link.take_rx()
@@ -79,7 +90,31 @@ def _stats(costs: list[float]) -> dict[str, float]:
     }
 
 
+def modes() -> dict[str, object]:
+    """The pid and the trajectory mode, the same steps, interleaved 5 times."""
+    runs: dict[str, list[dict[str, float]]] = {"pid": [], "trajectory": []}
+    for _ in range(5):
+        for mode in runs:
+            runs[mode].append(_stats(one_run(20.0, _mode_config(mode))))
+    med = {m: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for m, rs in runs.items()}
+    return {
+        "what": "Runner.tick, warm, 4000 cycles with a step every 2 s (90/30 deg), "
+        "each mode 5 runs interleaved",
+        "median_of_runs": med,
+        "ratio_p50": med["trajectory"]["p50_us"] / med["pid"]["p50_us"],
+        "ratio_p99": med["trajectory"]["p99_us"] / med["pid"]["p99_us"],
+        "runs": runs,
+    }
+
+
 def main() -> None:
+    out = Path(__file__).parent / "results" / "cycle_cost.json"
+    if "--modes" in sys.argv:  # only the modes' comparison, into the same file
+        result = json.loads(out.read_text())
+        result["modes"] = modes()
+        out.write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps({k: v for k, v in result["modes"].items() if k != "runs"}, indent=2))
+        return
     runs = [_stats(one_run()) for _ in range(5)]
     period_s = 1.0 / RigConfig().loop.rate_hz
     pairs = []
@@ -99,7 +134,7 @@ def main() -> None:
             "pairs": pairs,
         },
     }
-    out = Path(__file__).parent / "results" / "cycle_cost.json"
+    result["modes"] = modes()
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result["median_of_runs"], indent=2))
     print(json.dumps({k: v for k, v in result["command_warm_cold"].items() if k != "pairs"}))

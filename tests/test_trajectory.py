@@ -24,16 +24,7 @@ from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9
 SEED_BEAM = PlantConfig()
-MODEL = {
-    "mass_kg": SEED_BEAM.mass_kg,
-    "l_m_m": SEED_BEAM.l_m_m,
-    "l_t_m": SEED_BEAM.l_t_m,
-    "f_max_n": SEED_BEAM.f_max_n,
-    "j_kgm2": SEED_BEAM.j_kgm2,
-    "k_v": SEED_BEAM.k_v,
-    "k_a": SEED_BEAM.k_a,
-    "motor_tau_s": SEED_BEAM.motor_tau_s,
-}
+MODEL = ModelConfig.of_plant(SEED_BEAM).model_dump()
 DT_S = 1.0 / 200.0
 
 
@@ -45,7 +36,7 @@ FAST = {"floor": 0.02, "capture_hz": 6.0}
 def _reference(start_deg: float, target_deg: float, **cfg: float) -> list[tuple[float, float]]:
     from rigd.core.trajectory import Dynamics, Reference
 
-    dyn = Dynamics.of(ModelConfig(**MODEL))  # type: ignore[arg-type]
+    dyn = Dynamics.of(ModelConfig.of_plant(SEED_BEAM))
     ref = Reference(dyn, TrajectoryConfig(**(FAST | cfg)))  # type: ignore[arg-type]
     start = math.radians(start_deg)
     ref.start(start, 0.0, dyn.hover(start))
@@ -149,10 +140,14 @@ def test_a_step_from_rest_in_the_trajectory_mode_meets_the_goal_and_replays_exac
     assert flying and all(m["state"] == "RUN" and m["ff"] is not None for m in flying)
 
 
+# The pid mode's default feedback gains, given to the trajectory mode too
+SAME_GAINS = {"kp": 0.3, "ki": 0.5, "kd": 0.05, "d_filter_hz": 20.0, "i_band_deg": 180.0}
+
+
 def _push_hold(tmp_path: Path, mode: str, seed: int) -> dict[str, float]:
-    cfg = RigConfig.model_validate(
-        {"control": {"mode": mode}, "model": MODEL, "sim": {"seed": seed}}
-    )
+    control = {"mode": mode, "trajectory": SAME_GAINS}
+    cfg = RigConfig.model_validate({"control": control, "model": MODEL, "sim": {"seed": seed}})
+    assert all(getattr(cfg.control, k) == v for k, v in SAME_GAINS.items())
     path = tmp_path / f"push-{mode}-{seed}.mcap"
     sink = McapSink(path, run_metadata(cfg, "virtual", WALL0, 14.0), WALL0, block_when_full=True)
     run_virtual(cfg, 14.0, FaultPlan(push_at_s=8.0, push_for_s=0.1), sink)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rigd.config import RigConfig
+from rigd.config import ModelConfig, RigConfig
 from rigd.core.pid import Pid, PidGains
 from rigd.replay.steps import StepTracker
 from rigd.sim.virtual import run_virtual
@@ -153,17 +153,7 @@ def test_batch_predicts_the_daemons_trajectory_step() -> None:
     from rigd.core.sink import MemorySink
     from rigd.tune.tuner import PARAMS_TRAJECTORY, step_metrics
 
-    p = RigConfig().sim.plant
-    model = {
-        "mass_kg": p.mass_kg,
-        "l_m_m": p.l_m_m,
-        "l_t_m": p.l_t_m,
-        "f_max_n": p.f_max_n,
-        "j_kgm2": p.j_kgm2,
-        "k_v": p.k_v,
-        "k_a": p.k_a,
-        "motor_tau_s": p.motor_tau_s,
-    }
+    model = ModelConfig.of_plant(RigConfig().sim.plant).model_dump()
     cfg = RigConfig.model_validate({"control": {"mode": "trajectory"}, "model": model})
     sink = MemorySink()
     exp = StepFromRest(90.0, hold_s=2.0, max_wait_s=40.0)
@@ -180,3 +170,20 @@ def test_batch_predicts_the_daemons_trajectory_step() -> None:
     for key in ("rise_time_s", "settling_time_s", "peak_deg"):
         assert b[key] == pytest.approx(d[key], rel=0.10), (key, b[key], d[key])
     assert b["overshoot_pct"] == pytest.approx(d["overshoot_pct"], abs=0.5)
+
+
+def test_the_trajectory_modes_tune_meets_its_goals_and_is_no_lottery() -> None:
+    """`rigd tune` in the trajectory mode (4 restarts, about 90 s on 2 cores) on the
+    seed's beam: a second restart confirms the best (within 5 %), and the chosen
+    gains' predicted 0→90° step settles in ≤ 0.45 s with ≤ 1 % overshoot."""
+    from rigd.cli.tune import loop_of, plant_of, scenario_of
+    from rigd.tune.search import tune
+    from rigd.tune.tuner import step_metrics
+
+    model = ModelConfig.of_plant(RigConfig().sim.plant).model_dump()
+    cfg = RigConfig.model_validate({"control": {"mode": "trajectory"}, "model": model})
+    plant, loop = plant_of(cfg, False, "model"), loop_of(cfg)
+    result = tune(plant, loop, scenario_of(cfg, 2.0), restarts=4)
+    assert result.confirmed, result.report()
+    after = step_metrics(result.gains, plant, loop, trajectory=cfg.control.trajectory)
+    assert after["settling_time_s"] <= 0.45 and after["overshoot_pct"] <= 1.0, after

@@ -86,3 +86,18 @@ def test_a_stand_that_cannot_hold_is_refused_before_any_candidate(tmp_path: Path
         if c["state"] == "RUN" and c["setpoint"] is not None
     )
     assert worst > 5.0
+
+
+def test_a_candidate_out_of_bounds_is_one_line_and_exit_2_before_anything_flies(
+    tmp_path: Path,
+) -> None:
+    """The cycle would fall back to the config's gains on it (it must not raise
+    mid-flight), and the flight would then judge the wrong gains: so it is refused
+    at once, naming the key."""
+    cfg = _config(tmp_path)
+    run = _tune_fly(cfg, "kp=500")
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines()[-1] == (
+        "rigd tune: --candidate: kp: Input should be less than or equal to 100"
+    )
+    assert not (tmp_path / "logs").exists()

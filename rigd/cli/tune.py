@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
 from rigd.cli import tunefly
 from rigd.config import RigConfig, load
 from rigd.config.write import update_config
@@ -159,6 +161,16 @@ def _fly(
     sc: Scenario,
     chosen: dict[str, float],
 ) -> int:
+    # The cycle falls back to the config's gains on ones that do not validate (it
+    # must not raise mid-flight): so they are checked here, before anything flies.
+    section = cfg.control if sc.trajectory is None else cfg.control.trajectory
+    try:
+        type(section).model_validate({**section.model_dump(), **chosen})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(p) for p in err["loc"])
+        print(f"rigd tune: --candidate: {key}: {err['msg']}", file=sys.stderr)
+        return EXIT_USAGE
     plan, predicted = tunefly.plan_flight(args, chosen, plant, loop, sc)
     flight, code = tunefly.fly(cfg, args, plan)
     verdict = tunefly.judge(flight, code, plan, predicted)

@@ -182,6 +182,22 @@ class ModelConfig(_Section):
     k_a: float | None = Field(None, ge=0.0, le=10.0, description="air drag, N·m·s²")
     motor_tau_s: float | None = Field(None, ge=0.0, le=5.0, description="motor lag")
 
+    @classmethod
+    def of_plant(cls, p: PlantConfig) -> ModelConfig:
+        """A simulated beam as `rigd identify` would find it: exactly (for a run on
+        the simulated rig with the truth as its model)."""
+        return cls(
+            mass_kg=p.mass_kg,
+            l_m_m=p.l_m_m,
+            l_t_m=p.l_t_m,
+            f_max_n=p.f_max_n,
+            g_m_s2=p.g_m_s2,
+            j_kgm2=p.j_kgm2,
+            k_v=p.k_v,
+            k_a=p.k_a,
+            motor_tau_s=p.motor_tau_s,
+        )
+
     @property
     def hover_gain(self) -> float:
         """The throttle that holds the beam level (90°): m·g·l_m / (F_max·l_T).

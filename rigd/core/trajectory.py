@@ -2,18 +2,20 @@
 that knows its state exactly, one step per cycle.
 
 On a setpoint change the reference heads for the new target as fast as the
-model allows with thrust to spare: full thrust (less a margin) toward it, then
-braking with the opposite limit (upward that is gravity against a floor of
-thrust: there is no reverse thrust), switched where the braking just stops the
-model at the target, and a linear capture that brings the thrust to the
-target's hover throttle as the beam arrives. The throttle the virtual pilot
+model allows with thrust to spare: full thrust (less a margin) toward it, or
+the floor going down, then braking (upward that is gravity against the floor
+of thrust: there is no reverse thrust; downward a share of the thrust above the
+hover), switched where the braking just stops the model at the target, and a
+linear capture that brings the thrust to the target's hover throttle as the
+beam arrives. The throttle the virtual pilot
 commands is the feed-forward: the model's own response to it *is* the
 reference, so the feed-forward needs no inverse of the model, and the motor's
 lag is in it. The PID works on what is left (θ − θ_ref, ω − ω_ref).
 
 Pure and deterministic: the same floats in the same order give the same
-reference, so ``rigd replay --verify`` reproduces a run exactly. It costs a few
-microseconds a cycle (no solve, no search): the switch is a closed form.
+reference, so ``rigd replay --verify`` reproduces a run exactly. No solve and no
+search: a cycle heading toward the target integrates the lag's 3 τ once (six
+RK4 steps) to place the switch, the switch's cycle twice, others none.
 """
 
 from __future__ import annotations
@@ -83,8 +85,8 @@ _LAG_STEPS = 6  # half a motor lag each: the lag's first 3 τ, integrated
 
 
 class Phase(enum.Enum):
-    TOWARD = "toward"  # full thrust (or none) toward the target
-    BRAKE = "brake"  # the opposite limit, until the capture takes over
+    TOWARD = "toward"  # full thrust (or the floor) toward the target
+    BRAKE = "brake"  # the floor upward, a share of the headroom downward
     CAPTURE = "capture"  # linear, onto the target's hover throttle
 
 

@@ -303,6 +303,21 @@ def _time_outside_s(err: Arr, band: float, rate_hz: float) -> Arr:
     return np.asarray(np.sum(weight, axis=0) / rate_hz, dtype=np.float64)
 
 
+def _nominal(gains: dict[str, float], plant: Plant, n: int) -> tuple[Gains, BeamModel]:
+    """One gain set and the nominal model, ``n`` loops of each."""
+    values = (
+        gains["kp"],
+        gains["ki"],
+        gains["kd"],
+        plant.hover_gain,
+        gains["d_filter_hz"],
+        0.5,
+        math.radians(gains["i_band_deg"]),
+    )
+    g = Gains(*(np.full(n, v) for v in values))
+    return g, BeamModel(**{name: np.full(n, getattr(plant, name)) for name in PERTURBED})
+
+
 def step_metrics(
     gains: dict[str, float],
     plant: Plant,
@@ -318,17 +333,7 @@ def step_metrics(
     runs through the sensor's noise and quantisation, as the daemon sees it. With
     ``trajectory``, the gains are the trajectory mode's, flying its reference."""
     n = 1 + draws
-    values = (
-        gains["kp"],
-        gains["ki"],
-        gains["kd"],
-        plant.hover_gain,
-        gains["d_filter_hz"],
-        0.5,
-        math.radians(gains["i_band_deg"]),
-    )
-    g = Gains(*(np.full(n, v) for v in values))
-    model = BeamModel(**{name: np.full(n, getattr(plant, name)) for name in PERTURBED})
+    g, model = _nominal(gains, plant, n)
     ramp = gains.get("setpoint_rate_deg_s", 0.0)
     sc = Scenario(targets_deg=(target_deg,), segment_s=duration_s, trajectory=trajectory)
     pilot = (gains["floor"], gains["capture_hz"]) if trajectory is not None else None
@@ -375,17 +380,7 @@ def flight_prediction(
     the noise's mean effect on the throttle): a step from rest to ``up_deg``, then
     after ``hold_s`` one to ``down_deg``, held as long. (t, θ, setpoint) arrays,
     t from the first step."""
-    values = (
-        gains["kp"],
-        gains["ki"],
-        gains["kd"],
-        plant.hover_gain,
-        gains["d_filter_hz"],
-        0.5,
-        math.radians(gains["i_band_deg"]),
-    )
-    g = Gains(*(np.full(1, v) for v in values))
-    model = BeamModel(**{name: np.full(1, getattr(plant, name)) for name in PERTURBED})
+    g, model = _nominal(gains, plant, 1)
     targets = (up_deg, down_deg)
     sc = Scenario(targets_deg=targets, segment_s=hold_s, trajectory=trajectory)
     pilot = (gains["floor"], gains["capture_hz"]) if trajectory is not None else None
