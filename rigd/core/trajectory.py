@@ -43,14 +43,15 @@ class Dynamics:
     def of(cls, m: ModelConfig) -> Dynamics:
         if m.j_kgm2 is None or m.k_v is None or m.k_a is None or m.motor_tau_s is None:
             raise ValueError("the trajectory mode needs [model] j_kgm2, k_v, k_a and motor_tau_s")
-        j = m.j_kgm2
-        return cls(
-            m.mass_kg * m.g_m_s2 * m.l_m_m / j,
-            m.f_max_n * m.l_t_m / j,
-            m.k_v / j,
-            m.k_a / j,
-            m.motor_tau_s,
-        )
+        mgl, thrust = m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m
+        return cls.per_inertia(m.j_kgm2, mgl, thrust, m.k_v, m.k_a, m.motor_tau_s)
+
+    @classmethod
+    def per_inertia(
+        cls, j_kgm2: float, mgl_nm: float, thrust_nm: float, k_v: float, k_a: float, tau_s: float
+    ) -> Dynamics:
+        """From the torques (N·m, as ``rigd tune``'s Plant holds them) and J."""
+        return cls(mgl_nm / j_kgm2, thrust_nm / j_kgm2, k_v / j_kgm2, k_a / j_kgm2, tau_s)
 
     def hover(self, theta: float) -> float:
         """The throttle that holds ``theta``."""
@@ -95,7 +96,6 @@ class RefPoint:
     theta: float  # rad
     omega: float  # rad/s
     u_ff: float  # the throttle the model needs here (the virtual pilot's command)
-    phase: Phase
 
 
 class Reference:
@@ -108,7 +108,6 @@ class Reference:
         self.theta = self.omega = self.u_m = 0.0
         self.target = 0.0
         self.phase = Phase.CAPTURE
-        self.u_ff = 0.0
         self._gains = (0.0, 0.0, 0.0)
         self._up = True
         self._brake_down = 0.0
@@ -123,7 +122,6 @@ class Reference:
     def start(self, theta: float, omega: float, u_m: float) -> None:
         """Begin where the beam is, holding it there (bumpless)."""
         self.theta, self.omega, self.u_m = theta, omega, u_m
-        self.u_ff = u_m
         self.aim(theta)
 
     def aim(self, target: float) -> None:
@@ -145,9 +143,8 @@ class Reference:
     def step(self, dt_s: float) -> RefPoint:
         """The command for the coming period, and the model advanced over it."""
         u = self._command(dt_s)
-        self.u_ff = u
         self.theta, self.omega, self.u_m = self.dyn.step(self.theta, self.omega, self.u_m, u, dt_s)
-        return RefPoint(self.theta, self.omega, u, self.phase)
+        return RefPoint(self.theta, self.omega, u)
 
     def _command(self, dt_s: float) -> float:
         toward, brake = (

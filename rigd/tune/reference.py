@@ -12,12 +12,6 @@ from rigd.core.trajectory import Dynamics, LaggedRate, Reference
 from rigd.tune.batch import Arr, LoopSpec, RefTrace
 
 
-def dynamics_of(
-    j_kgm2: float, mgl_nm: float, thrust_nm: float, k_v: float, k_a: float, motor_tau_s: float
-) -> Dynamics:
-    return Dynamics(mgl_nm / j_kgm2, thrust_nm / j_kgm2, k_v / j_kgm2, k_a / j_kgm2, motor_tau_s)
-
-
 def reference_trace(
     dyn: Dynamics,
     cfg: TrajectoryConfig,

@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from rigd.config import TrajectoryConfig
+from rigd.core.trajectory import Dynamics
 from rigd.replay.steps import StepTracker
 from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, RefTrace, simulate
-from rigd.tune.reference import dynamics_of, reference_trace
+from rigd.tune.reference import reference_trace
 
 PARAMS = ("kp", "ki", "kd", "d_filter_hz", "setpoint_rate_deg_s", "i_band_deg")
 # The search runs in the loop's own terms, each on a log scale: the PD pair as the
@@ -144,7 +145,7 @@ def _reference(
     targets_deg: tuple[float, ...],
     segment_s: float,
 ) -> RefTrace:
-    dyn = dynamics_of(
+    dyn = Dynamics.per_inertia(
         plant.j_kgm2, plant.mgl_nm, plant.thrust_nm, plant.k_v, plant.k_a, plant.motor_tau_s
     )
     times = np.arange(len(targets_deg), dtype=np.float64) * segment_s
