@@ -28,12 +28,14 @@ from rigd.tune.tuner import PARAMS, step_metrics
 
 def test_built_in_sim_run_holds_90_and_logs_every_cycle(tmp_path: Path) -> None:
     """`rigd --config config/sim.toml --duration 20`: calibrates, climbs to 90°,
-    holds within ±1° after settling, one MCAP with duration × rate cycles (±1 %),
-    exit 0."""
+    holds within ±1° after settling, one MCAP with duration × rate cycles (±1 %)
+    and the preview channel at 50 Hz (under the 60 Hz viewers warn about), exit 0."""
     r = rigd("--config", "config/sim.toml", "--duration", "20", "--log-dir", str(tmp_path))
     assert r.returncode == 0, r.stderr[-2000:]
     log = read_log(only_log(tmp_path))
     assert abs(log.counts["/rigd/cycle"] - 20 * 200) <= 0.01 * 20 * 200
+    span_s = log.cycles[-1]["t"] - log.cycles[0]["t"]
+    assert 45 <= log.counts["/rigd/preview"] / span_s <= 60, log.counts
     states = [e["to"] for e in log.events if e["kind"] in ("state", "fault")]
     assert states[:4] == ["CALIBRATE", "ARMING", "LIFT", "RUN"], states
     assert not log.faults()

@@ -54,7 +54,9 @@ def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path: Path) -> None
     assert sink.dropped == 4991
     sink.close()
     with path.open("rb") as fh:
-        cycles = [json.loads(m.data) for _, _, m in make_reader(fh).iter_messages()]
+        cycles = [
+            json.loads(m.data) for _, _, m in make_reader(fh).iter_messages(topics=["/rigd/cycle"])
+        ]
     assert [c["t"] for c in cycles] == [float(k) for k in range(10)]
 
 
@@ -88,7 +90,8 @@ def test_cycle_records_are_logged_to_the_precision_they_have(
     sink.cycle(1, rec)
     sink.close()
     with path.open("rb") as fh:
-        (logged,) = [json.loads(m.data) for _, _, m in make_reader(fh).iter_messages()]
+        reader = make_reader(fh)
+        (logged,) = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/rigd/cycle"])]
     assert logged == compact_cycle(rec)
 
 

@@ -76,7 +76,14 @@ def test_a_run_s_log_validates_against_the_schemas_it_carries(logged: Path) -> N
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
             if channel.topic == "/rigd/event":
                 kinds.add(msg["kind"])
-    assert set(seen) == {"/rigd/cycle", "/rigd/event", "/rigd/stats", "/rigd/rx", "/rigd/tx"}
+    assert set(seen) == {
+        "/rigd/cycle",
+        "/rigd/preview",
+        "/rigd/event",
+        "/rigd/stats",
+        "/rigd/rx",
+        "/rigd/tx",
+    }
     assert {"state", "fault", "setpoint", "input", "end"} <= kinds, kinds
 
 

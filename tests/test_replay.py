@@ -24,7 +24,7 @@ from rigd.recording.mcapfile import McapSink, run_metadata
 from rigd.replay.mcapscan import McapScan
 from rigd.replay.report import to_dict
 from rigd.replay.salvage import salvage
-from rigd.replay.summary import Summarizer
+from rigd.replay.summary import summarize_run
 from rigd.replay.verify import recorded_config, verify
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import run_virtual
@@ -63,8 +63,7 @@ def tip_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def summarize(path: Path) -> dict[str, object]:
-    scan = McapScan(path, ["/rigd/cycle", "/rigd/event", "/rigd/stats", "/rigd/rx", "/rigd/tx"])
-    return to_dict(Summarizer(scan.report).feed(scan))
+    return to_dict(summarize_run(path))
 
 
 def independent_read(path: Path) -> tuple[list[dict], list[dict]]:

@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
 from ptykit import RIGD, device, rigd, sim
 
 from cyclekit import Driver
@@ -324,6 +325,106 @@ def test_unit_exposure_at_most_2() -> None:
     line = next(x for x in r.stdout.splitlines() if "Overall exposure level" in x)
     score = float(line.split(":")[1].split()[0])
     assert score <= 2.0, r.stdout
+
+
+def _score(unit: Path) -> float:
+    r = _analyze("security", "--offline=yes", str(unit))
+    line = next(x for x in r.stdout.splitlines() if "Overall exposure level" in x)
+    return float(line.split(":")[1].split()[0])
+
+
+def _template_in(tmp_path: Path) -> Path:
+    """rigd@.service with this venv's rigd, in a directory of its own: systemd finds
+    an instance's template beside the instance's path."""
+    rigd_bin = Path(sys.executable).parent / "rigd"
+    path = tmp_path / "rigd@.service"
+    text = (ROOT / "systemd" / "rigd@.service").read_text()
+    path.write_text(text.replace("/opt/rigd/bin/rigd", str(rigd_bin)))
+    return path
+
+
+def test_template_unit_verifies_and_is_as_safe_as_the_single_one(tmp_path: Path) -> None:
+    """`systemd-analyze verify` accepts an instance of the template, and `security
+    --offline=yes` scores it at most 1.0 and no worse than rigd.service."""
+    template = _template_in(tmp_path)
+    instance = tmp_path / "rigd@alpha.service"
+    r = _analyze("verify", str(instance))
+    problems = [
+        line
+        for line in (r.stdout + r.stderr).splitlines()
+        if line.strip() and "dev-rig\\x2dalpha.device" not in line
+    ]
+    assert r.returncode == 0 and not problems, problems
+    broken = template.read_text().replace("Type=notify", "Type=notify\nNoSuchKey=1")
+    template.write_text(broken)  # the check can fail: a key systemd does not know
+    assert "NoSuchKey" in _analyze("verify", str(instance)).stderr
+    score = _score(ROOT / "systemd" / "rigd@.service")
+    assert score <= 1.0 and score <= _score(ROOT / "systemd" / "rigd.service"), score
+
+
+def _rendered(name: str) -> dict[str, list[str]]:
+    """The template with its instance name, as systemd reads %i: key → values."""
+    text = (ROOT / "systemd" / "rigd@.service").read_text().replace("%i", name)
+    conf: dict[str, list[str]] = {}
+    for line in text.splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = line.split("=", 1)
+            conf.setdefault(key, []).append(value)
+    return conf
+
+
+def _paths(conf: dict[str, list[str]]) -> set[str]:
+    """Every file, device and directory an instance writes or binds to."""
+    start = conf["ExecStart"][0].split()
+    flags = {f: start[start.index(f) + 1] for f in ("--config", "--port", "--log-dir")}
+    flags["--ctl-socket"] = start[start.index("--ctl-socket") + 1]
+    dirs = {f"/var/log/{conf['LogsDirectory'][0]}", f"/var/lib/{conf['StateDirectory'][0]}"}
+    return set(flags.values()) | dirs | set(conf["BindsTo"]) | set(conf["WorkingDirectory"])
+
+
+def test_two_instances_share_no_path_and_ctl_finds_each() -> None:
+    """rigd@alpha and rigd@beta: config, device, logs, state, socket and device unit
+    all differ; they share only the runtime directory, which neither removes
+    (RuntimeDirectoryPreserve); `rigd ctl --rig` and `rigd clear-fault --rig` use
+    the paths the unit gives the daemon."""
+    from rigd.cli import rigs
+
+    alpha, beta = _rendered("alpha"), _rendered("beta")
+    assert not _paths(alpha) & _paths(beta), _paths(alpha) & _paths(beta)
+    assert alpha["RuntimeDirectory"] == beta["RuntimeDirectory"] == ["rigd"]
+    assert alpha["RuntimeDirectoryPreserve"] == ["yes"]
+    start = alpha["ExecStart"][0].split()
+    assert start[start.index("--ctl-socket") + 1] == rigs.SOCKET.format("alpha")
+    assert start[start.index("--config") + 1] == rigs.CONFIG.format("alpha")
+    assert f"/var/lib/{alpha['StateDirectory'][0]}" == rigs.STATE_DIR.format("alpha")
+    assert alpha["BindsTo"] == ["dev-rig\\x2dalpha.device"]  # /dev/rig-alpha's unit
+    single = {k: v for k, v in _rendered("x").items() if k not in _PER_RIG}
+    ours = (ROOT / "systemd" / "rigd.service").read_text()
+    for key, values in single.items():  # the rest is the single unit's, line for line
+        for value in values:
+            assert f"{key}={value}" in ours, (key, value)
+
+
+_PER_RIG = {
+    "Description",
+    "BindsTo",
+    "After",
+    "ExecStart",
+    "ExecStopPost",
+    "WorkingDirectory",
+    "LogsDirectory",
+    "StateDirectory",
+    "RuntimeDirectoryPreserve",
+}
+
+
+def test_rig_names_systemd_cannot_carry_are_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    from rigd.cli import main
+
+    with pytest.raises(SystemExit) as done:
+        main(["ctl", "--rig", "bench-a", "status"])
+    assert done.value.code == 2
+    assert "letters, digits and _" in capsys.readouterr().err
 
 
 def test_unit_keeps_what_the_daemon_needs() -> None:

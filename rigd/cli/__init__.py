@@ -3,43 +3,25 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
-from rigd.cli import (
-    clearfault,
-    ctl,
-    devicecheck,
-    disarm,
-    experiment,
-    identify,
-    replay,
-    run,
-    sim,
-    tune,
-)
+from rigd.cli.verbs import VERBS, did_you_mean, entry
 
-VERBS: dict[str, Callable[[Sequence[str]], int]] = {
-    "run": run.main,
-    "sim": sim.main,
-    "replay": replay.main,
-    "tune": tune.main,
-    "experiment": experiment.main,
-    "identify": identify.main,
-    "clear-fault": clearfault.main,
-    "disarm": disarm.main,
-    "ctl": ctl.main,
-    "device-check": devicecheck.main,
-}
+EXIT_USAGE = 2  # argparse's own status for a usage error
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] in VERBS:
-        return VERBS[args[0]](args[1:])
+        return entry(args[0])(args[1:])
     if args and args[0] in ("-V", "--version"):
         from rigd import __version__
 
         print(f"rigd {__version__}")
         return 0
+    if args and not args[0].startswith("-"):
+        # `rigd run` takes no positional argument: a bare word first is a verb misspelt.
+        print(did_you_mean(args[0]), file=sys.stderr)
+        return EXIT_USAGE
     # `rigd --config rig.toml` is `rigd run --config rig.toml`.
-    return run.main(args)
+    return entry("run")(args)

@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from rigd.cli import rigs
 from rigd.config import load
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
@@ -23,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--state-dir", help="the state directory (default: the config's, else $STATE_DIRECTORY)"
     )
+    rigs.add_rig_option(p, f"its state directory {rigs.STATE_DIR.format('NAME')}")
     p.add_argument("--yes", action="store_true", help="clear without asking")
     p.add_argument("--show", action="store_true", help="only show the latch, clear nothing")
     return p
@@ -30,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
-    configured = args.state_dir or ""
+    configured = args.state_dir or (rigs.STATE_DIR.format(args.rig) if args.rig else "")
     if not configured and args.config:
         try:
             configured = load(args.config).service.state_dir

@@ -24,6 +24,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from rigd.cli import rigs
 from rigd.core.requests import MAX_REQUEST_BYTES, ProfileRequest
 from rigd.core.runner import EXIT_USAGE
 
@@ -39,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=os.environ.get("RIGD_CTL_SOCKET", DEFAULT_SOCKET),
         help=f"the daemon's socket (default: $RIGD_CTL_SOCKET, else {DEFAULT_SOCKET})",
     )
+    rigs.add_rig_option(p, f"its socket {rigs.SOCKET.format('NAME')}, instead of --socket")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
     sub.add_parser("status", help="the rig's state, one JSON object")
     w = sub.add_parser("watch", help="a live view of the rig, refreshing in place")
@@ -98,6 +100,8 @@ def exchange(path: str, request: dict[str, Any]) -> Iterator[dict[str, Any]]:
 
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
+    if args.rig:
+        args.socket = rigs.SOCKET.format(args.rig)
     try:
         request = request_for(args)
         replies = exchange(args.socket, request)

@@ -18,6 +18,7 @@ from rigd.config import ModelConfig, load
 from rigd.config.write import update_config
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
+from rigd.replay.logfile import open_run
 
 KINDS = ("free-swing", "staircase", "steps")
 
@@ -50,7 +51,7 @@ def log_kind(path: Path) -> str:
 
     from rigd.replay.mcapscan import McapScan
 
-    scan = McapScan(path, ["/rigd/event"])
+    scan = McapScan(open_run(path).parts, ["/rigd/event"])
     released = False
     for _, _, data in scan:
         ev = orjson.loads(data)
@@ -157,6 +158,7 @@ def _known_model(args: argparse.Namespace) -> ModelConfig | None:
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
+        open_run(args.log)
         kind = log_kind(args.log) if args.kind == "auto" else args.kind
         identify = {"free-swing": _free_swing, "staircase": _staircase, "steps": _steps}[kind]
         found = identify(args, _known_model(args))

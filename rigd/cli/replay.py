@@ -8,17 +8,16 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from rigd.config import RigConfig, load
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
-from rigd.replay.mcapscan import McapScan
+from rigd.replay.logfile import open_run
 from rigd.replay.report import render_text, to_dict
 from rigd.replay.salvage import salvage
-from rigd.replay.summary import Summarizer, Summary
-from rigd.replay.verify import recorded_config, verify, what_if
-
-SUMMARY_TOPICS = ("/rigd/cycle", "/rigd/event", "/rigd/stats", "/rigd/rx", "/rigd/tx")
+from rigd.replay.summary import Summary, summarize_run
+from rigd.replay.verify import verify, what_if
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,6 +25,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", nargs="?", type=Path, help="a run's MCAP file (complete or cut)")
     p.add_argument("--json", action="store_true", help="the summary as JSON on stdout")
     p.add_argument("--plot", type=Path, metavar="PNG", help="write the run's figure")
+    p.add_argument(
+        "--html",
+        type=Path,
+        metavar="HTML",
+        help="write the run's page: zoomable plots, states, faults, steps (needs rigd[report])",
+    )
     p.add_argument("--against", metavar="TOML|MCAP", help="show how another config differs")
     p.add_argument(
         "--verify",
@@ -60,14 +65,15 @@ def progress_bar(total: int, enabled: bool, unit: str = "B") -> Iterator[Callabl
 
 
 def summarize(path: Path, show_progress: bool = False) -> Summary:
-    with progress_bar(path.stat().st_size, show_progress) as tick:
-        scan = McapScan(path, SUMMARY_TOPICS, progress=tick)
-        return Summarizer(scan.report).feed(scan)
+    """The run's summary (a split run's parts read as one), with a progress bar."""
+    run = open_run(path)
+    with progress_bar(run.size_bytes, show_progress) as tick:
+        return summarize_run(run.parts, tick)
 
 
 def _other_config(spec: str) -> RigConfig:
     p = Path(spec)
-    return recorded_config(p)[0] if p.suffix == ".mcap" else load(p)
+    return open_run(p).config if p.suffix == ".mcap" else load(p)
 
 
 def main(argv: Sequence[str]) -> int:
@@ -76,6 +82,7 @@ def main(argv: Sequence[str]) -> int:
     try:
         if args.salvage:
             src, dst = args.salvage
+            open_run(src)
             rep = salvage(src, dst)
             print(
                 f"{src}: {rep.end}; wrote {rep.messages} messages from {rep.chunks} intact "
@@ -84,8 +91,7 @@ def main(argv: Sequence[str]) -> int:
             return 0
         if args.log is None:
             build_parser().error("a log file is needed")
-        if not args.log.is_file():
-            raise ConfigError(str(args.log), "", "no such file")
+        open_run(args.log)
         if args.verify:
             return _verify(args.log, interactive)
         if args.what_if:
@@ -100,6 +106,8 @@ def main(argv: Sequence[str]) -> int:
             plot(summary, d, args.plot)
             if not args.json:
                 print(f"plot: {args.plot}")
+        if args.html:
+            _html(args.log, summary, d, args.html, args.json)
         return 0
     except (ConfigError, ValueError, OSError) as exc:
         print(f"rigd replay: {exc}".splitlines()[0], file=sys.stderr)
@@ -122,8 +130,25 @@ def _verify(path: Path, interactive: bool) -> int:
         "identical cycles:"
     )
     for key, both in div["differs"].items():
-        print(f"  {key}: recorded {both['recorded']!r}, replayed {both['replayed']!r}")
+        print(f"  {key}: recorded {_shown(both['recorded'])}, replayed {_shown(both['replayed'])}")
     return 1
+
+
+def _html(log: Path, summary: Summary, d: dict[str, Any], out: Path, quiet: bool) -> None:
+    try:
+        from rigd.replay.html import write_report
+    except ImportError as exc:
+        raise ConfigError("--html", "", f"needs {exc.name}: pip install 'rigd[report]'") from None
+    drawn = write_report(log, summary, d, out)
+    if not quiet:
+        print(
+            f"html: {out} ({drawn['points_per_series']} points a series, {drawn['cycles']} cycles)"
+        )
+
+
+def _shown(value: object) -> str:
+    """A logged value as the log's JSON has it: a cycle without one has null."""
+    return "null" if value is None else repr(value)
 
 
 def _what_if(path: Path, other: RigConfig, as_json: bool, png: Path | None) -> int:

@@ -11,6 +11,7 @@ from typing import Any
 
 import structlog
 
+from rigd.cli import verbs
 from rigd.cli.embedded import EmbeddedSim
 from rigd.config import SIM_PORT, RigConfig, load, validate
 from rigd.core.experiments import Experiment
@@ -18,6 +19,7 @@ from rigd.core.runner import EXIT_NOT_ARMED, EXIT_USAGE, Runner
 from rigd.errors import ConfigError, LinkError, LogError
 from rigd.recording.live import DEFAULT_PORT
 from rigd.recording.mcapfile import log_path, run_metadata
+from rigd.recording.parts import Split
 from rigd.recording.writer import ProcessMcapSink
 from rigd.runtime.daemon import serve, wall_and_clock
 from rigd.runtime.diagnostics import configure
@@ -30,7 +32,11 @@ log = structlog.get_logger("rigd")
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="rigd", description="Fly the propeller beam: calibrate, climb, hold, log to MCAP."
+        prog="rigd",
+        usage="rigd [VERB] [options]",
+        description="Fly the propeller beam: calibrate, climb, hold, log to MCAP.",
+        epilog=verbs.listing(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", help="rig.toml (default: the built-in simulated rig)")
     p.add_argument("--port", help="serial port, overrides serial.port ('sim': built-in rig)")
@@ -205,6 +211,7 @@ def _open_log(
             raw=cfg.log.raw,
             zstd_level=cfg.log.zstd_level,
             live_port=args.live,
+            split=Split(cfg.log.split_s, cfg.log.split_mib),
         )
     except LogError as exc:
         key = "" if str(exc).startswith("--live") else f"{where}: log.dir: "

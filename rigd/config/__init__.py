@@ -70,6 +70,12 @@ class LogConfig(_Section):
     zstd_level: int = Field(15, ge=1, le=22, description="compression of the MCAP chunks")
     # Off by default: the bytes cost ≈ 75 B/cycle on disk, more than everything else.
     raw: bool = Field(False, description="record the raw bytes received and sent")
+    # A service flies for days: a file's index stays in memory until it closes, and a
+    # crash loses the summary of an unbounded file. Each part is a complete MCAP.
+    split_s: float = Field(
+        3600.0, ge=0.0, description="go on in a new file after this long (0: never)"
+    )
+    split_mib: float = Field(0.0, ge=0.0, description="go on in a new file at this size (0: never)")
 
 
 class CalibrationConfig(_Section):

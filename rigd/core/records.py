@@ -61,6 +61,20 @@ class CycleRecord(TypedDict):
     late: Annotated[float, Field(description="s behind the deadline")]
 
 
+class PreviewRecord(CycleRecord):
+    """The whole run at a viewer's rate (channel ``/rigd/preview``, one per 20 ms of
+    cycles): the window's last cycle, and the extremes of the window's cycles, so
+    that a plot of an hour keeps every spike that the full-rate channel has."""
+
+    cycles: Annotated[int, Field(description="cycles in the window")]
+    theta_min: Annotated[float | None, Field(description="rad, over the window")]
+    theta_max: Annotated[float | None, Field(description="rad, over the window")]
+    u_min: Annotated[float, Field(description="throttle, over the window")]
+    u_max: Annotated[float, Field(description="throttle, over the window")]
+    frame_age_max: Annotated[float, Field(description="s, over the window")]
+    late_max: Annotated[float, Field(description="s, over the window")]
+
+
 # The event kinds (channel /rigd/event). "from" is a keyword, hence the functional form.
 StateEvent = TypedDict(
     "StateEvent",

@@ -8,6 +8,7 @@ import numpy as np
 import orjson
 
 from rigd.identify.freeswing import Swing
+from rigd.replay.logfile import open_run
 from rigd.replay.mcapscan import McapScan
 
 
@@ -23,7 +24,7 @@ def free_swing(path: Path) -> Swing:
     """The disarmed swing after a ``release``: one sample per distinct frame, timed
     by the MCU's clock (a host stall delays arrivals, not the sensor), or at its
     arrival (cycle time less frame age) in logs from before rigd recorded it."""
-    scan = McapScan(path, ["/rigd/cycle", "/rigd/event"])
+    scan = McapScan(open_run(path).parts, ["/rigd/cycle", "/rigd/event"])
     released = False
     last_seq = None
     t: list[float] = []

@@ -20,6 +20,7 @@ import numpy as np
 import orjson
 from scipy.optimize import least_squares
 
+from rigd.replay.logfile import open_run
 from rigd.replay.mcapscan import McapScan
 from rigd.tune.batch import Arr, BeamModel, per_inertia, step_plant
 
@@ -89,7 +90,7 @@ def step_windows(
     RUN, and how many steps were left out, by reason."""
     cycles: list[dict[str, Any]] = []
     starts: list[int] = []
-    for topic, _, data in McapScan(path, ["/rigd/cycle", "/rigd/event"]):
+    for topic, _, data in McapScan(open_run(path).parts, ["/rigd/cycle", "/rigd/event"]):
         msg = orjson.loads(data)
         if topic == "/rigd/cycle":
             cycles.append(msg)

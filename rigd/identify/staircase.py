@@ -14,12 +14,13 @@ from typing import Any
 import numpy as np
 import orjson
 
+from rigd.replay.logfile import open_run
 from rigd.replay.mcapscan import McapScan
 
 
 def plateaus(path: Path, settle_fraction: float = 0.6) -> list[tuple[float, float, int]]:
     """(mean sin θ, mean u, samples) over the settled part of each held angle."""
-    scan = McapScan(path, ["/rigd/cycle", "/rigd/event"])
+    scan = McapScan(open_run(path).parts, ["/rigd/cycle", "/rigd/event"])
     segments: list[list[tuple[float, float]]] = []
     current: list[tuple[float, float]] | None = None
     for topic, _, data in scan:

@@ -34,11 +34,15 @@ from rigd import __version__
 from rigd.config import RigConfig
 from rigd.core.records import CycleRecord, LogEvent, StatsRecord
 from rigd.errors import LogError
+from rigd.recording.parts import NO_SPLIT, Split, part_metadata, part_path
+from rigd.recording.preview import Preview
 from rigd.recording.schemas import channels
 
-_SECONDS = ("t", "frame_age", "late")  # kept to the microsecond
-_ANGLES = ("theta", "setpoint")  # 6 significant digits
-_DERIVED = ("omega", "omega_ref", "tilt", "error", "p", "i", "d", "ff", "u")  # 5 significant digits
+CYCLE, PREVIEW = "/rigd/cycle", "/rigd/preview"
+_SECONDS = ("t", "frame_age", "late", "frame_age_max", "late_max")  # kept to the microsecond
+_ANGLES = ("theta", "setpoint", "theta_min", "theta_max")  # 6 significant digits
+# 5 significant digits
+_DERIVED = ("omega", "omega_ref", "tilt", "error", "p", "i", "d", "ff", "u", "u_min", "u_max")
 
 
 def compact_cycle(record: CycleRecord) -> dict[str, Any]:
@@ -122,7 +126,10 @@ def _set_zstd_level(level: int) -> None:
 
 class McapFile:
     """The log file itself: channels, metadata, encoding, chunks. One owner at a
-    time (the writer thread, or the writer process of :mod:`rigd.recording.writer`)."""
+    time (the writer thread, or the writer process of :mod:`rigd.recording.writer`).
+    With a :class:`~rigd.recording.parts.Split`, the run goes on in a new file,
+    complete on its own, when the part is due (at a cycle, so each holds whole
+    cycles); ``path`` stays the run's first file."""
 
     def __init__(
         self,
@@ -132,10 +139,21 @@ class McapFile:
         chunk_kib: int = 128,
         raw: bool = True,
         zstd_level: int = 15,
+        split: Split = NO_SPLIT,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
+        self.part = 0
+        self._metadata, self._chunk_kib, self._raw, self._split = metadata, chunk_kib, raw, split
         _set_zstd_level(zstd_level)
+        self._open(path)
+        self._seq = dict.fromkeys(self._channels, 0)
+        self._part_t0_ns: int | None = None
+        self._preview = Preview()
+        # Each message as written, also to the live view (rigd run --live).
+        self.on_message: Callable[[str, int, bytes], None] | None = None
+
+    def _open(self, path: Path) -> None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed by finish/abandon
@@ -143,23 +161,27 @@ class McapFile:
             raise LogError(f"cannot create log {path}: {exc.strerror or exc}") from exc
         self._writer = Writer(
             self._file,
-            chunk_size=chunk_kib * 1024,
+            chunk_size=self._chunk_kib * 1024,
             compression=CompressionType.ZSTD,
         )
         self._writer.start(profile="", library=f"rigd {__version__}")
         self._channels: dict[str, int] = {}
         for topic, schema in channels().items():
-            if not raw and topic in ("/rigd/rx", "/rigd/tx"):
+            if not self._raw and topic in ("/rigd/rx", "/rigd/tx"):
                 continue  # not recorded: no empty channels to puzzle a reader
             sid = self._writer.register_schema(
                 topic.rsplit("/", 1)[1], "jsonschema", json.dumps(schema).encode()
             )
             self._channels[topic] = self._writer.register_channel(topic, "json", sid)
-        for name, data in metadata.items():
+        meta = part_metadata(self._metadata, self.path, self.part, self._split)
+        for name, data in meta.items():
             self._writer.add_metadata(name, data)
-        self._seq = dict.fromkeys(self._channels, 0)
-        # Each message as written, also to the live view (rigd run --live).
-        self.on_message: Callable[[str, int, bytes], None] | None = None
+
+    def _next_part(self) -> None:
+        """Finish this file (its summary and footer) and go on in the next."""
+        self._finish_part()
+        self.part += 1
+        self._open(part_path(self.path, self.part))
 
     @property
     def channels(self) -> dict[str, dict[str, Any]]:
@@ -169,7 +191,7 @@ class McapFile:
 
     @staticmethod
     def encode(topic: str, payload: Any) -> bytes:
-        if topic == "/rigd/cycle":
+        if topic in (CYCLE, PREVIEW):
             payload = compact_cycle(payload)
         elif topic in ("/rigd/rx", "/rigd/tx"):
             cycle, data = payload
@@ -179,6 +201,19 @@ class McapFile:
 
     def write(self, item: tuple[str, int, Any]) -> None:
         topic, t_ns, payload = item
+        if topic == CYCLE and self._split.enabled:
+            if self._part_t0_ns is None:
+                self._part_t0_ns = t_ns
+            elif self._split.due(t_ns - self._part_t0_ns, self._file.tell()):
+                self._next_part()
+                self._part_t0_ns = t_ns
+        if topic == CYCLE:
+            window = self._preview.add(t_ns, payload)
+            if window is not None:
+                self._add(PREVIEW, *window)
+        self._add(topic, t_ns, payload)
+
+    def _add(self, topic: str, t_ns: int, payload: Any) -> None:
         log_time = self.wall_start_ns + t_ns
         seq = self._seq[topic]
         self._seq[topic] = seq + 1
@@ -193,6 +228,14 @@ class McapFile:
 
     def finish(self) -> None:
         """The summary and footer, then close."""
+        try:
+            window = self._preview.flush()
+            if window is not None:
+                self._add(PREVIEW, *window)
+        finally:
+            self._finish_part()
+
+    def _finish_part(self) -> None:
         try:
             self._writer.finish()
         finally:
@@ -250,12 +293,13 @@ class McapSink(TopicSink):
         batch_s: float = 0.01,
         raw: bool = True,
         zstd_level: int = 15,
+        split: Split = NO_SPLIT,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
         self.dropped = 0
         self.error: str | None = None
-        self._file = McapFile(path, metadata, wall_start_ns, chunk_kib, raw, zstd_level)
+        self._file = McapFile(path, metadata, wall_start_ns, chunk_kib, raw, zstd_level, split)
         # deque.append and len are atomic in CPython: the hand-off needs no lock.
         self._items: deque[tuple[str, int, Any]] = deque()
         self._max_queue = max_queue

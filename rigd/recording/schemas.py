@@ -18,7 +18,14 @@ from typing_extensions import TypedDict
 
 from rigd.core.inputs import RunInputs
 from rigd.core.protocol import DecoderStats
-from rigd.core.records import EVENT_KINDS, CtlEvent, CycleRecord, InputEvent, StatsRecord
+from rigd.core.records import (
+    EVENT_KINDS,
+    CtlEvent,
+    CycleRecord,
+    InputEvent,
+    PreviewRecord,
+    StatsRecord,
+)
 from rigd.core.requests import REQUEST_MODELS
 
 Schema = dict[str, Any]
@@ -133,6 +140,7 @@ def channels() -> dict[str, Schema]:
     """Every channel's schema, made once per process (pydantic takes ~0.1 s)."""
     return {
         "/rigd/cycle": record_schema(CycleRecord, "rigd.Cycle"),
+        "/rigd/preview": record_schema(PreviewRecord, "rigd.Preview"),
         "/rigd/event": event_schema(),
         "/rigd/stats": stats_schema(),
         "/rigd/rx": RAW_SCHEMA,

@@ -41,6 +41,7 @@ from typing import Any
 from rigd.errors import LogError
 from rigd.recording.live import LiveView
 from rigd.recording.mcapfile import McapFile, TopicSink
+from rigd.recording.parts import NO_SPLIT, Split
 
 _LEN = struct.Struct("<I")
 F_SETPIPE_SZ = 1031  # Linux: ask for a 1 MiB pipe, about 3 s of log at 1 kHz
@@ -65,6 +66,7 @@ class ProcessMcapSink(TopicSink):
         max_buffer_bytes: int = 4 << 20,
         batch_s: float = 0.05,
         live_port: int | None = None,
+        split: Split = NO_SPLIT,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -92,6 +94,8 @@ class ProcessMcapSink(TopicSink):
             "raw": raw,
             "zstd_level": zstd_level,
             "live_port": live_port,
+            "split_s": split.s,
+            "split_mib": split.mib,
         }
         try:
             _write_all(self._out, _frame(header))
@@ -260,6 +264,7 @@ def child_main() -> int:
             header["chunk_kib"],
             header["raw"],
             header["zstd_level"],
+            Split(header["split_s"], header["split_mib"]),
         )
     except LogError as exc:
         _say(f"ERR {exc}")

@@ -11,9 +11,10 @@ lz4 or no compression); the tests cross-check it against the ``mcap`` reader.
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -35,6 +36,8 @@ class ScanReport:
     """What the scan found out about the file itself."""
 
     clean: bool = False  # ended with a footer and the closing magic
+    library: str = ""  # the header's: who wrote the file ("rigd 0.1.0")
+    files: int = 0  # the files read: a split run's parts
     end: str = "not read"  # "clean", or why the scan stopped
     last_log_time: int | None = None
     first_log_time: int | None = None
@@ -68,12 +71,15 @@ class McapScan:
 
     def __init__(
         self,
-        path: str | Path,
+        path: str | Path | Sequence[Path],
         topics: Iterable[str] | None = None,
         validate_crcs: bool = True,
         progress: Callable[[int], None] | None = None,
     ) -> None:
-        self.path = Path(path)
+        # A run split into files (rigd.recording.parts) is read as one: its parts in
+        # order, one report. Each part repeats the channels before its messages.
+        self.paths = [Path(path)] if isinstance(path, str | Path) else list(path)
+        self.path = self.paths[0]
         self.want = None if topics is None else frozenset(topics)
         self.validate_crcs = validate_crcs
         self.report = ScanReport()
@@ -81,24 +87,37 @@ class McapScan:
         self.progress = progress  # called with the bytes of each record read
 
     def __iter__(self) -> Iterator[tuple[str, int, bytes]]:
-        with self.path.open("rb") as fh:
+        for n, path in enumerate(self.paths):
+            if n:
+                self.report.clean, self.report.end = False, "not read"
+            self.report.files += 1
+            yield from self._file(path)
+
+    def _file(self, path: Path) -> Iterator[tuple[str, int, bytes]]:
+        with path.open("rb") as fh:
             if fh.read(len(MAGIC)) != MAGIC:
                 self.report.end = "not an MCAP file (bad magic)"
                 return
-            yield from self._records(fh)
+            try:
+                yield from self._records(fh)
+            except (struct.error, UnicodeDecodeError) as exc:
+                # A length or a string inside a record that its own bytes contradict:
+                # a damaged file, read up to the record before.
+                self.report.end = f"malformed record after byte {self.report.intact_bytes} ({exc})"
 
     def _records(self, fh: IO[bytes]) -> Iterator[tuple[str, int, bytes]]:
         rep = self.report
+        size = os.fstat(fh.fileno()).st_size
         while True:
             head = fh.read(9)
             if len(head) < 9:
                 rep.end = "cut (no footer)"
                 return
             op, length = _REC.unpack(head)
-            body = fh.read(length)
-            if len(body) < length:
+            if length > size - fh.tell():  # never allocate a damaged length's bytes
                 rep.end = "cut inside a record"
                 return
+            body = fh.read(length)
             if self.progress is not None:
                 self.progress(9 + length)
             if op == OP_CHUNK:
@@ -107,9 +126,12 @@ class McapScan:
                 yield from self._chunk(body)
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 yield from self._inner(body, op, 0, length)
+            elif op == OP_HEADER:
+                _, pos = _string(body, 0)  # the profile
+                rep.library, _ = _string(body, pos)
             elif op == OP_METADATA:
                 name, pos = _string(body, 0)
-                rep.metadata[name] = _string_map(body, pos)
+                rep.metadata.setdefault(name, _string_map(body, pos))  # the first part's
             elif op == OP_FOOTER:
                 rep.clean = fh.read(len(MAGIC)) == MAGIC
                 rep.end = "clean" if rep.clean else "footer without closing magic"
@@ -118,12 +140,12 @@ class McapScan:
 
     def _chunk(self, body: bytes) -> Iterator[tuple[str, int, bytes]]:
         rep = self.report
-        _, _, size, crc, clen = _CHUNK.unpack_from(body, 0)
-        compression = body[_CHUNK.size : _CHUNK.size + clen].decode()
-        pos = _CHUNK.size + clen
-        (n,) = struct.unpack_from("<Q", body, pos)
-        data = body[pos + 8 : pos + 8 + n]
         try:
+            _, _, size, crc, clen = _CHUNK.unpack_from(body, 0)
+            compression = body[_CHUNK.size : _CHUNK.size + clen].decode()
+            pos = _CHUNK.size + clen
+            (n,) = struct.unpack_from("<Q", body, pos)
+            data = body[pos + 8 : pos + 8 + n]
             if compression == "zstd":
                 data = self._zstd.decompress(data, max_output_size=size)
             elif compression == "lz4":
@@ -132,8 +154,8 @@ class McapScan:
                 data = lz4.frame.decompress(data)
             elif compression:
                 raise ValueError(compression)
-        except (zstandard.ZstdError, ValueError, ImportError):
-            rep.bad_chunks += 1
+        except (zstandard.ZstdError, ValueError, ImportError, struct.error):
+            rep.bad_chunks += 1  # a damaged chunk header or body: skipped whole
             return
         if self.validate_crcs and crc and zlib.crc32(data) != crc:
             rep.bad_chunks += 1

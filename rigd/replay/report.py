@@ -96,6 +96,7 @@ def _file(s: Summary) -> dict[str, Any]:
     return {
         "end": rep.end,
         "clean": rep.clean,
+        "files": rep.files,  # more than one: a run split into parts ([log] split_s)
         "chunks": rep.chunks,
         "bad_chunks": rep.bad_chunks,
         "messages": rep.messages,
@@ -169,7 +170,9 @@ def _head_lines(d: dict[str, Any]) -> list[str]:
     return [
         f"rigd {h['rigd_version']}  started {h['start_utc']}  port {h['port']}  "
         f"{h['frame_type']}  {h['rate_hz']} Hz",
-        f"duration {h['duration_s']:.3f} s, {lp['cycles']} cycles; file {f['end']}{cut}",
+        f"duration {h['duration_s']:.3f} s, {lp['cycles']} cycles; "
+        + (f"{f['files']} files, the last " if f.get("files", 1) > 1 else "")
+        + f"file {f['end']}{cut}",
         f"ended: {h['ended']}",
         _config_line(d.get("config")),
         "",

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import orjson
@@ -26,7 +27,7 @@ from rigd.core.records import (
     StatsRecord,
 )
 from rigd.replay.disturbances import DisturbanceTracker
-from rigd.replay.mcapscan import ScanReport
+from rigd.replay.mcapscan import McapScan, ScanReport
 from rigd.replay.steps import StepTracker
 from rigd.runtime.timing import Histogram
 
@@ -249,3 +250,21 @@ class Summarizer:
 
     def _stats(self, st: StatsRecord) -> None:
         self.s.stats = st
+
+
+TOPICS = (
+    "/rigd/cycle",
+    "/rigd/preview",  # counted, for the sanity check of empty channels
+    "/rigd/event",
+    "/rigd/stats",
+    "/rigd/rx",
+    "/rigd/tx",
+)
+
+
+def summarize_run(
+    parts: Path | Sequence[Path], progress: Callable[[int], None] | None = None
+) -> Summary:
+    """One pass over a run's file (or a split run's files, in order)."""
+    scan = McapScan(parts, TOPICS, progress=progress)
+    return Summarizer(scan.report).feed(scan)

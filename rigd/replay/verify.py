@@ -21,6 +21,7 @@ from rigd.config import RigConfig
 from rigd.core.cycle import ControlCycle
 from rigd.core.inputs import CycleInput, RunInputs
 from rigd.recording.mcapfile import compact_cycle
+from rigd.replay.logfile import open_run
 from rigd.replay.mcapscan import McapScan
 from rigd.units import NS
 
@@ -50,13 +51,9 @@ class VerifyResult:
 
 
 def recorded_config(path: Path) -> tuple[RigConfig, dict[str, dict[str, str]]]:
-    scan = McapScan(path, topics=())
-    for _ in scan:
-        pass
-    meta = scan.report.metadata
-    if "config" not in meta:
-        raise ValueError(f"{path}: no config metadata: not a rigd log")
-    return RigConfig.model_validate_json(meta["config"]["json"]), meta
+    """The config a run ran with and its metadata; :class:`NotARun` if it is no run."""
+    run = open_run(path)
+    return run.config, run.head.metadata
 
 
 def replay_cycles(
@@ -67,7 +64,7 @@ def replay_cycles(
 ) -> Iterator[ReplayedCycle]:
     """Feed the log through a fresh ControlCycle; yield each cycle, both sides."""
     if meta is None:
-        _, meta = recorded_config(path)  # metadata may sit anywhere in the file
+        _, meta = recorded_config(path)
     if not RigConfig.model_validate_json(meta["config"]["json"]).log.raw:
         raise ValueError(
             f"{path}: written with log.raw = false; re-execution needs the bytes the "
@@ -75,7 +72,7 @@ def replay_cycles(
         )
     start = meta.get("rigd", {}).get("start_wall_ns")
     wall0 = int(start) if start else None
-    scan = McapScan(path, topics=TOPICS)
+    scan = McapScan(open_run(path).parts, topics=TOPICS)
     cycle = ControlCycle(cfg)
     rx: list[tuple[int, bytes]] = []
     tx: bytes | None = None

@@ -1,0 +1,101 @@
+"""`rigd replay RUN.mcap --html`: the page of a real pty run (a step, then the stand
+tipping over: tests/golden/tip_over.mcap) opened in a real browser (headless
+Chromium, no network): no console error, nothing fetched from outside the file,
+every plot drawn; and the envelopes that decimate a long run keep every spike."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from browser import chromium, load_page
+from conftest import ROOT
+from rigd.cli import main
+from rigd.replay.html import BINS, RAW_MAX, envelope
+
+GOLDEN = ROOT / "tests" / "golden" / "tip_over.mcap"
+PLOTS = 4  # the state timeline, the angle, the throttle, the timing
+
+
+@pytest.fixture
+def needs_chromium() -> None:
+    # A failure, not a skip: a suite that skips its browser test looks green without it.
+    assert chromium(), "chromium is needed (.ci/run installs it: apt-get install chromium)"
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("html") / "report.html"
+    assert main(["replay", str(GOLDEN), "--html", str(out)]) == 0
+    return out
+
+
+def test_the_page_holds_the_run_and_needs_no_network(report: Path) -> None:
+    page = report.read_text()
+    assert "FAULT axis_tilt" in page and "config as run" in page and "table class='steps'" in page
+    # no script, style or image from outside the file: Bokeh is inlined
+    assert not re.search(r"<(script|link|img)[^>]+(src|href)=\"https?:", page)
+    assert report.stat().st_size < 3e6
+
+
+@pytest.mark.usefixtures("needs_chromium")
+def test_the_page_renders_in_a_real_browser(report: Path, tmp_path: Path) -> None:
+    load = load_page(report)
+    assert load.errors == [] and load.outside_requests == [], (load.errors, load.outside_requests)
+    assert load.probe["plots"] == PLOTS and load.probe["drawn"] == PLOTS, load.probe
+    assert load.screenshot[:8] == b"\x89PNG\r\n\x1a\n" and len(load.screenshot) > 50_000
+
+
+@pytest.mark.usefixtures("needs_chromium")
+def test_the_browser_check_fails_on_a_broken_page(report: Path, tmp_path: Path) -> None:
+    broken = tmp_path / "broken.html"
+    broken.write_text(
+        report.read_text().replace(
+            "</body>",
+            '<script>throw new Error("broken on purpose")</script>'
+            '<script src="https://example.org/x.js"></script></body>',
+        )
+    )
+    load = load_page(broken, timeout_s=20)
+    assert any("broken on purpose" in e for e in load.errors), load.errors
+    assert set(load.outside_requests) == {"https://example.org/x.js"}
+    blank = tmp_path / "blank.html"  # a page whose plots are never embedded
+    blank.write_text(report.read_text().replace("embed.embed_items(", "embed.embed_items_not("))
+    assert load_page(blank, timeout_s=10).probe.get("drawn") != PLOTS
+
+
+def test_envelopes_keep_every_spike_and_bound_the_points() -> None:
+    n = 1_800_000  # an hour at 500 Hz
+    t = np.arange(n) / 500.0
+    y = np.sin(t)
+    y[1_234_567] = 50.0  # one cycle's spike
+    y[777_777] = -50.0
+    gaps = np.full(n, np.nan)
+    gaps[:1000] = 1.0
+    shown_t, shown = envelope(t, {"y": y, "gaps": gaps})
+    assert len(shown_t) <= 2 * BINS and len(shown["y"]) == len(shown_t)
+    assert shown["y"].max() == 50.0 and shown["y"].min() == -50.0
+    assert np.all(np.diff(shown_t) >= 0)
+    assert np.isnan(shown["gaps"][-1]) and shown["gaps"][0] == 1.0
+    short_t, short = envelope(t[:RAW_MAX], {"y": y[:RAW_MAX]})
+    assert len(short_t) == RAW_MAX and np.array_equal(short["y"], y[:RAW_MAX])
+
+
+def test_every_reader_refusal_holds_for_html_too(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    noise = tmp_path / "noise.mcap"
+    noise.write_bytes(b"not an mcap at all" * 100)
+    assert main(["replay", str(noise), "--html", str(tmp_path / "r.html")]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err and not (tmp_path / "r.html").exists()
+
+
+def test_the_json_summary_is_unchanged_by_html(
+    report: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    assert main(["replay", "--json", str(GOLDEN), "--html", str(tmp_path / "r.html")]) == 0
+    assert json.loads(capsys.readouterr().out)["loop"]["cycles"] == 2800

@@ -1,0 +1,156 @@
+"""A run split into files ([log] split_s, split_mib): each part a complete MCAP
+that the reference implementation (@mcap/core, tests/ts) validates on its own,
+named so that the parts sort after the first file, and read by every reader as
+one run, equal to the same run unsplit."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import ROOT
+from rigd.cli import main
+from rigd.config import RigConfig
+from rigd.recording.mcapfile import McapSink, run_metadata
+from rigd.recording.parts import Split, part_of, part_path
+from rigd.recording.writer import ProcessMcapSink
+from rigd.replay.mcapscan import McapScan
+from rigd.sim.virtual import run_virtual
+
+WALL0 = 1_765_500_000 * 10**9
+DURATION_S = 12.0
+PROFILE = [{"t_s": 0.0, "setpoint_deg": 90.0}, {"t_s": 7.0, "setpoint_deg": 60.0}]
+TS = ROOT / "tests" / "ts"
+
+
+def flown(path: Path, split: Split, process: bool = False) -> Path:
+    """The same run of the daemon's runner against the simulated rig, logged whole
+    or split, by the writer thread or by the daemon's writer process."""
+    cfg = RigConfig.model_validate({"log": {"raw": True}, "control": {"profile": PROFILE}})
+    meta = run_metadata(cfg, "virtual", WALL0, DURATION_S)
+    if process:
+        sink: Any = ProcessMcapSink(path, meta, WALL0, raw=True, split=split)
+    else:
+        sink = McapSink(path, meta, WALL0, block_when_full=True, raw=True, split=split)
+    run_virtual(cfg, DURATION_S, None, sink)
+    return path
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    tmp = tmp_path_factory.mktemp("split")
+    (tmp / "whole").mkdir()
+    (tmp / "split").mkdir()
+    (tmp / "sized").mkdir()
+    return {
+        "whole": flown(tmp / "whole" / "rigd-run.mcap", Split()),
+        "split": flown(tmp / "split" / "rigd-run.mcap", Split(s=4.0)),
+        "sized": flown(tmp / "sized" / "rigd-run.mcap", Split(mib=0.1), process=True),
+    }
+
+
+def replay_json(capsys: pytest.CaptureFixture[str], log: Path) -> dict[str, Any]:
+    assert main(["replay", "--json", str(log)]) == 0
+    out: dict[str, Any] = json.loads(capsys.readouterr().out)
+    return out
+
+
+def test_the_parts_sort_and_each_says_which_it_is(runs: dict[str, Path]) -> None:
+    first = runs["split"]
+    names = sorted(p.name for p in first.parent.iterdir())
+    assert names == ["rigd-run.mcap", "rigd-run_0001.mcap", "rigd-run_0002.mcap"], names
+    for n, name in enumerate(names):
+        scan = McapScan(first.parent / name, topics=())
+        for _ in scan:
+            pass
+        rigd = scan.report.metadata["rigd"]
+        assert (rigd["part"], rigd["first_file"]) == (str(n), "rigd-run.mcap")
+        assert "config" in scan.report.metadata and scan.report.clean
+        assert part_of(first.parent / name) == (first, n) and part_path(first, n).name == name
+    # whole runs keep their metadata as before: nothing says "part"
+    scan = McapScan(runs["whole"], topics=())
+    for _ in scan:
+        pass
+    assert "part" not in scan.report.metadata["rigd"]
+
+
+@pytest.fixture(scope="module")
+def node_validator() -> Path:
+    """@mcap/core, installed by .ci/run under tests/ts (npm ci)."""
+    if not (TS / "node_modules" / "@mcap" / "core").is_dir() or not shutil.which("node"):
+        if os.environ.get("CI"):
+            pytest.fail("CI must install tests/ts (npm ci) for the independent MCAP reader")
+        pytest.skip("tests/ts not installed (cd tests/ts && npm ci)")
+    return TS / "validate_mcap.mjs"
+
+
+def test_each_part_validates_on_its_own_in_mcap_core(
+    runs: dict[str, Path], node_validator: Path, tmp_path: Path
+) -> None:
+    parts = sorted(runs["split"].parent.glob("*.mcap")) + sorted(
+        runs["sized"].parent.glob("*.mcap")
+    )
+    assert len(parts) >= 5
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(parts[0].read_bytes()[:40_000])  # the check can fail: a cut file
+    node = shutil.which("node")
+    assert node
+    r = subprocess.run(
+        [node, str(node_validator), *map(str, parts), str(cut)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    results = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [x["ok"] for x in results] == [True] * len(parts) + [False], results
+    assert r.returncode == 1
+    assert all(x["metadata"] == ["rigd", "config"] and x["messages"] > 1000 for x in results[:-1])
+
+
+def _without_files(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in d.items() if k != "file"}
+
+
+@pytest.mark.parametrize("which", ["split", "sized"])
+def test_replay_of_the_split_run_equals_replay_of_the_whole_run(
+    capsys: pytest.CaptureFixture[str], runs: dict[str, Path], which: str
+) -> None:
+    whole = replay_json(capsys, runs["whole"])
+    for given in (runs[which], runs[which].parent):  # the first file, or the directory
+        split = replay_json(capsys, given)
+        assert _without_files(split) == _without_files(whole)
+        assert split["file"]["files"] >= 3 and split["file"]["clean"]
+        assert split["file"]["messages"] == whole["file"]["messages"]
+    assert main(["replay", str(runs[which])]) == 0
+    assert f"{split['file']['files']} files" in capsys.readouterr().out
+
+
+def test_verify_and_export_read_the_split_run_as_one(
+    capsys: pytest.CaptureFixture[str], runs: dict[str, Path], tmp_path: Path
+) -> None:
+    assert main(["replay", "--verify", str(runs["split"])]) == 0
+    out = capsys.readouterr().out
+    cycles = int(DURATION_S * 200)
+    assert out.startswith(f"reproduced {cycles} cycles exactly"), out
+    for name in ("whole", "split"):
+        assert main(["export", str(runs[name]), "--to", str(tmp_path / f"{name}.parquet")]) == 0
+    capsys.readouterr()
+    whole, split = (pq.read_table(tmp_path / f"{n}.parquet") for n in ("whole", "split"))
+    assert split.num_rows == cycles and split.equals(whole)
+
+
+def test_a_directory_of_several_runs_is_refused_in_one_line(
+    capsys: pytest.CaptureFixture[str], runs: dict[str, Path], tmp_path: Path
+) -> None:
+    for name in ("whole", "split"):
+        shutil.copy(runs[name], tmp_path / f"rigd-{name}.mcap")
+    assert main(["replay", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "2 runs in the directory" in err and len(err.strip().splitlines()) == 1
