@@ -25,7 +25,6 @@ import io
 import json
 import platform
 import random
-import struct
 import sys
 import tempfile
 import time
@@ -36,30 +35,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 GOLDEN = sorted((ROOT / "tests" / "golden").glob("*.mcap"))
-MAGIC = b"\x89MCAP0\r\n"
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+from readerkit import MAGIC, readers, records, verdict  # noqa: E402
+
 PLOT_STRIDE = 10
-
-
-def readers(tmp: Path) -> dict[str, list[str]]:
-    return {
-        "summary": ["replay"],
-        "json": ["replay", "--json"],
-        "plot": ["replay", "--plot", str(tmp / "run.png")],
-        "html": ["replay", "--html", str(tmp / "run.html")],
-        "verify": ["replay", "--verify"],
-        "what-if": ["replay", "--what-if", str(ROOT / "config" / "sim.toml")],
-        "identify": ["identify"],
-        "export": ["export", "--to", str(tmp / "run.parquet")],
-    }
-
-
-def records(data: bytes) -> list[tuple[int, int, int]]:
-    out, pos = [], len(MAGIC)
-    while pos + 9 <= len(data):
-        op, length = struct.unpack_from("<BQ", data, pos)
-        out.append((op, pos, pos + 9 + length))
-        pos += 9 + length
-    return out
 
 
 def read(args: list[str], log: Path) -> tuple[int, str, str]:
@@ -75,21 +55,6 @@ def read(args: list[str], log: Path) -> tuple[int, str, str]:
             err.write(traceback.format_exc())
             rc = -1
     return rc, out.getvalue(), err.getvalue()
-
-
-def verdict(rc: int, out: str, err: str, reader: str) -> str:
-    """ "" when the answer is one a reader may give, else what is wrong with it."""
-    if rc == -1 or "Traceback" in out + err:
-        return "traceback"
-    if rc == 2:
-        return "" if out == "" and len(err.strip().splitlines()) == 1 else "not one line"
-    if rc not in ((0, 1) if reader == "verify" else (0,)):
-        return f"exit {rc}"
-    if "None" in out:
-        return "None in the output"
-    if reader == "summary" and not (out.startswith("rigd ") and " cycles" in out):
-        return "no summary"
-    return ""
 
 
 class Campaign:

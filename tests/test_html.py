@@ -95,7 +95,9 @@ def test_every_reader_refusal_holds_for_html_too(
 
 
 def test_the_json_summary_is_unchanged_by_html(
-    report: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
+    assert main(["replay", "--json", str(GOLDEN)]) == 0
+    alone = json.loads(capsys.readouterr().out)
     assert main(["replay", "--json", str(GOLDEN), "--html", str(tmp_path / "r.html")]) == 0
-    assert json.loads(capsys.readouterr().out)["loop"]["cycles"] == 2800
+    assert json.loads(capsys.readouterr().out) == alone and (tmp_path / "r.html").is_file()

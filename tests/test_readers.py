@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import random
 import re
-import struct
 from pathlib import Path
 
 import orjson
@@ -17,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.writer import Writer
+from readerkit import readers, records, verdict
 
 from conftest import ROOT
 from rigd.cli import main
@@ -24,37 +24,12 @@ from rigd.replay import dataframe, read_run
 from rigd.replay.mcapscan import MAGIC, OP_CHUNK, McapScan
 
 GOLDEN = ROOT / "tests" / "golden" / "tip_over.mcap"  # a real pty run: a step, a tip-over fault
-CONFIG = str(ROOT / "config" / "sim.toml")
-
-
-def readers(tmp: Path) -> dict[str, list[str]]:
-    """Every way to read a log, as arguments before the log's path."""
-    return {
-        "summary": ["replay"],
-        "json": ["replay", "--json"],
-        "plot": ["replay", "--plot", str(tmp / "run.png")],
-        "html": ["replay", "--html", str(tmp / "run.html")],
-        "verify": ["replay", "--verify"],
-        "what-if": ["replay", "--what-if", CONFIG],
-        "identify": ["identify"],
-        "export": ["export", "--to", str(tmp / "run.parquet")],
-    }
 
 
 def read(capsys: pytest.CaptureFixture[str], args: list[str], log: Path) -> tuple[int, str, str]:
     rc = main([*args, str(log)])
     out, err = capsys.readouterr()
     return rc, out, err
-
-
-def records(data: bytes) -> list[tuple[int, int, int]]:
-    """Each top-level record of an MCAP file: its opcode, first and past-last byte."""
-    out, pos = [], len(MAGIC)
-    while pos + 9 <= len(data):
-        op, length = struct.unpack_from("<BQ", data, pos)
-        out.append((op, pos, pos + 9 + length))
-        pos += 9 + length
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -116,14 +91,7 @@ STRIDE = {
 
 def judge(rc: int, out: str, err: str, reader: str) -> None:
     """What any reader may answer a damaged log: a real answer, or one line and 2."""
-    assert "Traceback" not in out + err
-    if rc == 2:
-        assert out == "" and len(err.strip().splitlines()) == 1, (out, err)
-        return
-    assert rc in (0, 1) if reader == "verify" else rc == 0, (rc, out, err)
-    assert "None" not in out, out
-    if reader == "summary":
-        assert out.startswith("rigd ") and " cycles" in out, out
+    assert not verdict(rc, out, err, reader), (verdict(rc, out, err, reader), rc, out, err)
 
 
 def test_every_truncation_at_a_record_boundary(

@@ -302,29 +302,24 @@ def _analyze(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
 
 
-def test_unit_verifies(tmp_path: Path) -> None:
-    """`systemd-analyze verify` accepts the unit (with this venv's rigd as the binary)."""
-    unit = (ROOT / "systemd" / "rigd.service").read_text()
+def _installed(unit: str, directory: Path) -> Path:
+    """The unit with this venv's rigd as its binary, in a directory of its own
+    (systemd finds an instance's template beside the instance's path)."""
     rigd_bin = Path(sys.executable).parent / "rigd"
     assert rigd_bin.exists(), rigd_bin
-    path = tmp_path / "rigd.service"
-    path.write_text(unit.replace("/opt/rigd/bin/rigd", str(rigd_bin)))
-    r = _analyze("verify", str(path))
-    problems = [
-        line
-        for line in (r.stdout + r.stderr).splitlines()
-        # Only the device the unit binds to is missing on a build machine.
-        if line.strip() and "dev-rig.device" not in line
-    ]
-    assert r.returncode == 0 or not problems, problems
+    path = directory / unit
+    path.write_text(
+        (ROOT / "systemd" / unit).read_text().replace("/opt/rigd/bin/rigd", str(rigd_bin))
+    )
+    return path
 
 
-def test_unit_exposure_at_most_2() -> None:
-    """`systemd-analyze security --offline=yes`: an overall exposure of at most 2.0."""
-    r = _analyze("security", "--offline=yes", str(ROOT / "systemd" / "rigd.service"))
-    line = next(x for x in r.stdout.splitlines() if "Overall exposure level" in x)
-    score = float(line.split(":")[1].split()[0])
-    assert score <= 2.0, r.stdout
+def _verify_problems(unit: Path, device: str) -> list[str]:
+    """What `systemd-analyze verify` says of the unit, but for its missing device: only
+    the device the unit binds to is missing on a build machine."""
+    r = _analyze("verify", str(unit))
+    lines = (r.stdout + r.stderr).splitlines()
+    return [x for x in lines if x.strip() and device not in x]
 
 
 def _score(unit: Path) -> float:
@@ -333,28 +328,24 @@ def _score(unit: Path) -> float:
     return float(line.split(":")[1].split()[0])
 
 
-def _template_in(tmp_path: Path) -> Path:
-    """rigd@.service with this venv's rigd, in a directory of its own: systemd finds
-    an instance's template beside the instance's path."""
-    rigd_bin = Path(sys.executable).parent / "rigd"
-    path = tmp_path / "rigd@.service"
-    text = (ROOT / "systemd" / "rigd@.service").read_text()
-    path.write_text(text.replace("/opt/rigd/bin/rigd", str(rigd_bin)))
-    return path
+def test_unit_verifies(tmp_path: Path) -> None:
+    """`systemd-analyze verify` accepts the unit (with this venv's rigd as the binary)."""
+    problems = _verify_problems(_installed("rigd.service", tmp_path), "dev-rig.device")
+    assert not problems, problems
+
+
+def test_unit_exposure_at_most_2() -> None:
+    """`systemd-analyze security --offline=yes`: an overall exposure of at most 2.0."""
+    assert _score(ROOT / "systemd" / "rigd.service") <= 2.0
 
 
 def test_template_unit_verifies_and_is_as_safe_as_the_single_one(tmp_path: Path) -> None:
     """`systemd-analyze verify` accepts an instance of the template, and `security
     --offline=yes` scores it at most 1.0 and no worse than rigd.service."""
-    template = _template_in(tmp_path)
+    template = _installed("rigd@.service", tmp_path)
     instance = tmp_path / "rigd@alpha.service"
-    r = _analyze("verify", str(instance))
-    problems = [
-        line
-        for line in (r.stdout + r.stderr).splitlines()
-        if line.strip() and "dev-rig\\x2dalpha.device" not in line
-    ]
-    assert r.returncode == 0 and not problems, problems
+    problems = _verify_problems(instance, "dev-rig\\x2dalpha.device")
+    assert not problems, problems
     broken = template.read_text().replace("Type=notify", "Type=notify\nNoSuchKey=1")
     template.write_text(broken)  # the check can fail: a key systemd does not know
     assert "NoSuchKey" in _analyze("verify", str(instance)).stderr
@@ -398,6 +389,7 @@ def test_two_instances_share_no_path_and_ctl_finds_each() -> None:
     assert start[start.index("--config") + 1] == rigs.CONFIG.format("alpha")
     assert f"/var/lib/{alpha['StateDirectory'][0]}" == rigs.STATE_DIR.format("alpha")
     assert alpha["BindsTo"] == ["dev-rig\\x2dalpha.device"]  # /dev/rig-alpha's unit
+    assert alpha["Conflicts"] == ["rigd.service"]  # never beside the single-rig unit
     single = {k: v for k, v in _rendered("x").items() if k not in _PER_RIG}
     ours = (ROOT / "systemd" / "rigd.service").read_text()
     for key, values in single.items():  # the rest is the single unit's, line for line
@@ -406,6 +398,7 @@ def test_two_instances_share_no_path_and_ctl_finds_each() -> None:
 
 
 _PER_RIG = {
+    "Conflicts",
     "Description",
     "BindsTo",
     "After",
@@ -461,3 +454,31 @@ def test_udev_rule_names_the_mcu_for_systemd() -> None:
     ):
         assert part in rule, part
     assert json.dumps(rule)  # one line, no continuation
+
+
+def test_a_second_daemon_on_the_same_port_is_refused(tmp_path: Path) -> None:
+    """Two daemons must never command one stand: the daemon locks its port
+    (TIOCEXCL-like, pyserial's exclusive flock), so a second one, or a daemon on a
+    port something else holds, is refused with one line naming serial.port, exit 2."""
+    import serial
+
+    with device(sim()) as dev, serial.Serial(dev.port, exclusive=True):
+        r = rigd("--port", dev.port, "--duration", "1", "--log-dir", str(tmp_path))
+    assert r.returncode == 2, r.stderr[-2000:]
+    (line,) = [x for x in r.stderr.splitlines() if "serial.port" in x]
+    assert "exclusively lock" in line, r.stderr[-2000:]
+
+
+def test_udev_examples_give_each_board_one_name() -> None:
+    """The commented per-rig lines carry serials of their own, none the /dev/rig
+    line's: a board matching two lines would be one stand under two names."""
+    lines = (ROOT / "systemd" / "99-rigd.rules").read_text().splitlines()
+    serial_of = {}
+    for line in lines:
+        body = line.lstrip("# ")
+        if body.startswith("SUBSYSTEM=="):
+            serial = body.split('ATTRS{serial}=="')[1].split('"')[0]
+            name = body.split('SYMLINK+="')[1].split('"')[0]
+            serial_of[name] = serial
+    assert set(serial_of) == {"rig", "rig-alpha", "rig-beta"}
+    assert len(set(serial_of.values())) == 3, serial_of

@@ -127,12 +127,15 @@ def test_replay_of_the_split_run_equals_replay_of_the_whole_run(
         split = replay_json(capsys, given)
         assert _without_files(split) == _without_files(whole)
         assert split["file"]["files"] >= 3 and split["file"]["clean"]
-        assert split["file"]["messages"] == whole["file"]["messages"]
+        # each part closes its last preview window: a window cut by a part boundary
+        # is two records, one in each part
+        extra = split["file"]["messages"] - whole["file"]["messages"]
+        assert 0 <= extra <= split["file"]["files"] - 1
     assert main(["replay", str(runs[which])]) == 0
     assert f"{split['file']['files']} files" in capsys.readouterr().out
 
 
-def test_verify_and_export_read_the_split_run_as_one(
+def test_verify_export_and_the_page_read_the_split_run_as_one(
     capsys: pytest.CaptureFixture[str], runs: dict[str, Path], tmp_path: Path
 ) -> None:
     assert main(["replay", "--verify", str(runs["split"])]) == 0
@@ -144,6 +147,10 @@ def test_verify_and_export_read_the_split_run_as_one(
     capsys.readouterr()
     whole, split = (pq.read_table(tmp_path / f"{n}.parquet") for n in ("whole", "split"))
     assert split.num_rows == cycles and split.equals(whole)
+    assert main(["replay", "--json", str(runs["split"]), "--html", str(tmp_path / "r.html")]) == 0
+    capsys.readouterr()
+    assert "FAULT" not in (tmp_path / "r.html").read_text()[:2000]
+    assert f"{cycles} cycles" in (tmp_path / "r.html").read_text()  # the page's summary
 
 
 def test_a_directory_of_several_runs_is_refused_in_one_line(
@@ -154,3 +161,60 @@ def test_a_directory_of_several_runs_is_refused_in_one_line(
     assert main(["replay", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "2 runs in the directory" in err and len(err.strip().splitlines()) == 1
+
+
+def _messages(part: Path) -> dict[str, list[dict[str, Any]]]:
+    out: dict[str, list[dict[str, Any]]] = {}
+    for topic, _, data in McapScan(part):
+        out.setdefault(topic, []).append(json.loads(data))
+    return out
+
+
+def test_each_part_holds_whole_cycles_with_their_bytes_and_previews(runs: dict[str, Path]) -> None:
+    """The runner hands a cycle's bytes over before its record: a part begins with
+    a cycle's bytes, never with a record whose bytes are in the part before; and
+    each part's preview windows count exactly that part's cycles."""
+    first_cycle = 0
+    parts = sorted(runs["split"].parent.glob("*.mcap"))
+    for part in parts:
+        msgs = _messages(part)
+        n = len(msgs["/rigd/cycle"])
+        used = {m["cycle"] for m in msgs["/rigd/rx"] + msgs["/rigd/tx"]}
+        assert used and min(used) >= first_cycle and max(used) <= first_cycle + n - 1, part
+        assert sum(p["cycles"] for p in msgs["/rigd/preview"]) == n, part
+        first_cycle += n
+    assert first_cycle == int(DURATION_S * 200)
+
+
+def test_parts_are_found_by_their_metadata_not_by_name_alone(
+    capsys: pytest.CaptureFixture[str], runs: dict[str, Path], tmp_path: Path
+) -> None:
+    whole = replay_json(capsys, runs["whole"])
+    # an unsplit run beside a file that only looks like its part: not read
+    (tmp_path / "lone").mkdir()
+    lone = tmp_path / "lone" / "rigd-run.mcap"
+    shutil.copy(runs["whole"], lone)
+    shutil.copy(runs["split"].with_name("rigd-run_0001.mcap"), lone.with_name("rigd-run_0001.mcap"))
+    assert replay_json(capsys, lone) == whole
+    # a gap: the parts end where one is missing
+    (tmp_path / "gap").mkdir()
+    for name in ("rigd-run.mcap", "rigd-run_0002.mcap"):
+        shutil.copy(runs["split"].with_name(name), tmp_path / "gap" / name)
+    assert replay_json(capsys, tmp_path / "gap" / "rigd-run.mcap")["file"]["files"] == 1
+    # the oldest part deleted (log rotation): the directory is read from what is left
+    (tmp_path / "rotated").mkdir()
+    for name in ("rigd-run_0001.mcap", "rigd-run_0002.mcap"):
+        shutil.copy(runs["split"].with_name(name), tmp_path / "rotated" / name)
+    rotated = replay_json(capsys, tmp_path / "rotated")
+    assert rotated["file"]["files"] == 2 and rotated["loop"]["cycles"] < whole["loop"]["cycles"]
+
+
+def test_a_cut_part_makes_the_run_cut(
+    capsys: pytest.CaptureFixture[str], runs: dict[str, Path], tmp_path: Path
+) -> None:
+    for name in ("rigd-run.mcap", "rigd-run_0001.mcap", "rigd-run_0002.mcap"):
+        shutil.copy(runs["split"].with_name(name), tmp_path / name)
+    middle = tmp_path / "rigd-run_0001.mcap"
+    middle.write_bytes(middle.read_bytes()[: middle.stat().st_size - 100])  # its footer gone
+    d = replay_json(capsys, tmp_path / "rigd-run.mcap")
+    assert not d["file"]["clean"] and d["file"]["end"].startswith("part 1: ")

@@ -44,9 +44,10 @@ def _writer(path: Path, schema: Any) -> Any:
 
 def export(log: Path, to: Path, show_progress: bool = False) -> tuple[int, int, str]:
     """Write the tables; the cycles, the events and how the log ended."""
+    from rigd.replay.logfile import open_run
     from rigd.replay.tables import Reader
 
-    with progress_bar(log.stat().st_size, show_progress) as tick:
+    with progress_bar(open_run(log).size_bytes, show_progress) as tick:
         reader = Reader(log, tick)
         writer = _writer(to, reader.schema)
         try:

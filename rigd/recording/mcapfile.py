@@ -128,8 +128,10 @@ class McapFile:
     """The log file itself: channels, metadata, encoding, chunks. One owner at a
     time (the writer thread, or the writer process of :mod:`rigd.recording.writer`).
     With a :class:`~rigd.recording.parts.Split`, the run goes on in a new file,
-    complete on its own, when the part is due (at a cycle, so each holds whole
-    cycles); ``path`` stays the run's first file."""
+    complete on its own, when the part is due (between cycles, so each holds whole
+    cycles with their bytes and events); ``path`` stays the run's first file. A
+    part split by size may pass ``split_mib`` by up to a chunk, which is in memory
+    until it closes."""
 
     def __init__(
         self,
@@ -149,6 +151,7 @@ class McapFile:
         self._open(path)
         self._seq = dict.fromkeys(self._channels, 0)
         self._part_t0_ns: int | None = None
+        self._part_due = False
         self._preview = Preview()
         # Each message as written, also to the live view (rigd run --live).
         self.on_message: Callable[[str, int, bytes], None] | None = None
@@ -178,9 +181,14 @@ class McapFile:
             self._writer.add_metadata(name, data)
 
     def _next_part(self) -> None:
-        """Finish this file (its summary and footer) and go on in the next."""
+        """Finish this file (its last preview window, summary and footer) and go on
+        in the next."""
+        window = self._preview.flush()
+        if window is not None:
+            self._add(PREVIEW, *window)
         self._finish_part()
         self.part += 1
+        self._part_due, self._part_t0_ns = False, None
         self._open(part_path(self.path, self.part))
 
     @property
@@ -201,17 +209,20 @@ class McapFile:
 
     def write(self, item: tuple[str, int, Any]) -> None:
         topic, t_ns, payload = item
-        if topic == CYCLE and self._split.enabled:
-            if self._part_t0_ns is None:
-                self._part_t0_ns = t_ns
-            elif self._split.due(t_ns - self._part_t0_ns, self._file.tell()):
-                self._next_part()
-                self._part_t0_ns = t_ns
+        if self._part_due:
+            self._next_part()  # before the next cycle's bytes, events and record
         if topic == CYCLE:
             window = self._preview.add(t_ns, payload)
             if window is not None:
                 self._add(PREVIEW, *window)
         self._add(topic, t_ns, payload)
+        if topic == CYCLE and self._split.enabled:
+            # Decided at a cycle's record, acted on at the next item: the runner hands
+            # a cycle's raw bytes and events over before its record, so a part holds
+            # whole cycles, each with its bytes.
+            if self._part_t0_ns is None:
+                self._part_t0_ns = t_ns
+            self._part_due = self._split.due(t_ns - self._part_t0_ns, self._file.tell())
 
     def _add(self, topic: str, t_ns: int, payload: Any) -> None:
         log_time = self.wall_start_ns + t_ns

@@ -38,14 +38,44 @@ class RunFile:
 
 
 def _one_run_in(directory: Path) -> Path:
-    """The first file of the one run a directory holds (a split run's directory)."""
-    firsts = sorted({part_of(f)[0] for f in directory.glob("*.mcap")})
-    if len(firsts) == 1 and firsts[0].is_file():
-        return firsts[0]
-    if not firsts:
+    """Where the one run a directory holds begins: its first file, or its lowest
+    part left when older parts were deleted."""
+    runs: dict[Path, list[tuple[int, Path]]] = {}
+    for f in directory.glob("*.mcap"):
+        first, n = part_of(f)
+        runs.setdefault(first, []).append((n, f))
+    if len(runs) == 1:
+        return min(next(iter(runs.values())))[1]
+    if not runs:
         raise NotARun(f"{directory}: a directory without MCAP files")
-    names = ", ".join(f.name for f in firsts[:3])
-    raise NotARun(f"{directory}: {len(firsts)} runs in the directory ({names}, …): name one")
+    names = ", ".join(f.name for f in sorted(runs)[:3])
+    raise NotARun(f"{directory}: {len(runs)} runs in the directory ({names}, …): name one")
+
+
+def _head(path: Path) -> tuple[ScanReport, bool]:
+    """The scan of a file's head, up to its first cycle; whether it has one."""
+    scan = McapScan(path, (CYCLE_TOPIC,))
+    for _ in scan:
+        return scan.report, True
+    return scan.report, False
+
+
+def _parts(path: Path, rigd: dict[str, str]) -> tuple[Path, ...]:
+    """``path`` and the parts of its run after it, each checked by its own metadata
+    (the run it began in, its number); the first that is missing or not one ends them."""
+    if "part" not in rigd:
+        return (path,)  # a run that never split: no sibling is part of it
+    parts = [path]
+    for candidate in following_parts(path)[1:]:
+        rep, _ = _head(candidate)
+        theirs = rep.metadata.get("rigd", {})
+        expected = int(rigd["part"]) + len(parts)
+        if theirs.get("first_file") != rigd.get("first_file") or theirs.get("part") != str(
+            expected
+        ):
+            break
+        parts.append(candidate)
+    return tuple(parts)
 
 
 def _not_rigd(path: Path, rep: ScanReport) -> str:
@@ -66,12 +96,7 @@ def open_run(path: Path) -> RunFile:
         path = _one_run_in(path)
     if not path.is_file():
         raise NotARun(f"{path}: no such file")
-    scan = McapScan(path, (CYCLE_TOPIC,))
-    cycles = 0
-    for _ in scan:
-        cycles = 1
-        break  # the first cycle: a run to read
-    rep = scan.report
+    rep, cycles = _head(path)
     if rep.end.startswith("not an MCAP"):
         raise NotARun(f"{path}: not an MCAP file (no MCAP magic at its start)")
     written_by_rigd = rep.library.startswith("rigd ")  # salvage writes "rigd … salvage"
@@ -88,4 +113,4 @@ def open_run(path: Path) -> RunFile:
         raise NotARun(
             f"{path}: a damaged rigd log: its recorded config is unreadable ({first})"
         ) from None
-    return RunFile(path, rep, config, tuple(following_parts(path)))
+    return RunFile(path, rep, config, _parts(path, rep.metadata["rigd"]))

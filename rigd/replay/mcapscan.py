@@ -87,11 +87,15 @@ class McapScan:
         self.progress = progress  # called with the bytes of each record read
 
     def __iter__(self) -> Iterator[tuple[str, int, bytes]]:
+        rep, worst = self.report, None
         for n, path in enumerate(self.paths):
-            if n:
-                self.report.clean, self.report.end = False, "not read"
-            self.report.files += 1
+            rep.clean, rep.end = False, "not read"
+            rep.files += 1
             yield from self._file(path)
+            if not rep.clean and worst is None:
+                worst = (f"part {n}: " if len(self.paths) > 1 else "") + rep.end
+        if worst is not None:  # the run is clean only if every part is
+            rep.clean, rep.end = False, worst
 
     def _file(self, path: Path) -> Iterator[tuple[str, int, bytes]]:
         with path.open("rb") as fh:

@@ -55,8 +55,10 @@ class SerialLink:
         loop = asyncio.get_running_loop()
         self.rx_event = asyncio.Event()
         try:
+            # exclusive: a second daemon (or anything else that locks the port) on the
+            # same stand is refused, not left to command the motor beside this one.
             self._transport, _ = await serial_asyncio_fast.create_serial_connection(
-                loop, lambda: _Protocol(self), self.port, baudrate=self.baudrate
+                loop, lambda: _Protocol(self), self.port, baudrate=self.baudrate, exclusive=True
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"cannot open {self.port}: {exc}") from exc
