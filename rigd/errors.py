@@ -2,6 +2,14 @@
 
 from __future__ import annotations
 
+# The exit statuses, here at the bottom of the layers so that `rigd`'s entry point
+# (rigd/cli/__init__.py) can name them without importing the runner.
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_FAULT = 3
+EXIT_LOG = 4  # landed because the log could not be written
+EXIT_NOT_ARMED = 5  # a bounded run ended without ever arming (the pre-arm checks refused)
+
 
 class RigdError(Exception):
     """Base of every error rigd raises on purpose."""

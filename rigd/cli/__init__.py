@@ -6,8 +6,7 @@ import sys
 from collections.abc import Sequence
 
 from rigd.cli.verbs import VERBS, did_you_mean, entry
-
-EXIT_USAGE = 2  # argparse's own status for a usage error
+from rigd.errors import EXIT_USAGE
 
 
 def main(argv: Sequence[str] | None = None) -> int:

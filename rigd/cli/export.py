@@ -47,8 +47,9 @@ def export(log: Path, to: Path, show_progress: bool = False) -> tuple[int, int, 
     from rigd.replay.logfile import open_run
     from rigd.replay.tables import Reader
 
-    with progress_bar(open_run(log).size_bytes, show_progress) as tick:
-        reader = Reader(log, tick)
+    run = open_run(log)
+    with progress_bar(run.size_bytes, show_progress) as tick:
+        reader = Reader(run, tick)
         writer = _writer(to, reader.schema)
         try:
             for batch in reader.cycle_batches():

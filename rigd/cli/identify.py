@@ -18,7 +18,7 @@ from rigd.config import ModelConfig, load
 from rigd.config.write import update_config
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
-from rigd.replay.logfile import open_run
+from rigd.replay.logfile import Source, as_run, open_run
 
 KINDS = ("free-swing", "staircase", "steps")
 
@@ -45,13 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def log_kind(path: Path) -> str:
+def log_kind(path: Source) -> str:
     """The experiment that wrote the log (its metadata), else guessed from its events."""
     import orjson
 
     from rigd.replay.mcapscan import McapScan
 
-    scan = McapScan(open_run(path).parts, ["/rigd/event"])
+    scan = McapScan(as_run(path).parts, ["/rigd/event"])
     released = False
     for _, _, data in scan:
         ev = orjson.loads(data)
@@ -73,7 +73,7 @@ def _free_swing(args: argparse.Namespace, model: ModelConfig | None) -> Found:
     if mass is None or l_m is None:
         where = str(args.config or args.write or "command line")
         raise ConfigError(where, "model", "need mass_kg and l_m_m (--mass-kg, --l-m-m or [model])")
-    res = identify(free_swing(args.log), mass, l_m)
+    res = identify(free_swing(args.run), mass, l_m)
     best = res["best"]
     lines = [
         f"free swing: {res['peaks']} peaks, period {res['period_s']:.4f} s "
@@ -105,7 +105,7 @@ def _free_swing(args: argparse.Namespace, model: ModelConfig | None) -> Found:
 def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
     from rigd.identify import staircase
 
-    points = staircase.plateaus(args.log)
+    points = staircase.plateaus(args.run)
     res = staircase.identify(points)
     k = res["hover_gain"]
     lines = [
@@ -135,7 +135,7 @@ def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
         model.k_v,
         model.k_a,
     )
-    windows, skipped = motorlag.step_windows(args.log)
+    windows, skipped = motorlag.step_windows(args.run)
     res = motorlag.identify(plant, windows)
     left_out = ", ".join(f"{n} {why}" for why, n in skipped.items())
     lines = [
@@ -158,8 +158,8 @@ def _known_model(args: argparse.Namespace) -> ModelConfig | None:
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
-        open_run(args.log)
-        kind = log_kind(args.log) if args.kind == "auto" else args.kind
+        args.run = open_run(args.log)  # once: every reader below is handed the run
+        kind = log_kind(args.run) if args.kind == "auto" else args.kind
         identify = {"free-swing": _free_swing, "staircase": _staircase, "steps": _steps}[kind]
         found = identify(args, _known_model(args))
         if args.write is not None:

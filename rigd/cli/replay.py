@@ -13,7 +13,7 @@ from typing import Any
 from rigd.config import RigConfig, load
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
-from rigd.replay.logfile import open_run
+from rigd.replay.logfile import RunFile, Source, as_run, open_run
 from rigd.replay.report import render_text, to_dict
 from rigd.replay.salvage import salvage
 from rigd.replay.summary import Summary, summarize_run
@@ -64,9 +64,9 @@ def progress_bar(total: int, enabled: bool, unit: str = "B") -> Iterator[Callabl
         yield bar.update
 
 
-def summarize(path: Path, show_progress: bool = False) -> Summary:
+def summarize(path: Source, show_progress: bool = False) -> Summary:
     """The run's summary (a split run's parts read as one), with a progress bar."""
-    run = open_run(path)
+    run = as_run(path)
     with progress_bar(run.size_bytes, show_progress) as tick:
         return summarize_run(run.parts, tick)
 
@@ -91,12 +91,12 @@ def main(argv: Sequence[str]) -> int:
             return 0
         if args.log is None:
             build_parser().error("a log file is needed")
-        open_run(args.log)
+        run = open_run(args.log)  # once: every reader below is handed the run
         if args.verify:
-            return _verify(args.log, interactive)
+            return _verify(run, interactive)
         if args.what_if:
-            return _what_if(args.log, load(args.what_if), args.json, args.plot)
-        summary = summarize(args.log, interactive)
+            return _what_if(run, load(args.what_if), args.json, args.plot)
+        summary = summarize(run, interactive)
         against = _other_config(args.against) if args.against else None
         d = to_dict(summary, against)
         print(json.dumps(d, indent=2) if args.json else render_text(d))
@@ -107,14 +107,14 @@ def main(argv: Sequence[str]) -> int:
             if not args.json:
                 print(f"plot: {args.plot}")
         if args.html:
-            _html(args.log, summary, d, args.html, args.json)
+            _html(run, summary, d, args.html, args.json)
         return 0
     except (ConfigError, ValueError, OSError) as exc:
         print(f"rigd replay: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE
 
 
-def _verify(path: Path, interactive: bool) -> int:
+def _verify(path: RunFile, interactive: bool) -> int:
     with progress_bar(0, interactive, unit=" cycles") as tick:
         result = verify(path, progress=tick)
     if result.exact:
@@ -134,7 +134,7 @@ def _verify(path: Path, interactive: bool) -> int:
     return 1
 
 
-def _html(log: Path, summary: Summary, d: dict[str, Any], out: Path, quiet: bool) -> None:
+def _html(log: RunFile, summary: Summary, d: dict[str, Any], out: Path, quiet: bool) -> None:
     try:
         from rigd.replay.html import write_report
     except ImportError as exc:
@@ -151,7 +151,7 @@ def _shown(value: object) -> str:
     return "null" if value is None else repr(value)
 
 
-def _what_if(path: Path, other: RigConfig, as_json: bool, png: Path | None) -> int:
+def _what_if(path: RunFile, other: RigConfig, as_json: bool, png: Path | None) -> int:
     rows = what_if(path, other)
     if png is not None:
         from rigd.replay.plot import plot_what_if

@@ -17,13 +17,12 @@ from rigd.core.records import InputEvent, LogEvent, StatsRecord
 from rigd.core.safety import State
 from rigd.core.setpoint import RemoteSetpoint
 from rigd.core.sink import Sink
+from rigd.errors import EXIT_FAULT as EXIT_FAULT  # the exit statuses: rigd/errors.py
+from rigd.errors import EXIT_LOG as EXIT_LOG
+from rigd.errors import EXIT_NOT_ARMED as EXIT_NOT_ARMED
+from rigd.errors import EXIT_OK as EXIT_OK
+from rigd.errors import EXIT_USAGE as EXIT_USAGE
 from rigd.units import NS
-
-EXIT_OK = 0
-EXIT_USAGE = 2
-EXIT_FAULT = 3
-EXIT_LOG = 4  # landed because the log could not be written
-EXIT_NOT_ARMED = 5  # a bounded run ended without ever arming (the pre-arm checks refused)
 
 
 class Runner:

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import orjson
 
 from rigd.identify.freeswing import Swing
-from rigd.replay.logfile import open_run
+from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
 
 
@@ -20,11 +18,11 @@ def _unwrapped_s(mcu_us: int, previous_s: float | None) -> float:
     return (prev_us + ((mcu_us - prev_us) & 0xFFFFFFFF)) * 1e-6
 
 
-def free_swing(path: Path) -> Swing:
+def free_swing(path: Source) -> Swing:
     """The disarmed swing after a ``release``: one sample per distinct frame, timed
     by the MCU's clock (a host stall delays arrivals, not the sensor), or at its
     arrival (cycle time less frame age) in logs from before rigd recorded it."""
-    scan = McapScan(open_run(path).parts, ["/rigd/cycle", "/rigd/event"])
+    scan = McapScan(as_run(path).parts, ["/rigd/cycle", "/rigd/event"])
     released = False
     last_seq = None
     t: list[float] = []

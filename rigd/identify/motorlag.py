@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import orjson
 from scipy.optimize import least_squares
 
-from rigd.replay.logfile import open_run
+from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
 from rigd.tune.batch import Arr, BeamModel, per_inertia, step_plant
 
@@ -84,13 +83,13 @@ def _segment(
 
 
 def step_windows(
-    path: Path, window_s: float = 0.6, min_deg: float = 10.0
+    path: Source, window_s: float = 0.6, min_deg: float = 10.0
 ) -> tuple[list[StepWindow], dict[str, int]]:
     """The first ``window_s`` after each setpoint step of at least ``min_deg`` in
     RUN, and how many steps were left out, by reason."""
     cycles: list[dict[str, Any]] = []
     starts: list[int] = []
-    for topic, _, data in McapScan(open_run(path).parts, ["/rigd/cycle", "/rigd/event"]):
+    for topic, _, data in McapScan(as_run(path).parts, ["/rigd/cycle", "/rigd/event"]):
         msg = orjson.loads(data)
         if topic == "/rigd/cycle":
             cycles.append(msg)

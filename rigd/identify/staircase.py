@@ -8,19 +8,18 @@ feed-forward gain ``m·g·l_m / (F_max·l_T)`` (the seed's Ks).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import orjson
 
-from rigd.replay.logfile import open_run
+from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
 
 
-def plateaus(path: Path, settle_fraction: float = 0.6) -> list[tuple[float, float, int]]:
+def plateaus(path: Source, settle_fraction: float = 0.6) -> list[tuple[float, float, int]]:
     """(mean sin θ, mean u, samples) over the settled part of each held angle."""
-    scan = McapScan(open_run(path).parts, ["/rigd/cycle", "/rigd/event"])
+    scan = McapScan(as_run(path).parts, ["/rigd/cycle", "/rigd/event"])
     segments: list[list[tuple[float, float]]] = []
     current: list[tuple[float, float]] | None = None
     for topic, _, data in scan:

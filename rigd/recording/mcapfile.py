@@ -183,9 +183,7 @@ class McapFile:
     def _next_part(self) -> None:
         """Finish this file (its last preview window, summary and footer) and go on
         in the next."""
-        window = self._preview.flush()
-        if window is not None:
-            self._add(PREVIEW, *window)
+        self._close_preview_window()
         self._finish_part()
         self.part += 1
         self._part_due, self._part_t0_ns = False, None
@@ -240,11 +238,15 @@ class McapFile:
     def finish(self) -> None:
         """The summary and footer, then close."""
         try:
-            window = self._preview.flush()
-            if window is not None:
-                self._add(PREVIEW, *window)
+            self._close_preview_window()
         finally:
             self._finish_part()
+
+    def _close_preview_window(self) -> None:
+        """The open preview window's record, into the part its cycles are in."""
+        window = self._preview.flush()
+        if window is not None:
+            self._add(PREVIEW, *window)
 
     def _finish_part(self) -> None:
         try:

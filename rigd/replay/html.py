@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from rigd.replay.logfile import Source, as_run
 from rigd.replay.plot import STATE_COLOURS
 from rigd.replay.report import render_text
 from rigd.replay.summary import Summary
@@ -60,7 +61,7 @@ def _float(col: Any) -> np.ndarray:
     return np.asarray(col.to_numpy(zero_copy_only=False), dtype=float)
 
 
-def _series(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], list[dict[str, Any]]]:
+def _series(path: Source) -> tuple[np.ndarray, dict[str, np.ndarray], list[dict[str, Any]]]:
     run = read_run(path)
     c = run.cycles
     t = _float(c.column("t"))
@@ -205,7 +206,7 @@ STYLE = (
 
 
 def write_report(
-    path: Path,
+    path: Source,
     s: Summary,
     d: dict[str, Any],
     out: Path,
@@ -217,7 +218,8 @@ def write_report(
     from bokeh.models import Div
     from bokeh.resources import INLINE
 
-    t, cols, events = _series(path)
+    run = as_run(path)
+    t, cols, events = _series(run)
     shown_t, shown = envelope(t, cols)
     trajectory = s.config is not None and s.config.control.mode == "trajectory"
     plots = _figures(shown_t, shown, s, trajectory)
@@ -234,7 +236,7 @@ def write_report(
     config = json.dumps(d["config"], indent=1)
     layout = column(
         Div(
-            text=f"{STYLE}<h2>{html.escape(title)}</h2><p>{html.escape(path.name)}.{note}</p>"
+            text=f"{STYLE}<h2>{html.escape(title)}</h2><p>{html.escape(run.path.name)}.{note}</p>"
             f"<pre>{html.escape(render_text(d))}</pre>",
             width=WIDTH,
         ),

@@ -37,6 +37,16 @@ class RunFile:
         return sum(p.stat().st_size for p in self.parts)
 
 
+Source = Path | RunFile  # what a reader is given: a path, or a run already opened
+
+
+def as_run(source: Source) -> RunFile:
+    """The run a reader was given, opened once: a command opens its log at the start
+    (to refuse it in one line) and hands the :class:`RunFile` down, so no reader
+    reads the head again."""
+    return source if isinstance(source, RunFile) else open_run(source)
+
+
 def _one_run_in(directory: Path) -> Path:
     """Where the one run a directory holds begins: its first file, or its lowest
     part left when older parts were deleted."""

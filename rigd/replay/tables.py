@@ -21,7 +21,7 @@ import orjson
 import pyarrow as pa
 
 from rigd.core.records import CycleRecord
-from rigd.replay.logfile import CYCLE_TOPIC, open_run
+from rigd.replay.logfile import CYCLE_TOPIC, Source, as_run
 from rigd.replay.mcapscan import McapScan, ScanReport
 
 EVENT_TOPIC = "/rigd/event"
@@ -65,9 +65,9 @@ class Reader:
     """One pass over a run: :meth:`cycle_batches` yields the cycles in batches and
     gathers the events, which :meth:`events` then returns as a table."""
 
-    def __init__(self, path: Path, progress: Callable[[int], None] | None = None) -> None:
+    def __init__(self, path: Source, progress: Callable[[int], None] | None = None) -> None:
         # one line for a file that is no run, before anything is written
-        self.run = open_run(path)
+        self.run = as_run(path)
         self.scan = McapScan(self.run.parts, (CYCLE_TOPIC, EVENT_TOPIC), progress=progress)
         self.schema = cycle_schema()
         self._events: list[tuple[int, dict[str, Any]]] = []
@@ -119,12 +119,12 @@ def events_table(events: list[tuple[int, dict[str, Any]]]) -> pa.Table:
     return pa.table(columns)
 
 
-def read_run(path: str | Path, progress: Callable[[int], None] | None = None) -> RunTables:
+def read_run(path: str | Source, progress: Callable[[int], None] | None = None) -> RunTables:
     """The run in ``path`` as Arrow tables (a cut log: up to its cut; see ``.cut``).
 
     Raises :class:`rigd.replay.logfile.NotARun` for a file that holds no rigd run.
     """
-    reader = Reader(Path(path), progress)
+    reader = Reader(Path(path) if isinstance(path, str) else path, progress)
     cycles = pa.Table.from_batches(list(reader.cycle_batches()), schema=reader.schema)
     return RunTables(cycles, reader.events(), reader.scan.report)
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import base64
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import orjson
@@ -21,7 +20,7 @@ from rigd.config import RigConfig
 from rigd.core.cycle import ControlCycle
 from rigd.core.inputs import CycleInput, RunInputs
 from rigd.recording.mcapfile import compact_cycle
-from rigd.replay.logfile import open_run
+from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
 from rigd.units import NS
 
@@ -50,29 +49,27 @@ class VerifyResult:
         return self.first_divergence is None and self.cycles > 0
 
 
-def recorded_config(path: Path) -> tuple[RigConfig, dict[str, dict[str, str]]]:
+def recorded_config(path: Source) -> tuple[RigConfig, dict[str, dict[str, str]]]:
     """The config a run ran with and its metadata; :class:`NotARun` if it is no run."""
-    run = open_run(path)
+    run = as_run(path)
     return run.config, run.head.metadata
 
 
 def replay_cycles(
-    path: Path,
+    path: Source,
     cfg: RigConfig,
     progress: Callable[[int], None] | None = None,
-    meta: dict[str, dict[str, str]] | None = None,
 ) -> Iterator[ReplayedCycle]:
     """Feed the log through a fresh ControlCycle; yield each cycle, both sides."""
-    if meta is None:
-        _, meta = recorded_config(path)
-    if not RigConfig.model_validate_json(meta["config"]["json"]).log.raw:
+    run = as_run(path)
+    if not run.config.log.raw:
         raise ValueError(
-            f"{path}: written with log.raw = false; re-execution needs the bytes the "
+            f"{run.path}: written with log.raw = false; re-execution needs the bytes the "
             "daemon received: set [log] raw = true for runs you want to replay"
         )
-    start = meta.get("rigd", {}).get("start_wall_ns")
+    start = run.head.metadata.get("rigd", {}).get("start_wall_ns")
     wall0 = int(start) if start else None
-    scan = McapScan(open_run(path).parts, topics=TOPICS)
+    scan = McapScan(run.parts, topics=TOPICS)
     cycle = ControlCycle(cfg)
     rx: list[tuple[int, bytes]] = []
     tx: bytes | None = None
@@ -102,13 +99,13 @@ def replay_cycles(
 
 
 def verify(
-    path: Path, cfg: RigConfig | None = None, progress: Callable[[int], None] | None = None
+    path: Source, cfg: RigConfig | None = None, progress: Callable[[int], None] | None = None
 ) -> VerifyResult:
     """Compare every replayed command and state with the recorded ones."""
-    recorded, meta = recorded_config(path)
+    run = as_run(path)
     result = VerifyResult(config_source="recorded" if cfg is None else "override")
     newer: set[str] = set()
-    for rc in replay_cycles(path, cfg or recorded, progress, meta):
+    for rc in replay_cycles(run, cfg or run.config, progress):
         result.cycles += 1
         same_tx = rc.recorded_tx is None or rc.recorded_tx == rc.replayed_tx
         if same_tx and rc.recorded == rc.replayed:
@@ -145,7 +142,7 @@ def _hex(data: bytes | None) -> str | None:
 
 
 def what_if(
-    path: Path, other: RigConfig, progress: Callable[[int], None] | None = None
+    path: Source, other: RigConfig, progress: Callable[[int], None] | None = None
 ) -> list[tuple[float, float, float, str]]:
     """(t, recorded u, what-if u, what-if state) per cycle: open loop."""
     return [
