@@ -5,6 +5,9 @@ from __future__ import annotations
 # The exit statuses, here at the bottom of the layers so that `rigd`'s entry point
 # (rigd/cli/__init__.py) can name them without importing the runner.
 EXIT_OK = 0
+# A start that could not complete for a reason outside the config (the log writer did
+# not answer in time): not 2, so that the unit's Restart=on-failure tries again.
+EXIT_START_FAILED = 1
 EXIT_USAGE = 2
 EXIT_FAULT = 3
 EXIT_LOG = 4  # landed because the log could not be written
@@ -35,3 +38,7 @@ class LinkError(RigdError, OSError):
 
 class LogError(RigdError, OSError):
     """The MCAP log could not be written."""
+
+
+class WriterStartError(LogError):
+    """The log writer process did not answer: the host, not ``log.dir``."""

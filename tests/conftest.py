@@ -6,6 +6,7 @@ import os
 import sys
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -18,3 +19,41 @@ settings.register_profile(
 )
 settings.register_profile("dev", max_examples=100, deadline=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+
+@pytest.hookimpl(trylast=True)  # after -m has deselected
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The real-time tier judges real time: two of its runs side by side on two
+    cores would measure each other. Under xdist's workers it refuses to start."""
+    if os.environ.get("PYTEST_XDIST_WORKER") and any(
+        item.get_closest_marker("realtime") for item in items
+    ):
+        raise pytest.UsageError("the real-time tier runs one test at a time: add -n 0")
+
+
+TS = ROOT / "tests" / "ts"
+
+
+def mcap_core() -> Path:
+    """tests/ts with @mcap/core (the independent MCAP reader), installed on first
+    use with `npm ci` from its lock file; one line naming what to install where
+    Node.js is missing. Never a skip: a suite that skips it looks green without it."""
+    import fcntl
+    import shutil
+    import subprocess
+
+    if not shutil.which("node") or not shutil.which("npm"):
+        pytest.fail("tests/ts needs Node.js and npm: apt-get install nodejs npm", pytrace=False)
+    with (TS / ".install.lock").open("w") as lock:  # xdist's workers: one installs
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (TS / "node_modules" / "@mcap" / "core").is_dir():
+            r = subprocess.run(
+                ["npm", "ci", "--no-audit", "--no-fund", "--silent"],
+                cwd=TS,
+                capture_output=True,
+                text=True,
+                timeout=600,
+            )
+            if r.returncode != 0:
+                pytest.fail(f"cd tests/ts && npm ci failed: {r.stderr[-500:]}", pytrace=False)
+    return TS

@@ -6,6 +6,7 @@ for a line of their output.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -32,6 +33,20 @@ def one_cpu() -> None:
     hits both, and the device credits its own pauses (tested with SIGSTOP, which
     stops one process whatever its CPU)."""
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+# The device stands for an MCU, which has a CPU of its own: a busy host must not
+# starve it. Where the host allows SCHED_FIFO (root, or an RLIMIT_RTPRIO), it runs
+# at this priority; elsewhere it stays an ordinary task and shares the daemon's fate.
+DEVICE_RT_PRIORITY = 20
+
+
+def mcu_like() -> None:
+    """The device's process: on the daemon's CPU (one_cpu), at real-time priority
+    where permitted."""
+    one_cpu()
+    with contextlib.suppress(OSError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(DEVICE_RT_PRIORITY))
 
 
 @dataclass
@@ -65,7 +80,7 @@ class Device:
 def device(args: list[str]) -> Iterator[Device]:
     """A device process that prints `PORT <path>` and serves until stdin closes."""
     proc = subprocess.Popen(
-        args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, preexec_fn=one_cpu
+        args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, preexec_fn=mcu_like
     )
     assert proc.stdout is not None and proc.stdin is not None
     line = proc.stdout.readline()

@@ -459,6 +459,7 @@ async def _answers_status(server: CtlServer) -> None:
 # -- end to end: the daemon against `rigd sim`, steered by `rigd ctl` ---------------------
 
 
+@pytest.mark.realtime
 def test_ctl_steers_a_running_daemon_end_to_end(tmp_path: Path) -> None:
     """The daemon against `rigd sim`: `rigd ctl status`; `setpoint 60` moves the
     beam there; `setpoint 170` is refused; `land` lands and the daemon stays up,
@@ -564,6 +565,7 @@ def test_the_watch_view_shows_the_rig_at_a_glance() -> None:
     assert "stale: no frame for 100 ms" in text
 
 
+@pytest.mark.realtime
 def test_a_barrage_of_bad_requests_does_not_disturb_the_hold(tmp_path: Path) -> None:
     """While holding, 3 clients send 2 000 bad requests each (bad JSON, unknown
     commands, out-of-range angles, oversized lines): every one gets an error

@@ -11,7 +11,6 @@ import math
 import os
 import subprocess
 import sys
-from dataclasses import replace
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -19,11 +18,13 @@ from typing import Any
 import pytest
 from ptykit import RIGD, device, faulted_run, one_cpu, rigd, run_until
 
+import stepcheck
 from conftest import ROOT
 from logcheck import only_log, read_log
-from rigd.cli.tune import loop_of, plant_of
 from rigd.config import load
-from rigd.tune.tuner import PARAMS, step_metrics
+
+# Real pty, real time: the real-time tier (docs/testing.md).
+pytestmark = pytest.mark.realtime
 
 
 def test_built_in_sim_run_holds_90_and_logs_every_cycle(tmp_path: Path) -> None:
@@ -271,20 +272,10 @@ def test_sigkill_of_the_daemon_alone_loses_nothing_written(tmp_path: Path) -> No
     assert d["loop"]["cycles"] >= 0.95 * d["header"]["duration_s"] * 200
 
 
-PERIOD_S = 0.005
-# The prediction assumes a frame 0 to 1 period old at each cycle. Over the step's
-# first 0.8 s (its rise, overshoot and settling) a run is comparable with it when no
-# frame was older than 1.5 periods and no cycle began more than half a period late.
-# Measured on this host (12 runs, docs/performance.md): 4 such runs all met the
-# prediction; frames 1.7 to 2.5 periods old once or twice in a step gave 2.2 to 11 %
-# overshoot (the model says 9.9 % for a constant 2-period delay).
-MAX_AGE_S, MAX_LATE_S, WINDOW_S = 1.5 * PERIOD_S, 0.5 * PERIOD_S, 0.8
-ATTEMPTS = 3
-
-
-def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float, float]:
+def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float]:
     """`rigd experiment step-from-rest` over a pty, measured by `rigd replay`: the
-    0→90° step, and over its first 0.8 s the oldest frame and the latest cycle (s)."""
+    0→90° step, and over its first 0.8 s the oldest frame a cycle used (s), at the
+    cycle's own time, so a late cycle's lateness is in it."""
     r = rigd(
         "experiment",
         "step-from-rest",
@@ -307,105 +298,41 @@ def tuned_step(log_dir: Path, toml: str) -> tuple[dict[str, Any], float, float]:
     steps = json.loads(rep.stdout)["control"]["steps"]
     (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
     t0 = step["t_start"]
-    during = [c for c in log.cycles if t0 <= c["t"] <= t0 + WINDOW_S]
-    return step, max(c["frame_age"] for c in during), max(c["late"] for c in during)
-
-
-def _first_band_entry_s(trace: tuple[Any, Any, Any], target_deg: float) -> float:
-    """The first time a predicted 0→target step comes within 2 % of the target."""
-    t, theta_rad, _ = trace
-    inside = [abs(math.degrees(th) - target_deg) <= 0.02 * target_deg for th in theta_rad]
-    return float(t[inside.index(True)])
+    during = [c for c in log.cycles if t0 <= c["t"] <= t0 + stepcheck.WINDOW_S]
+    return step, max(c["frame_age"] for c in during)
 
 
 @pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
-def test_tuned_step_over_pty_reproduces_the_prediction(tmp_path: Path, frame_type: str) -> None:
-    """The gains `rigd tune` chose (config/sim-tuned.toml), run by the daemon as
-    `rigd experiment step-from-rest` over a pty with either frame type and measured
-    by `rigd replay`: the step starts from rest, and matches the tuner's prediction
-    for that frame type. The fixed-rate loop's phase to the frames is arbitrary,
-    so a frame is 0 to 1 period old when used: the prediction is the range between
-    those two (the tune bounds the worse, 1 period), each with its runs through the
-    sensor's noise. Rise within three periods of it (comparable runs measured within
-    two: the metrics move in steps of a period); settling no later than three periods
-    after it; overshoot within one ORIENT8 step (0.5 % of 90°) of it, the finest the
-    sensor resolves. A run whose frames were older than the
-    prediction assumes measures the host, not rigd: up to three are run, each
-    comparable one is judged, the first that meets the prediction passes, the test
-    fails when every comparable run missed it, and is skipped with every run's
-    numbers when none was comparable."""
+def test_tuned_step_over_pty_flies_the_prediction_its_own_delay_explains(
+    tmp_path: Path, frame_type: str
+) -> None:
+    """The gains `rigd tune` chose (config/sim-tuned.toml), run once by the daemon as
+    `rigd experiment step-from-rest` over a pty with either frame type, measured by
+    `rigd replay`: the step starts from rest and falls inside the prediction for the
+    delay this run measured. The prediction is the range over a frame 0 periods old
+    up to the oldest frame the run's step used, rounded up to whole periods (a
+    constant delay of that many periods, worse than the run's passing one), with its
+    runs through the sensor's noise. A quiet host measures up to 1 to 1.5 periods and is held to the
+    tune's own range; a busy one is held to what its measured delay explains, never
+    rerun or skipped. The same step on the simulated clock, where the delay is
+    known, must meet the tune's range exactly (tests/test_tune_batch.py)."""
     toml = tmp_path / "tuned.toml"
     text = (ROOT / "config" / "sim-tuned.toml").read_text()
     toml.write_text(text.replace('frame_type = "orient8"', f'frame_type = "{frame_type}"'))
-    cfg = load(toml)
-    assert cfg.serial.frame_type == frame_type
-    gains = {p: getattr(cfg.control, p) for p in PARAMS}
-    plant, loop = plant_of(cfg, True, str(toml)), loop_of(cfg)
-    preds = [step_metrics(gains, plant, replace(loop, delay_frames=d)) for d in (0, 1)]
-    keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
-    # The range over both frame ages, of the expected step and of its runs through the
-    # sensor's noise and quantisation (the daemon sees one such run).
-    lo = {k: min(min(p[k], p["noise"][k][0]) for p in preds) for k in keys}
-    hi = {k: max(max(p[k], p["noise"][k][1]) for p in preds) for k in keys}
-    first_entry = min(_first_band_entry_s(p["trace"], 90.0) for p in preds)
-    # The tune's claim is on the expected step; one noisy run may exceed 2 % as the
-    # prediction's own noisy runs do (up to 2.2 % with ORIENT16, 2.6 % with ORIENT8).
-    assert max(p["overshoot_pct"] for p in preds) <= 2.0, preds
-    runs, misses = [], []
-    for attempt in range(ATTEMPTS):
-        step, age_s, late_s = tuned_step(tmp_path / str(attempt), str(toml))
-        runs.append(
-            {k: round(step[k], 4) for k in keys}
-            | {"oldest_frame_ms": round(age_s * 1e3, 2), "latest_cycle_ms": round(late_s * 1e3, 2)}
-        )
-        if age_s > MAX_AGE_S or late_s > MAX_LATE_S:
-            continue
-        missed = _misses_prediction(step, lo, hi, first_entry)
-        if not missed:
-            return
-        # A CI run on a loaded host measured 5.9 % overshoot with frames no older than
-        # 1.4 periods: the filter does not see every stall (the simulator's own, under
-        # its 20 ms pause detector, reach the beam but not the daemon's frame ages). A
-        # wrong gain or a wrong prediction misses on every run; the host misses on some.
-        misses.append((attempt, missed))
-    if not misses:
-        pytest.skip(f"no run comparable with the prediction {lo}–{hi}: {runs}")
-    pytest.fail(f"every comparable run missed the prediction {lo}–{hi}: {misses}; runs {runs}")
-
-
-def _misses_prediction(
-    step: dict[str, Any], lo: dict[str, float], hi: dict[str, float], first_entry_s: float
-) -> list[str]:
-    """Which of the step's metrics fall outside the prediction's range (empty: none)."""
-    missed = []
-    if abs(step["from_deg"]) >= 0.5:
-        missed.append(f"started at {step['from_deg']}°, not from rest")
-    # Comparable runs measured rise within 2 periods either side of the prediction; the
-    # samples' own times jitter by microseconds, so the bound is 3 periods.
-    if (
-        not lo["rise_time_s"] - 3 * PERIOD_S
-        <= step["rise_time_s"]
-        <= hi["rise_time_s"] + 3 * PERIOD_S
-    ):
-        missed.append(f"rise {step['rise_time_s']}")
-    # Settling no later than predicted. Earlier is not a fault, and not bounded by
-    # periods: the predicted step dips after its peak to 1.06 to 1.86° inside the 2 %
-    # band's edge and re-enters it rising at 40°/s, so one ORIENT8 step (0.45°) moves
-    # that time by 11 ms, and a dip a little shallower never leaves the band, which
-    # settles the step at its first entry (a CI run measured 0.535 s against 0.550 s).
-    # Nothing can settle before that first entry.
-    settle = step["settling_time_s"]
-    if not first_entry_s - 3 * PERIOD_S <= settle <= hi["settling_time_s"] + 3 * PERIOD_S:
-        missed.append(f"settling {settle} (first entry {first_entry_s})")
-    if not lo["overshoot_pct"] - 0.5 <= step["overshoot_pct"] <= hi["overshoot_pct"] + 0.5:
-        missed.append(f"overshoot {step['overshoot_pct']}")
-    return missed
+    step, oldest_s = tuned_step(tmp_path / "logs", str(toml))
+    periods = max(1, math.ceil(oldest_s / stepcheck.PERIOD_S))
+    lo, hi, first_entry = stepcheck.predicted_range(load(toml), str(toml), range(periods + 1))
+    missed = stepcheck.misses(step, lo, hi, first_entry)
+    assert not missed, (missed, f"frames up to {oldest_s * 1e3:.2f} ms old", lo, hi)
 
 
 def test_frame_synchronised_mode_holds_and_answers_each_frame_at_once(tmp_path: Path) -> None:
-    """`loop.mode = "frame"` against `rigd sim`: a cycle per orientation frame
-    (count within 1 % of the frames), the hold as good as in fixed mode, and each
-    frame's command sent before the next frame arrives."""
+    """`loop.mode = "frame"` against `rigd sim`: a cycle per orientation frame, the
+    hold as good as in fixed mode, and each frame's command sent before the next
+    frame arrives (at the median). A cycle without a new frame is the watchdog's:
+    it came 1.5 periods after the cycle before it, never sooner. How many there are
+    is the host's (a busy host delays frames past the watchdog: 80 of 2400 cycles
+    beside two busy processes, none on a quiet host), so it is not asserted."""
     toml = tmp_path / "frame.toml"
     text = (ROOT / "config" / "sim.toml").read_text()
     toml.write_text(text.replace("[log]", '[loop]\nmode = "frame"\n\n[log]'))
@@ -414,9 +341,11 @@ def test_frame_synchronised_mode_holds_and_answers_each_frame_at_once(tmp_path: 
     log = read_log(only_log(tmp_path))
     assert not log.faults()
     assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0
-    seqs = [c["frame_seq"] for c in log.cycles]
-    new_frame = sum(1 for a, b in pairwise(seqs) if a != b)
-    assert abs(new_frame - len(log.cycles)) <= 0.01 * len(log.cycles)
+    watchdog_s = 1.5 * 0.005
+    frameless = [(a, b) for a, b in pairwise(log.cycles) if a["frame_us"] == b["frame_us"]]
+    early = [(a["t"], b["t"]) for a, b in frameless if b["t"] - a["t"] < watchdog_s - 2e-6]
+    assert not early, early  # the log's times are to 1 µs
+    assert len({c["frame_us"] for c in log.cycles}) > 0.5 * len(log.cycles)
     (timing,) = [e for e in log.events if e["kind"] == "timing"]
     assert timing["frame_to_command_us"]["p50"] < 5000 / 2  # well inside one period
     # The port write is part of the cycle's work, each cycle, so at every quantile.

@@ -34,6 +34,9 @@ from rigd.core.protocol import (
     encode_status,
 )
 
+# Real pty, real time: the real-time tier (docs/testing.md).
+pytestmark = pytest.mark.realtime
+
 CFG = RigConfig()
 RATE = CFG.loop.rate_hz
 

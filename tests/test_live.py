@@ -13,6 +13,7 @@ import struct
 from pathlib import Path
 from typing import Any
 
+import pytest
 import websockets
 from mcap.reader import make_reader
 from ptykit import Daemon, device, rigd, sim
@@ -62,6 +63,7 @@ def _listening_addresses(port: int) -> set[str]:
     return found
 
 
+@pytest.mark.realtime
 def test_live_publishes_the_logs_channels_on_localhost_only(tmp_path: Path) -> None:
     """`--live PORT`: a Foxglove client sees the MCAP file's channels advertised,
     and the 300 messages it receives on /rigd/cycle and /rigd/event are in the file,

@@ -8,9 +8,13 @@ import subprocess
 from itertools import pairwise
 from pathlib import Path
 
+import pytest
 from ptykit import RIGD, device, rigd, sim
 
 from logcheck import only_log, read_log
+
+# Real pty, real time: the real-time tier (docs/testing.md).
+pytestmark = pytest.mark.realtime
 
 ROOT = Path(__file__).resolve().parent.parent
 PERIOD_S = 0.005

@@ -230,3 +230,54 @@ def test_abandon_after_a_full_disk_closes_without_raising(tmp_path: Path) -> Non
     )
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.split("\n")[:2] == ["write failed: 27", "abandoned"]
+
+
+def test_the_writer_runs_below_the_daemon_but_is_never_idle(tmp_path: Path) -> None:
+    """The writer process is an ordinary task ``nice`` steps below its parent: not
+    SCHED_IDLE, which a busy process starved of all CPU (a start refused, a stop
+    that took a minute)."""
+    sink = ProcessMcapSink(tmp_path / "run.mcap", {}, 0, nice=7)
+    try:
+        pid = sink._proc.pid
+        assert os.sched_getscheduler(pid) == os.SCHED_OTHER
+        assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 7
+    finally:
+        sink.close()
+
+
+def test_a_writer_that_does_not_answer_is_not_a_log_dir_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A writer process too slow to answer (here its interpreter sleeps at start-up,
+    as one starved by a busy host would) is a WriterStartError, which `rigd run`
+    reports as the host's failure (exit 1, retried by the unit), not as a config
+    error naming log.dir (exit 2, never retried). The process does not linger."""
+    from rigd.errors import WriterStartError
+    from rigd.recording import writer
+
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text("import time\ntime.sleep(30)\n")
+    monkeypatch.setenv("PYTHONPATH", f"{site}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    monkeypatch.setattr(writer, "START_TIMEOUT_S", 0.5)
+    with pytest.raises(WriterStartError, match="did not answer within"):
+        ProcessMcapSink(tmp_path / "run.mcap", {}, 0)
+
+
+def test_a_writer_that_cannot_finish_is_cut_within_the_bound(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """close() waits CLOSE_TIMEOUT_S at most (the unit's stop budget), then ends the
+    writer and says the file is cut and salvageable: it never waits on a writer
+    that gets no CPU."""
+    from rigd.errors import LogError
+    from rigd.recording import writer
+
+    monkeypatch.setattr(writer, "CLOSE_TIMEOUT_S", 0.3)
+    sink = ProcessMcapSink(tmp_path / "run.mcap", {}, 0, batch_s=0.0)
+    sink.cycle(0, {"t": 0.0})
+    sink.pump()
+    os.kill(sink._proc.pid, signal.SIGSTOP)  # a writer that gets no CPU
+    with pytest.raises(LogError, match=r"did not finish within 0\.3 s: the file is cut"):
+        sink.close()
+    assert sink._proc.returncode is not None

@@ -170,6 +170,7 @@ def test_a_change_of_frame_type_before_arming_starts_over() -> None:
     assert d.cycle.snapshot.state is State.CALIBRATE
 
 
+@pytest.mark.realtime
 def test_never_armed_under_the_service_exits_5_with_its_reason_and_no_latch(tmp_path: Path) -> None:
     """The daemon against `rigd sim --shake-at 0` over a pty, as a service would run
     it (a fake $NOTIFY_SOCKET, a state directory): STATUS= carries the reason to
@@ -196,6 +197,7 @@ def test_never_armed_under_the_service_exits_5_with_its_reason_and_no_latch(tmp_
     assert end["exit_code"] == EXIT_NOT_ARMED and end["fault"] is None
 
 
+@pytest.mark.realtime
 def test_a_kill_latches_only_once_the_motor_has_armed(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -15,7 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from conftest import ROOT
+from conftest import mcap_core
 from cyclekit import Driver
 from rigd.cli import main
 from rigd.config import RigConfig
@@ -167,11 +165,7 @@ def test_cut_log_is_reported_and_salvaged(steps_log: Path, tmp_path: Path) -> No
 
 def read_with_typescript(path: Path) -> dict[str, object]:
     """Read with @mcap/core (installed by .ci/run under tests/ts); CRCs checked."""
-    ts = ROOT / "tests" / "ts"
-    if not (ts / "node_modules" / "@mcap" / "core").exists() or not shutil.which("node"):
-        if os.environ.get("CI"):
-            pytest.fail("CI must install tests/ts (npm ci) for the independent MCAP reader")
-        pytest.skip("tests/ts not installed (cd tests/ts && npm ci)")
+    ts = mcap_core()
     r = subprocess.run(
         ["node", str(ts / "read_mcap.mjs"), str(path)], capture_output=True, text=True, timeout=120
     )

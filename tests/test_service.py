@@ -210,6 +210,7 @@ def notify_socket() -> Iterator[tuple[str, list[tuple[float, str]]]]:
         sock.close()
 
 
+@pytest.mark.realtime
 def test_daemon_notifies_ready_status_watchdog_stopping_in_order(tmp_path: Path) -> None:
     """Against `rigd sim --stop-at 6`: READY=1 before any WATCHDOG=1, STATUS lines
     through the states, WATCHDOG=1 every half WATCHDOG_USEC while holding, none
@@ -240,6 +241,7 @@ def test_daemon_notifies_ready_status_watchdog_stopping_in_order(tmp_path: Path)
     assert abs(len(held) - expected) <= 2, (len(held), expected)
 
 
+@pytest.mark.realtime
 def test_fault_latches_and_the_next_start_stays_locked_until_cleared(tmp_path: Path) -> None:
     """A FAULT run leaves the latch in $STATE_DIRECTORY; the next start reads frames,
     logs and stays LOCKED, disarmed, for its whole run; `rigd clear-fault` shows

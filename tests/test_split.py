@@ -6,7 +6,6 @@ one run, equal to the same run unsplit."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, mcap_core
 from rigd.cli import main
 from rigd.config import RigConfig
 from rigd.recording.mcapfile import McapSink, run_metadata
@@ -84,11 +83,7 @@ def test_the_parts_sort_and_each_says_which_it_is(runs: dict[str, Path]) -> None
 @pytest.fixture(scope="module")
 def node_validator() -> Path:
     """@mcap/core, installed by .ci/run under tests/ts (npm ci)."""
-    if not (TS / "node_modules" / "@mcap" / "core").is_dir() or not shutil.which("node"):
-        if os.environ.get("CI"):
-            pytest.fail("CI must install tests/ts (npm ci) for the independent MCAP reader")
-        pytest.skip("tests/ts not installed (cd tests/ts && npm ci)")
-    return TS / "validate_mcap.mjs"
+    return mcap_core() / "validate_mcap.mjs"
 
 
 def test_each_part_validates_on_its_own_in_mcap_core(

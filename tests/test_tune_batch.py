@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rigd.config import ModelConfig, RigConfig
+import stepcheck
+from conftest import ROOT
+from rigd.config import ModelConfig, RigConfig, load
+from rigd.core.experiments import StepFromRest
 from rigd.core.pid import Pid, PidGains
+from rigd.recording.mcapfile import McapSink, run_metadata
+from rigd.replay.report import to_dict
 from rigd.replay.steps import StepTracker
+from rigd.replay.summary import summarize_run
 from rigd.sim.virtual import run_virtual
 from rigd.tune.batch import BeamModel, Gains, LoopSpec, simulate
+
+WALL0 = 1_766_000_000_000_000_000
 
 
 def one(x: float) -> np.ndarray:
@@ -187,3 +196,33 @@ def test_the_trajectory_modes_tune_meets_its_goals_and_is_no_lottery() -> None:
     assert result.confirmed, result.report()
     after = step_metrics(result.gains, plant, loop, trajectory=cfg.control.trajectory)
     assert after["settling_time_s"] <= 0.45 and after["overshoot_pct"] <= 1.0, after
+
+
+@pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
+def test_the_tuned_step_on_the_simulated_clock_meets_the_tunes_prediction(
+    tmp_path: Path, frame_type: str
+) -> None:
+    """The gains `rigd tune` chose (config/sim-tuned.toml), flown as `rigd experiment
+    step-from-rest` by the daemon's runner against the simulated rig on the simulated
+    clock, measured by `rigd replay`'s step metrics: inside the tune's predicted range
+    for a frame 0 to 1 period old (the fixed-rate loop's phase to the frames), with
+    its runs through the sensor's noise. Rise within three periods of it, settling no
+    later than three periods after it, overshoot within one ORIENT8 step. Here the
+    host cannot move the result: the same every run (the pty run is judged on the
+    delay it measured, tests/test_e2e_pty.py)."""
+    path = ROOT / "config" / "sim-tuned.toml"
+    text = path.read_text().replace('frame_type = "orient8"', f'frame_type = "{frame_type}"')
+    toml = tmp_path / "tuned.toml"
+    toml.write_text(text)
+    cfg = load(toml)
+    assert cfg.serial.frame_type == frame_type
+    run = tmp_path / "step.mcap"
+    sink = McapSink(run, run_metadata(cfg, "virtual", WALL0, None), WALL0, block_when_full=True)
+    exp = StepFromRest(90.0, hold_s=3.0)
+    runner, _ = run_virtual(cfg.model_copy(update={"control": cfg.control.model_copy(
+        update={"profile": []})}), None, None, sink, experiment=exp)  # fmt: skip
+    assert runner.state.value == "DONE" and runner.cycle.snapshot.fault is None
+    steps = to_dict(summarize_run(run))["control"]["steps"]
+    (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
+    lo, hi, first_entry = stepcheck.predicted_range(cfg, str(toml), (0, 1))
+    assert not stepcheck.misses(step, lo, hi, first_entry), (step, lo, hi)

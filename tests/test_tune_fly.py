@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import orjson
+import pytest
 
 from conftest import ROOT
 from rigd.replay.mcapscan import McapScan
@@ -38,6 +39,7 @@ def _cycles(tmp_path: Path) -> list[dict[str, object]]:
     return [orjson.loads(data) for _, _, data in McapScan(log, ["/rigd/cycle"])]
 
 
+@pytest.mark.realtime
 def test_a_good_candidate_is_flown_as_predicted_and_written(tmp_path: Path) -> None:
     cfg = _config(tmp_path)
     run = _tune_fly(cfg, GOOD)
@@ -48,6 +50,7 @@ def test_a_good_candidate_is_flown_as_predicted_and_written(tmp_path: Path) -> N
     assert "# rigd tune" in cfg.read_text()
 
 
+@pytest.mark.realtime
 def test_a_bad_candidate_is_aborted_in_its_envelope_and_lands_on_the_old_gains(
     tmp_path: Path,
 ) -> None:
@@ -67,6 +70,7 @@ def test_a_bad_candidate_is_aborted_in_its_envelope_and_lands_on_the_old_gains(
     assert any(c["state"] == "LANDING" for c in cycles)
 
 
+@pytest.mark.realtime
 def test_a_stand_that_cannot_hold_is_refused_before_any_candidate(tmp_path: Path) -> None:
     """The config's own gains have no integrator and a weak P, and the beam is 40 %
     heavier than its model: it hangs several degrees below its setpoint, so the

@@ -15,8 +15,8 @@ from rigd.cli import verbs
 from rigd.cli.embedded import EmbeddedSim
 from rigd.config import SIM_PORT, RigConfig, load, validate
 from rigd.core.experiments import Experiment
-from rigd.core.runner import EXIT_NOT_ARMED, EXIT_USAGE, Runner
-from rigd.errors import ConfigError, LinkError, LogError
+from rigd.core.runner import EXIT_LOG, EXIT_NOT_ARMED, EXIT_OK, EXIT_USAGE, Runner
+from rigd.errors import EXIT_START_FAILED, ConfigError, LinkError, LogError, WriterStartError
 from rigd.recording.live import DEFAULT_PORT
 from rigd.recording.mcapfile import log_path, run_metadata
 from rigd.recording.parts import Split
@@ -119,10 +119,13 @@ async def _run(
         ctl_path = _ctl_path(cfg, where)
         wall0, clock = wall_and_clock()
         sink = _open_log(cfg, args, port, wall0, where)
-    except _Refused as exc:
+    except (_Refused, WriterStartError) as exc:
         if embedded:
             await embedded.stop()
         _end(state, None)
+        if isinstance(exc, WriterStartError):  # the host's, not the config's: try again
+            print(f"rigd: log: {exc}", file=sys.stderr)
+            return EXIT_START_FAILED
         return _refuse(exc)
     if args.live is not None:
         log.info("live view", url=f"ws://127.0.0.1:{args.live}", open_in="Foxglove")
@@ -144,10 +147,10 @@ async def _run(
         _end(state, None)
         return _refuse(_Refused(f"{where}: {key}: {exc}"))
     finally:
-        _finish(sink, runner, clock.now_ns())
+        log_ok = _finish(sink, runner, clock.now_ns())
         if embedded:
             await embedded.stop()
-    return _stopped(runner, sink, state)
+    return _stopped(runner, sink, state, log_ok)
 
 
 def _refuse(exc: _Refused) -> int:
@@ -212,24 +215,29 @@ def _open_log(
             zstd_level=cfg.log.zstd_level,
             live_port=args.live,
             split=Split(cfg.log.split_s, cfg.log.split_mib),
+            nice=cfg.log.writer_nice,
         )
+    except WriterStartError:
+        raise
     except LogError as exc:
         key = "" if str(exc).startswith("--live") else f"{where}: log.dir: "
         raise _Refused(f"{key}{exc}") from None
 
 
-def _stopped(runner: Runner, sink: ProcessMcapSink, state: Path | None) -> int:
-    """Say how the run ended, latch a FAULT; the exit status."""
+def _stopped(runner: Runner, sink: ProcessMcapSink, state: Path | None, log_ok: bool) -> int:
+    """Say how the run ended, latch a FAULT; the exit status (a run that flew well
+    but whose log could not be finished ends as a failed log)."""
     snap = runner.cycle.snapshot
+    code = EXIT_LOG if runner.exit_code == EXIT_OK and not log_ok else runner.exit_code
     log.info(
         "stopped",
         state=snap.state.value,
         cycles=snap.cycles,
         missed_deadlines=snap.missed_deadlines,
         log=str(sink.path),
-        exit_code=runner.exit_code,
+        exit_code=code,
     )
-    if runner.exit_code == EXIT_NOT_ARMED:
+    if code == EXIT_NOT_ARMED:
         last = snap.last_refusal
         log.warning(
             "never armed",
@@ -239,7 +247,7 @@ def _stopped(runner: Runner, sink: ProcessMcapSink, state: Path | None) -> int:
             exit_code=EXIT_NOT_ARMED,
         )
     _end(state, None if snap.fault is None else dict(snap.fault.as_dict()))
-    return runner.exit_code
+    return code
 
 
 def _end(state: Path | None, fault: dict[str, Any] | None) -> None:
@@ -252,12 +260,15 @@ def _end(state: Path | None, fault: dict[str, Any] | None) -> None:
         log.error("latch", error=str(exc), state_dir=str(state))
 
 
-def _finish(sink: ProcessMcapSink, runner: Runner | None, t_ns: int) -> None:
+def _finish(sink: ProcessMcapSink, runner: Runner | None, t_ns: int) -> bool:
+    """End the run's log; whether it was finished whole."""
     if runner is not None:
         runner.finish(t_ns)
     try:
         sink.close()
     except LogError as exc:
         log.error("log", error=str(exc))
+        return False
     if Path(sink.path).exists():
         log.info("log written", path=str(sink.path))
+    return True

@@ -2,7 +2,7 @@
 
 It runs in the log writer process, not the daemon: the writer already has every
 record, encoded as the MCAP file gets it, so the live view costs the control
-path nothing, and the SDK's server threads inherit the writer's SCHED_IDLE.
+path nothing, and the SDK's server threads inherit the writer's nice.
 Messages arrive in the writer's batches (every 50 ms). The server binds
 127.0.0.1 only: reach it from another machine through an SSH tunnel
 (``ssh -L 8765:127.0.0.1:8765 bench-pc``), never an open port next to a motor.

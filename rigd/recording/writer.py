@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rigd.errors import LogError
+from rigd.errors import LogError, WriterStartError
 from rigd.recording.live import LiveView
 from rigd.recording.mcapfile import McapFile, TopicSink
 from rigd.recording.parts import NO_SPLIT, Split
@@ -47,7 +47,9 @@ _LEN = struct.Struct("<I")
 F_SETPIPE_SZ = 1031  # Linux: ask for a 1 MiB pipe, about 3 s of log at 1 kHz
 PIPE_BYTES = 1 << 20
 START_TIMEOUT_S = 15.0
-CLOSE_TIMEOUT_S = 60.0
+# The landing takes up to landing.timeout_s (4 s); this and it stay inside the
+# unit's TimeoutStopSec=15. A writer that keeps up needs well under a second.
+CLOSE_TIMEOUT_S = 8.0
 CHECK_NS = 1_000_000_000
 
 
@@ -67,6 +69,7 @@ class ProcessMcapSink(TopicSink):
         batch_s: float = 0.05,
         live_port: int | None = None,
         split: Split = NO_SPLIT,
+        nice: int = 10,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -96,16 +99,21 @@ class ProcessMcapSink(TopicSink):
             "live_port": live_port,
             "split_s": split.s,
             "split_mib": split.mib,
+            "nice": nice,
         }
         try:
             _write_all(self._out, _frame(header))
             answer = self._read_status(START_TIMEOUT_S)
         except OSError as exc:
-            answer = f"ERR the log writer did not start ({exc.strerror or exc})"
+            answer = f"the log writer did not start ({exc.strerror or exc})"
         if answer != "OK":
             self._proc.kill()
             self._proc.wait()
-            raise LogError(answer.removeprefix("ERR ") or "the log writer did not start")
+            if answer.startswith("ERR "):  # the file itself: its directory, its permissions
+                raise LogError(answer.removeprefix("ERR "))
+            raise WriterStartError(
+                answer or f"the log writer did not answer within {START_TIMEOUT_S:g} s"
+            )
         with contextlib.suppress(OSError):  # the default 64 KiB holds ~0.2 s at 1 kHz
             fcntl.fcntl(self._out, F_SETPIPE_SZ, PIPE_BYTES)
         os.set_blocking(self._out, False)
@@ -156,7 +164,10 @@ class ProcessMcapSink(TopicSink):
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
-            self.error = self.error or "the log writer did not finish in time"
+            self.error = self.error or (
+                f"the log writer did not finish within {CLOSE_TIMEOUT_S:g} s: the file is"
+                " cut at its last flush (`rigd replay --salvage` makes it whole)"
+            )
         os.set_blocking(self._status, True)
         self._poll_status()
         if self.error is None and self._proc.returncode != 0:
@@ -232,16 +243,18 @@ def _read_header(buf: bytearray) -> dict[str, Any] | None:
         buf += data
 
 
-def _yield_to_the_loop() -> None:
-    """SCHED_IDLE: the writer runs only when the control loop does not want the CPU.
-    As an ordinary task, a zstd chunk (about 20 ms) could hold the loop's CPU for
-    a scheduler slice after the loop's timer fired: at 1 kHz, fixed mode, 30 s
-    runs missed 5–17 deadlines (median 11) with it, 3–5 (median 4.5) without.
-    Unprivileged processes may lower their own priority; where refused, it
-    stays an ordinary task. Starved by a saturated machine, the writer falls
-    behind, and the daemon's buffer drops and counts, never waits."""
-    with contextlib.suppress(AttributeError, OSError):
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+def _below_the_loop(nice: int) -> None:
+    """An ordinary task ``nice`` steps below the daemon: the loop, which sleeps
+    most of each period, wins the CPU when its timer fires, and the writer still
+    gets its share beside a busy process. At nice 10 that share is a tenth of
+    the weight of a nice-0 task: against two busy processes on two cores, about
+    a tenth of a core, several times what it uses at 500 Hz (docs/performance.md).
+    Not SCHED_IDLE, as before: that got no CPU at all while anything else wanted
+    it, so the daemon's start and stop waited on a build for up to a minute.
+    Done once the file is open, so that the start (the imports, the file) runs at
+    the daemon's own priority. Raising one's own nice needs no privilege."""
+    with contextlib.suppress(OSError):
+        os.nice(nice)
 
 
 def child_main() -> int:
@@ -251,7 +264,6 @@ def child_main() -> int:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     # A file-size limit must be an error we report (EFBIG), like a full disk, not a kill.
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    _yield_to_the_loop()
     buf = bytearray()
     header = _read_header(buf)
     if header is None:
@@ -269,6 +281,8 @@ def child_main() -> int:
     except LogError as exc:
         _say(f"ERR {exc}")
         return 1
+    # Before the live view's threads, which inherit it (a thread's own on Linux).
+    _below_the_loop(int(header["nice"]))
     live = None
     if header.get("live_port") is not None:
         try:
