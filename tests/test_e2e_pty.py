@@ -20,6 +20,7 @@ from ptykit import RIGD, device, faulted_run, one_cpu, rigd, run_until
 
 import stepcheck
 from conftest import ROOT
+from hostload import busy
 from logcheck import only_log, read_log
 from rigd.config import load
 
@@ -237,13 +238,17 @@ def _replay_json(log: Path) -> dict[str, Any]:
     return json.loads(r.stdout)  # type: ignore[no-any-return]
 
 
-def test_sigkill_of_the_service_loses_at_most_about_a_second(tmp_path: Path) -> None:
-    """SIGKILL of the whole service half-way through a run: replay reports the log
-    as cut and recovers every cycle up to about a second before the kill;
-    --salvage writes a complete file that the TypeScript reader reads with CRCs on."""
+@pytest.mark.parametrize("load", ["quiet", "busy"])
+def test_sigkill_of_the_service_loses_at_most_about_a_second(tmp_path: Path, load: str) -> None:
+    """SIGKILL of the whole service half-way through a run, on a quiet host and
+    beside two busy processes at nice 0 (the log writer, below the daemon, must
+    still keep up): replay reports the log as cut and recovers every cycle up to
+    about a second before the kill; --salvage writes a complete file that the
+    TypeScript reader reads with CRCs on."""
     from test_replay import read_with_typescript
 
-    t_kill, log = _killed_run(tmp_path, whole_group=True)
+    with busy(0 if load == "quiet" else None):
+        t_kill, log = _killed_run(tmp_path, whole_group=True)
     d = _replay_json(log)
     assert not d["file"]["clean"] and "cut" in d["header"]["ended"]
     assert d["file"]["last_t"] >= t_kill - 1.25

@@ -107,13 +107,18 @@ class ProcessMcapSink(TopicSink):
         except OSError as exc:
             answer = f"the log writer did not start ({exc.strerror or exc})"
         if answer != "OK":
+            exited = self._proc.poll()
             self._proc.kill()
             self._proc.wait()
             if answer.startswith("ERR "):  # the file itself: its directory, its permissions
                 raise LogError(answer.removeprefix("ERR "))
-            raise WriterStartError(
-                answer or f"the log writer did not answer within {START_TIMEOUT_S:g} s"
-            )
+            if not answer:
+                answer = (
+                    f"the log writer did not answer within {START_TIMEOUT_S:g} s"
+                    if exited is None
+                    else f"the log writer exited at start (status {exited})"
+                )
+            raise WriterStartError(answer)
         with contextlib.suppress(OSError):  # the default 64 KiB holds ~0.2 s at 1 kHz
             fcntl.fcntl(self._out, F_SETPIPE_SZ, PIPE_BYTES)
         os.set_blocking(self._out, False)
