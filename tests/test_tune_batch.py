@@ -143,7 +143,7 @@ def test_full_tune_meets_the_seed_targets() -> None:
 
     cfg = RigConfig()
     plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
-    result = tune(plant, loop)
+    result = tune(plant, loop, jobs=1)  # xdist uses the cores; see test_tune_search
     after = step_metrics(result.gains, plant, loop)
     before = step_metrics({p: float(getattr(cfg.control, p)) for p in PARAMS}, plant, loop)
     assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.6, after
@@ -192,7 +192,7 @@ def test_the_trajectory_modes_tune_meets_its_goals_and_is_no_lottery() -> None:
     model = ModelConfig.of_plant(RigConfig().sim.plant).model_dump()
     cfg = RigConfig.model_validate({"control": {"mode": "trajectory"}, "model": model})
     plant, loop = plant_of(cfg, False, "model"), loop_of(cfg)
-    result = tune(plant, loop, scenario_of(cfg, 2.0), restarts=4)
+    result = tune(plant, loop, scenario_of(cfg, 2.0), restarts=4, jobs=1)
     assert result.confirmed, result.report()
     after = step_metrics(result.gains, plant, loop, trajectory=cfg.control.trajectory)
     assert after["settling_time_s"] <= 0.45 and after["overshoot_pct"] <= 1.0, after

@@ -48,8 +48,10 @@ def test_seeds_agree_with_a_reduced_budget() -> None:
     0.705 s on seeds 1–3 of this model, the second on gains that failed the
     robustness check (its cost 60, a penalty)."""
     settling, overshoot = [], []
+    # jobs=1 in these searches: xdist runs a test on each core already, and the
+    # grouping of restarts changes only the speed (the test above).
     for seed in (1, 2, 3):
-        m = step_metrics(tune(PLANT, LOOP, seed=seed, restarts=2).gains, PLANT, LOOP)
+        m = step_metrics(tune(PLANT, LOOP, seed=seed, restarts=2, jobs=1).gains, PLANT, LOOP)
         settling.append(m["settling_time_s"])
         overshoot.append(m["overshoot_pct"])
     assert max(settling) <= 1.05 * min(settling), settling
@@ -77,7 +79,7 @@ def test_the_light_beam_tunes_alike_from_two_seeds() -> None:
     light = replace(
         PLANT, j_kgm2=PLANT.j_kgm2 * 0.75, thrust_nm=PLANT.thrust_nm / 0.75, motor_tau_s=0.02
     )
-    runs = [step_metrics(tune(light, LOOP, seed=seed).gains, light, LOOP) for seed in (6, 10)]
+    runs = [step_metrics(tune(light, LOOP, seed=seed, jobs=1).gains, light, LOOP) for seed in (6, 10)]
     settling = [m["settling_time_s"] for m in runs]
     assert max(settling) <= 1.05 * min(settling), settling
     assert max(m["overshoot_pct"] for m in runs) <= 2.0, runs

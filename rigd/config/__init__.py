@@ -70,7 +70,9 @@ class LogConfig(_Section):
     zstd_level: int = Field(15, ge=1, le=22, description="compression of the MCAP chunks")
     # Below the loop, never starved: SCHED_IDLE got no CPU at all beside a busy
     # process, so a start waited on it and a stop took a minute (docs/performance.md).
-    writer_nice: int = Field(10, ge=0, le=19, description="the log writer's nice, above the loop's")
+    writer_nice: int = Field(
+        10, ge=0, le=19, description="nice steps the log writer runs below the daemon"
+    )
     # Off by default: the bytes cost ≈ 75 B/cycle on disk, more than everything else.
     raw: bool = Field(False, description="record the raw bytes received and sent")
     # A service flies for days: a file's index stays in memory until it closes, and a
