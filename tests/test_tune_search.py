@@ -79,7 +79,9 @@ def test_the_light_beam_tunes_alike_from_two_seeds() -> None:
     light = replace(
         PLANT, j_kgm2=PLANT.j_kgm2 * 0.75, thrust_nm=PLANT.thrust_nm / 0.75, motor_tau_s=0.02
     )
-    runs = [step_metrics(tune(light, LOOP, seed=seed, jobs=1).gains, light, LOOP) for seed in (6, 10)]
+    runs = [
+        step_metrics(tune(light, LOOP, seed=seed, jobs=1).gains, light, LOOP) for seed in (6, 10)
+    ]
     settling = [m["settling_time_s"] for m in runs]
     assert max(settling) <= 1.05 * min(settling), settling
     assert max(m["overshoot_pct"] for m in runs) <= 2.0, runs
