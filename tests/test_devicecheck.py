@@ -47,14 +47,17 @@ def test_a_conforming_device_passes_every_check(flags: tuple[str, ...], load: st
 
 
 @pytest.mark.realtime
-def test_a_fast_devices_drift_is_read_within_20_ppm_beside_busy_processes() -> None:
+def test_a_fast_devices_drift_is_read_within_100_ppm_beside_busy_processes() -> None:
     """`rigd sim --clock-ppm 200` beside two busy processes: the drift is read off
-    the delay's floor, within 20 ppm of 200 (a least-squares line through every
-    arrival read a correct device's clock thousands of ppm off under load)."""
+    the delay's floor, within 100 ppm of 200 (a least-squares line through every
+    arrival read a correct device's clock thousands of ppm off under load). Over the
+    check's 9 s the floor itself wanders: 10 runs of each device beside two busy
+    processes read −58 to +52 ppm for a 0 ppm clock (bench/devicecheck_load.py), so
+    20 ppm is not what a single check can promise; the pass limit is ±500 ppm."""
     with busy():
         code, results = check("--clock-ppm", "200")
     (drift,) = [r for r in results if r["name"] == "MCU clock drift against the host"]
-    assert abs(float(drift["figure"].split()[0]) - 200) <= 20, drift
+    assert abs(float(drift["figure"].split()[0]) - 200) <= 100, drift
     assert code == 0, results
 
 
