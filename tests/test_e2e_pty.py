@@ -318,8 +318,8 @@ def test_tuned_step_over_pty_flies_the_prediction_its_own_delay_explains(
     up to the oldest frame the run's step used, rounded up to whole periods (a
     constant delay of that many periods, worse than the run's passing one), with its
     runs through the sensor's noise. A quiet host measures up to 1 to 1.5 periods and is held to the
-    tune's own range; a busy one is held to what its measured delay explains, never
-    rerun or skipped. The same step on the simulated clock, where the delay is
+    tune's own range; a busy one is held to what its measured delay explains, in the
+    one run it gets, never skipped. The same step on the simulated clock, where the delay is
     known, must meet the tune's range exactly (tests/test_tune_batch.py)."""
     toml = tmp_path / "tuned.toml"
     text = (ROOT / "config" / "sim-tuned.toml").read_text()

@@ -257,7 +257,7 @@ def test_a_writer_that_does_not_answer_is_not_a_log_dir_error(
 
     site = tmp_path / "site"
     site.mkdir()
-    (site / "sitecustomize.py").write_text("import time\ntime.sleep(30)\n")
+    (site / "sitecustomize.py").write_text("import time\ntime.sleep(30)\n")  # allowed: the child
     monkeypatch.setenv("PYTHONPATH", f"{site}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     monkeypatch.setattr(writer, "START_TIMEOUT_S", 0.5)
     with pytest.raises(WriterStartError, match="did not answer within"):
