@@ -48,6 +48,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 from hostload import busy  # noqa: E402
 from logcheck import only_log, read_log  # noqa: E402
+from rigd.config import load  # noqa: E402
 
 RIGD = [sys.executable, "-m", "rigd"]
 DEVICE_RT = 20
@@ -175,7 +176,8 @@ def fly(toml: Path, seconds: float, work: Path) -> dict[str, Any]:
         share = (writer["LANDING"] - writer["RUN"]) / (at["LANDING"] - at["RUN"])
         out["writer_cpu_pct"] = round(100 * share, 2)
     if trace.exists() and seconds >= 10:
-        out["true_hold_error_deg"] = round(true_hold_error(log, trace, 5.0, 90.0), 3)
+        rate_hz = 1e9 / load(toml).loop.period_ns
+        out["true_hold_error_deg"] = round(log.true_hold_error_deg(trace, 5.0, 90.0, rate_hz), 3)
     return out
 
 
@@ -190,14 +192,6 @@ def writer_cpu_s(daemon_pid: int) -> float:
     except OSError:
         pass
     return float("nan")
-
-
-def true_hold_error(log: Any, trace: Path, after_s: float, target_deg: float) -> float:
-    run = [c for c in log.cycles if c["state"] == "RUN"]
-    held = [c for c in run if c["t"] - run[0]["t"] >= after_s]
-    lo, hi = held[0]["frame_us"], held[-1]["frame_us"]
-    rows = (line.split() for line in trace.read_text().splitlines())
-    return max(abs(float(d) - target_deg) for t, d in rows if lo <= float(t) <= hi)
 
 
 def the_page(work: Path) -> Path:

@@ -2,7 +2,7 @@
 build or a browser would take them, beside whatever is being judged.
 
     python tests/hostload.py -- bash .ci/run           # the whole CI beside two busy processes
-    python tests/hostload.py --procs 1 -- python -m pytest -q tests/realtime
+    python tests/hostload.py --procs 1 -- python -m pytest -q -m realtime -n 0
     python tests/hostload.py --seconds 300             # just the load, for five minutes
 
 The tests use :func:`busy` around what they judge. The spinners are ordinary
@@ -19,6 +19,7 @@ import argparse
 import os
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 
@@ -72,20 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         if command:
             return subprocess.call(command)
         with suppress(KeyboardInterrupt):
-            select_wait(args.seconds)
+            threading.Event().wait(args.seconds)  # None: until interrupted
     return 0
-
-
-def select_wait(seconds: float | None) -> None:
-    """Block for ``seconds`` (None: until interrupted) without spinning ourselves."""
-    import select
-
-    r, w = os.pipe()
-    try:
-        select.select([r], [], [], seconds)
-    finally:
-        os.close(r)
-        os.close(w)
 
 
 if __name__ == "__main__":

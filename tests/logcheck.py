@@ -28,6 +28,20 @@ class RunLog:
         held = [c for c in run if c["t"] - t0 >= after_s]
         return max(abs(math.degrees(c["theta"]) - target_deg) for c in held)
 
+    def true_hold_error_deg(
+        self, trace: Path, after_s: float, target_deg: float, frame_rate_hz: float
+    ) -> float:
+        """Largest |true angle − target| over the hold, ``after_s`` into RUN to its end,
+        from `rigd sim --trace` (t_us deg per frame), matched to the log through the
+        MCU clock (each cycle records its frame's µs)."""
+        run = [c for c in self.cycles if c["state"] == "RUN"]
+        held = [c for c in run if c["t"] - run[0]["t"] >= after_s]
+        lo, hi = held[0]["frame_us"], held[-1]["frame_us"]
+        true = [tuple(map(float, line.split())) for line in trace.read_text().splitlines()]
+        inside = [deg for t_us, deg in true if lo <= t_us <= hi]
+        assert len(inside) > 0.9 * (hi - lo) / 1e6 * frame_rate_hz
+        return max(abs(deg - target_deg) for deg in inside)
+
     def faults(self) -> list[dict[str, Any]]:
         return [e for e in self.events if e["kind"] == "fault"]
 

@@ -245,7 +245,7 @@ def test_one_percent_of_bytes_corrupted_for_a_minute(tmp_path: Path) -> None:
     # own (the locked loop, the default, once ran 15 % more cycles than the rate here).
     span_s = log.cycles[-1]["t"] - log.cycles[0]["t"]
     assert len(log.cycles) <= span_s * CFG.loop.rate_hz * 1.005 + 1, (len(log.cycles), span_s)
-    assert true_hold_error_deg(log, trace, after_s=3.0, target_deg=90.0) < 1.0
+    assert log.true_hold_error_deg(trace, 3.0, 90.0, CFG.sim.frame_rate_hz) < 1.0
     assert log.hold_error_deg(after_s=3.0, target_deg=90.0) < 1.0
 
     dec = Decoder(MCU_TO_PC)
@@ -283,18 +283,6 @@ def _positions_in(sent: list[bytes], frames: list[bytes]) -> list[int]:
         out.append(k)
         k += 1
     return out
-
-
-def true_hold_error_deg(log: RunLog, trace: Path, after_s: float, target_deg: float) -> float:
-    """Largest |true angle − target| over the hold, ``after_s`` into RUN to its end,
-    matched to the log through the MCU clock (each cycle records its frame's µs)."""
-    run = [c for c in log.cycles if c["state"] == "RUN"]
-    held = [c for c in run if c["t"] - run[0]["t"] >= after_s]
-    lo, hi = held[0]["frame_us"], held[-1]["frame_us"]
-    true = [tuple(map(float, line.split())) for line in trace.read_text().splitlines()]
-    inside = [deg for t_us, deg in true if lo <= t_us <= hi]
-    assert len(inside) > 0.9 * (hi - lo) / 1e6 * CFG.sim.frame_rate_hz
-    return max(abs(deg - target_deg) for deg in inside)
 
 
 def test_device_unplugged_then_sigterm_exits_with_the_fault_status(tmp_path: Path) -> None:

@@ -102,7 +102,13 @@ def main(argv: Sequence[str]) -> int:
 
 
 class _Refused(Exception):
-    """A start refused for a reason in the config: its one line, then exit status 2."""
+    """A start refused: its one line, then its exit status. Usually the config's
+    (exit 2, "config error"); a log writer that did not answer is the host's
+    (exit 1, which the unit retries)."""
+
+    def __init__(self, line: str, code: int = EXIT_USAGE, kind: str = "config error") -> None:
+        super().__init__(line)
+        self.code, self.kind = code, kind
 
 
 async def _run(
@@ -119,13 +125,10 @@ async def _run(
         ctl_path = _ctl_path(cfg, where)
         wall0, clock = wall_and_clock()
         sink = _open_log(cfg, args, port, wall0, where)
-    except (_Refused, WriterStartError) as exc:
+    except _Refused as exc:
         if embedded:
             await embedded.stop()
         _end(state, None)
-        if isinstance(exc, WriterStartError):  # the host's, not the config's: try again
-            print(f"rigd: log: {exc}", file=sys.stderr)
-            return EXIT_START_FAILED
         return _refuse(exc)
     if args.live is not None:
         log.info("live view", url=f"ws://127.0.0.1:{args.live}", open_in="Foxglove")
@@ -154,8 +157,8 @@ async def _run(
 
 
 def _refuse(exc: _Refused) -> int:
-    print(f"rigd: config error: {exc}", file=sys.stderr)
-    return EXIT_USAGE
+    print(f"rigd: {exc.kind}: {exc}", file=sys.stderr)
+    return exc.code
 
 
 def _begin(cfg: RigConfig, where: str) -> tuple[Path | None, str]:
@@ -217,8 +220,8 @@ def _open_log(
             split=Split(cfg.log.split_s, cfg.log.split_mib),
             nice=cfg.log.writer_nice,
         )
-    except WriterStartError:
-        raise
+    except WriterStartError as exc:  # the host's, not the config's: try again
+        raise _Refused(str(exc), EXIT_START_FAILED, "log") from None
     except LogError as exc:
         key = "" if str(exc).startswith("--live") else f"{where}: log.dir: "
         raise _Refused(f"{key}{exc}") from None
