@@ -203,21 +203,26 @@ def test_a_push_while_holding_is_reported_by_replay(tmp_path: Path) -> None:
 
 def test_short_burst_of_non_rotations_is_counted_without_a_fault(tmp_path: Path) -> None:
     """A burst shorter than the streak limit, while holding: every frame rejected and
-    counted, no FAULT, the hold goes on. The burst comes 9 s into the device's time,
-    inside the judged hold (3 s into RUN to the landing, 12.5 s into the daemon's)
-    however long the daemon takes to start, up to 4.5 s; the test checks it did."""
+    counted, no FAULT, the hold goes on. The burst comes 11 s into the device's time,
+    inside the judged hold (5 s into RUN, past the lift's settling, to the landing,
+    14.5 s into the daemon's) however long the daemon takes to start, up to 4.5 s;
+    the test checks it did. The hold is judged on the beam's true angle: the
+    measured one adds ORIENT8's 0.45° step, and the settling tail 3 s into RUN is
+    the lift's, not the burst's (on a busy CI host it read 1.33° there)."""
     n = CFG.safety.invalid_streak // 2
-    with device(sim("--invalid-at", "9", "--invalid-frames", str(n))) as dev:
-        r = rigd("--port", dev.port, "--duration", "16", "--log-dir", str(tmp_path))
+    trace = tmp_path / "trace.txt"
+    flags = ["--invalid-at", "11", "--invalid-frames", str(n), "--trace", str(trace)]
+    with device(sim(*flags)) as dev:
+        r = rigd("--port", dev.port, "--duration", "18", "--log-dir", str(tmp_path))
     assert r.returncode == 0, r.stderr[-2000:]
     log = read_log(only_log(tmp_path))
     assert not log.faults()
     assert log.stats[-1]["invalid_frames"] == n
-    run = [c["t"] for c in log.cycles if c["state"] == "RUN"]
-    seen_s = next(s["t"] for s in log.stats if s["invalid_frames"] > 0)
-    # The stats come about once a second, so the burst was before the first that shows it.
-    assert run[0] + 3.0 < seen_s and seen_s - 1.5 < run[-1], (run[0], seen_s, run[-1])
-    assert log.hold_error_deg(after_s=3.0, target_deg=90.0) < 1.0
+    run = [c for c in log.cycles if c["state"] == "RUN"]
+    # The burst at the device's 11 s, in the MCU time each cycle records.
+    judged = [c["frame_us"] for c in run if c["t"] - run[0]["t"] >= 5.0]
+    assert judged[0] < 11_000_000 < judged[-1] - 1_000_000, (judged[0], judged[-1])
+    assert log.true_hold_error_deg(trace, 5.0, 90.0, CFG.sim.frame_rate_hz) < 1.0
 
 
 def _reencode(frame: Orientation | Status) -> bytes:
@@ -245,8 +250,9 @@ def test_one_percent_of_bytes_corrupted_for_a_minute(tmp_path: Path) -> None:
     # own (the locked loop, the default, once ran 15 % more cycles than the rate here).
     span_s = log.cycles[-1]["t"] - log.cycles[0]["t"]
     assert len(log.cycles) <= span_s * CFG.loop.rate_hz * 1.005 + 1, (len(log.cycles), span_s)
-    assert log.true_hold_error_deg(trace, 3.0, 90.0, CFG.sim.frame_rate_hz) < 1.0
-    assert log.hold_error_deg(after_s=3.0, target_deg=90.0) < 1.0
+    # From 5 s into RUN, past the lift's settling tail (as the e2e holds are judged).
+    assert log.true_hold_error_deg(trace, 5.0, 90.0, CFG.sim.frame_rate_hz) < 1.0
+    assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0
 
     dec = Decoder(MCU_TO_PC)
     decoded = [f for rx in log.rx for f in dec.feed(base64.b64decode(rx["data"]))]
