@@ -26,7 +26,8 @@ from scipy.integrate import solve_ivp
 
 from rigd.config import RigConfig
 from rigd.core.pid import Pid, PidGains
-from rigd.tune.batch import BeamModel, Gains, LoopSpec, simulate
+from rigd.tune.batch import BeamModel, Gains, LoopSpec
+from rigd.tune.batchrun import simulate
 
 DURATION_S = 10.0
 CFG = RigConfig()

@@ -22,6 +22,7 @@ import subprocess
 import tempfile
 import time
 import urllib.request
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -121,7 +122,14 @@ def _collect(events: list[dict[str, Any]], load: PageLoad) -> None:
     events.clear()
 
 
-async def _drive(ws_url: str, page: Path, timeout_s: float, width: int, probe: str) -> PageLoad:
+async def _drive(
+    ws_url: str,
+    page: Path,
+    timeout_s: float,
+    width: int,
+    probe: str,
+    until: Callable[[PageLoad], bool] | None,
+) -> PageLoad:
     load = PageLoad()
     async with websockets.connect(ws_url, max_size=2**28) as ws:
         cdp = _Cdp(ws)
@@ -140,7 +148,10 @@ async def _drive(ws_url: str, page: Path, timeout_s: float, width: int, probe: s
             res = await cdp.call("Runtime.evaluate", expression=probe, returnByValue=True)
             load.probe = res["result"].get("value") or {}
             p = load.probe
-            if p.get("idle") and p.get("plots") and p["drawn"] == p["plots"]:
+            _collect(cdp.events, load)
+            if until is not None and until(load):
+                break
+            if until is None and p.get("idle") and p.get("plots") and p["drawn"] == p["plots"]:
                 break
             await cdp.pump(0.05)
         load.rendered_s = time.perf_counter() - t0
@@ -162,10 +173,15 @@ async def _drive(ws_url: str, page: Path, timeout_s: float, width: int, probe: s
 
 
 def load_page(
-    page: Path, timeout_s: float = 60.0, width: int = 1260, probe: str = PROBE
+    page: Path,
+    timeout_s: float = 60.0,
+    width: int = 1260,
+    probe: str = PROBE,
+    until: Callable[[PageLoad], bool] | None = None,
 ) -> PageLoad:
     """Open ``page`` in headless Chromium with no network; what happened. ``probe``
-    is evaluated until it reports ``idle`` and every one of its ``plots`` ``drawn``."""
+    is evaluated until it reports ``idle`` and every one of its ``plots`` ``drawn``,
+    or, given ``until``, until that holds of what happened so far."""
     exe = chromium()
     assert exe, "chromium is needed (.ci/run installs it: apt-get install chromium)"
     # Chromium's helpers may still write the profile as it ends: a leftover is no error.
@@ -204,7 +220,7 @@ def load_page(
             with urllib.request.urlopen(req, timeout=10) as r:
                 target = json.loads(r.read())
             return asyncio.run(
-                _drive(target["webSocketDebuggerUrl"], page, timeout_s, width, probe)
+                _drive(target["webSocketDebuggerUrl"], page, timeout_s, width, probe, until)
             )
         finally:
             with contextlib.suppress(ProcessLookupError):

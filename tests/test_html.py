@@ -60,12 +60,21 @@ def test_the_browser_check_fails_on_a_broken_page(report: Path, tmp_path: Path) 
             '<script src="https://example.org/x.js"></script></body>',
         )
     )
-    load = load_page(broken, timeout_s=20)
+    # each load ends when what it must catch has happened (at most its timeout)
+    load = load_page(
+        broken,
+        timeout_s=20,
+        until=lambda p: (
+            any("broken on purpose" in e for e in p.errors) and bool(p.outside_requests)
+        ),
+    )
     assert any("broken on purpose" in e for e in load.errors), load.errors
     assert set(load.outside_requests) == {"https://example.org/x.js"}
     blank = tmp_path / "blank.html"  # a page whose plots are never embedded
     blank.write_text(report.read_text().replace("embed.embed_items(", "embed.embed_items_not("))
-    assert load_page(blank, timeout_s=10).probe.get("drawn") != PLOTS
+    load = load_page(blank, timeout_s=10, until=lambda p: bool(p.errors))
+    assert any("embed_items_not" in e for e in load.errors), load.errors
+    assert load.probe.get("drawn") != PLOTS
 
 
 def test_envelopes_keep_every_spike_and_bound_the_points() -> None:

@@ -18,7 +18,8 @@ from rigd.replay.report import to_dict
 from rigd.replay.steps import StepTracker
 from rigd.replay.summary import summarize_run
 from rigd.sim.virtual import run_virtual
-from rigd.tune.batch import BeamModel, Gains, LoopSpec, simulate
+from rigd.tune.batch import BeamModel, Gains, LoopSpec
+from rigd.tune.batchrun import simulate
 
 WALL0 = 1_766_000_000_000_000_000
 

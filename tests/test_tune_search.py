@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from rigd.cli.tune import loop_of, plant_of
 from rigd.config import RigConfig
+from rigd.tune.objective import cost
 from rigd.tune.search import Restart, TuneResult, groups_of, tune
-from rigd.tune.tuner import step_metrics
+from rigd.tune.tuner import SEARCH, Scenario, gains_of, step_metrics
 
 CFG = RigConfig()
 PLANT, LOOP = plant_of(CFG, True, "defaults"), loop_of(CFG)
@@ -56,6 +58,33 @@ def test_seeds_agree_with_a_reduced_budget() -> None:
         overshoot.append(m["overshoot_pct"])
     assert max(settling) <= 1.05 * min(settling), settling
     assert max(overshoot) <= 2.0, overshoot
+
+
+def test_a_bounded_cost_is_exact_within_its_bound_and_a_lower_bound_past_it() -> None:
+    """With a bound per candidate, a candidate within it gets its exact cost; one past
+    it, a value between its bound and its cost (its flight ended when it was
+    decided), whatever the others' bounds."""
+    rng = np.random.default_rng(4)
+    box = np.log([(lo, hi) for _, lo, hi in SEARCH])
+    x = gains_of(box[:, 0] + rng.random((40, len(SEARCH))) * np.diff(box).T, PLANT)
+    exact = cost(x, PLANT, LOOP, Scenario())
+    bound = exact * rng.uniform(0.2, 1.5, exact.size)
+    got = cost(x, PLANT, LOOP, Scenario(), bound)
+    within = exact <= bound
+    assert 5 < np.count_nonzero(~within) < 35
+    assert np.array_equal(got[within], exact[within])
+    assert np.all(got[~within] > bound[~within]) and np.all(got[~within] <= exact[~within])
+
+
+def test_dropping_lost_trials_leaves_the_search_as_it_was() -> None:
+    """A trial is bounded by its parent's cost, the only comparison the search makes
+    with it: every restart ends with the gains, cost and generations of the plain
+    search, bit for bit, in both modes (a short search: 36 candidates, 4 + 3
+    generations)."""
+    kw = {"seed": 5, "restarts": 1, "maxiter": 4, "polish_iter": 3, "popsize": 6, "jobs": 1}
+    for sc in (Scenario(), Scenario(trajectory=CFG.control.trajectory)):
+        fast = tune(PLANT, LOOP, sc, reject_early=True, **kw)
+        assert fast == tune(PLANT, LOOP, sc, reject_early=False, **kw)
 
 
 def test_restarts_run_in_lockstep_groups_of_at_most_four() -> None:

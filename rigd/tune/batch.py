@@ -9,6 +9,9 @@ first-order filter; conditional integration that bleeds toward zero outside a ba
 and an integrator limit; the output clamped to [0, 1]; the setpoint ramped. The
 plant is the seed's beam with a first-order motor: RK4 over each loop period,
 the motor's lag exact at every stage.
+
+This module holds the loop's parameters, the plant's step and the sensor; the
+run itself, advanced in stretches, is :mod:`rigd.tune.batchrun`.
 """
 
 from __future__ import annotations
@@ -132,112 +135,7 @@ def step_plant(
     return theta_next, omega_next, u + (u_m - u) * decay_half**2
 
 
-def simulate(
-    model: BeamModel,
-    gains: Gains,
-    loop: LoopSpec,
-    targets: Arr,
-    step_times: Arr,
-    duration_s: float,
-    theta0: float = 0.0,
-    setpoint_rate: Arr | None = None,
-    i_term0: float = 0.0,
-    noise_block: int = 1,
-    exact: Arr | None = None,
-    reference: RefTrace | None = None,
-) -> Trace:
-    """Run every loop for ``duration_s``; the target switches to ``targets[k]`` at
-    ``step_times[k]`` (seconds, ascending; ``step_times[0]`` = 0). ``setpoint_rate``
-    (rad/s, per loop) overrides the loop's ramp rate. Each run of ``noise_block``
-    consecutive loops sees the same sensor noise (common random numbers: candidates
-    are then compared on their gains, not on their luck with the noise). Loops where
-    ``exact`` (per loop) is true see the angle without noise or quantisation, and
-    get the throttle that the noise would give on average: a smooth function of
-    the gains, where the noisy loops' outcomes are chaotic in them. With a
-    ``reference`` (the trajectory mode) the PID steers to it, with its feed-forward,
-    and its D term works on the rate less the reference's; ``targets`` are then
-    the reference's business, and the ramp is not used."""
-    n = np.broadcast(model.j_kgm2, gains.kp).shape or (1,)
-    dt_loop = 1.0 / loop.rate_hz
-    dt = dt_loop / loop.substeps
-    steps = round(duration_s * loop.rate_hz)
-    rng = np.random.default_rng(loop.seed)
-    theta, omega, u_m = np.full(n, theta0), np.zeros(n), np.zeros(n)
-    i_term, rate_f, u = np.full(n, i_term0), np.zeros(n), np.zeros(n)
-    sp = np.full(n, theta0)
-    ramp = (
-        np.full(n, loop.setpoint_rate_rad_s)
-        if setpoint_rate is None
-        else np.broadcast_to(setpoint_rate, n)
-    ) * dt_loop
-    w = loop.rate_window
-    tk = np.arange(w) - (w - 1) / 2.0
-    slope_w = tk / (np.sum(tk**2) * (1.0 / loop.frame_rate_hz))  # LS slope weights
-    # The last w + delay frames; the controller sees the ones `delay` frames old.
-    delay = loop.delay_frames
-    window = np.full((w + delay, *n), theta0)
-    frames_per_loop = loop.frame_rate_hz / loop.rate_hz
-    frame_clock = 0.0
-    plant = per_inertia(model)
-    decay_half = np.exp(-0.5 * dt / np.maximum(model.motor_tau_s, 1e-9))
-    alpha = dt_loop / (dt_loop + 1.0 / (2 * np.pi * gains.d_filter_hz))
-    # the expected throttle only where it is used (the exact loops: few of them)
-    exact_at = np.flatnonzero(np.broadcast_to(exact, n)) if exact is not None else np.arange(0)
-    sigma_u = np.broadcast_to(_output_noise(gains, loop, slope_w, alpha), n)[exact_at]
-    out_t, out_th, out_u, out_sp = (
-        np.empty(steps),
-        np.empty((steps, *n)),
-        np.empty((steps, *n)),
-        np.empty((steps, *n)),
-    )
-    for k in range(steps):
-        t = k * dt_loop
-        target = targets[np.searchsorted(step_times, t, side="right") - 1]
-        seen = window[:w]
-        meas = seen[-1]
-        # element-wise, not a matrix product: a loop's result must not depend on how
-        # many others share its batch (BLAS may block a product by its size)
-        rate = sum((slope_w[i] * seen[i] for i in range(w)), np.zeros(n))
-        if reference is None:
-            sp = sp + np.clip(target - sp, -ramp, ramp)
-            ff = gains.ks * np.sin(sp)
-        else:
-            theta_ref, omega_seen, u_ff = reference.at(k)
-            sp = np.broadcast_to(theta_ref, n).copy()
-            ff = np.broadcast_to(u_ff, n)
-            rate = rate - omega_seen
-        rate_f = rate_f + alpha * (rate - rate_f)
-        err = sp - meas
-        p, d = gains.kp * err, -gains.kd * rate_f
-        unclamped = p + i_term + d + ff
-        frozen = ((unclamped >= 1.0) & (err > 0)) | ((unclamped <= 0.0) & (err < 0))
-        # as rigd.core.pid: far from the setpoint the integrator bleeds toward zero
-        bleed_max = gains.ki * gains.i_band_rad * dt_loop
-        bleed = np.clip(i_term, -bleed_max, bleed_max)
-        integrated = np.where(frozen, i_term, i_term + gains.ki * err * dt_loop)
-        i_term = np.clip(
-            np.where(np.abs(err) >= gains.i_band_rad, i_term - bleed, integrated),
-            -gains.i_limit,
-            gains.i_limit,
-        )
-        # as rigd.core.pid: I + FF stays inside the output range
-        i_term = np.clip(i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
-        total = p + i_term + d + ff
-        u = np.clip(total, 0.0, 1.0)
-        if exact_at.size:
-            u[exact_at] = _expected_clip(total[exact_at], sigma_u)
-        out_t[k], out_th[k], out_u[k], out_sp[k] = t, theta, u, sp
-        for _ in range(loop.substeps):
-            theta, omega, u_m = step_plant(plant, theta, omega, u_m, u, decay_half, dt)
-        frame_clock += frames_per_loop
-        if frame_clock >= 1.0 - 1e-9:  # a new frame this period
-            frame_clock -= 1.0
-            window = np.roll(window, -1, axis=0)
-            window[-1] = _sense(theta, loop, rng, noise_block, exact)
-    return Trace(out_t, out_th, out_u, out_sp)
-
-
-def _output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr:
+def output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr:
     """The standard deviation of the PID's output that the sensor's noise and
     quantisation cause (independent frames; the D term's share through the rate
     fit's weights and the filter's noise gain α/(2 − α))."""
@@ -246,7 +144,7 @@ def _output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr
     return np.asarray(np.hypot(gains.kp * sigma_theta, gains.kd * sigma_rate), dtype=np.float64)
 
 
-def _expected_clip(x: Arr, sigma: Arr) -> Arr:
+def expected_clip(x: Arr, sigma: Arr) -> Arr:
     """E[clip(x + ε, 0, 1)] for ε ~ N(0, σ²): what a noisy output clamped to the
     throttle's range gives on average. The beam integrates thrust, so the mean is
     what moves it, and near the floor it is not the clamp of the mean: noise there
@@ -262,7 +160,7 @@ def _expected_clip(x: Arr, sigma: Arr) -> Arr:
     return np.asarray(ramp(x) - ramp(x - 1.0), dtype=np.float64)
 
 
-def _sense(
+def sense(
     theta: Arr, loop: LoopSpec, rng: np.random.Generator, noise_block: int, exact: Arr | None
 ) -> Arr:
     """The angle as a frame reports it: noisy, then quantised; exactly, where

@@ -8,7 +8,7 @@ live restart of the group has handed in its population; the last to arrive
 evaluates them all in one call and hands each its share.
 
 The result of a restart does not depend on its companions: a candidate's cost is a
-function of that candidate alone (the batch's arrays are element-wise, and its
+function of that candidate and its bound alone (the batch's arrays are element-wise, and its
 sensor noise is drawn per model variant, not per candidate), so grouping changes
 the speed only. ``test_the_same_seed_gives_the_same_gains_however_many_jobs``
 holds the suite to that.
@@ -30,17 +30,18 @@ T = TypeVar("T")
 class Lockstep:
     """The meeting point of ``members`` searches that evaluate one batch together."""
 
-    def __init__(self, evaluate: Callable[[Arr], Arr], members: int) -> None:
-        self._evaluate = evaluate  # (S, P) candidates → (S,) costs
+    def __init__(self, evaluate: Callable[[Arr, Arr], Arr], members: int) -> None:
+        self._evaluate = evaluate  # (S, P) candidates, (S,) bounds → (S,) costs
         self._live = members
-        self._pending: dict[int, Arr] = {}
+        self._pending: dict[int, tuple[Arr, Arr]] = {}
         self._done: dict[int, Arr | BaseException] = {}
         self._cv = threading.Condition()
 
-    def cost(self, member: int, x: Arr) -> Arr:
-        """Member ``member``'s candidates ``x`` (S, P), costed with the others'."""
+    def cost(self, member: int, x: Arr, bound: Arr) -> Arr:
+        """Member ``member``'s candidates ``x`` (S, P), each within its ``bound``
+        (objective.cost's), costed with the others'."""
         with self._cv:
-            self._pending[member] = x
+            self._pending[member] = (x, bound)
             self._run_if_complete()
             self._cv.wait_for(lambda: member in self._done)
             out = self._done.pop(member)
@@ -60,8 +61,10 @@ class Lockstep:
         members = sorted(self._pending)
         parts = [self._pending.pop(k) for k in members]
         try:
-            costs = self._evaluate(np.concatenate(parts, axis=0))
-            cuts = np.cumsum([p.shape[0] for p in parts])[:-1]
+            costs = self._evaluate(
+                np.concatenate([x for x, _ in parts]), np.concatenate([b for _, b in parts])
+            )
+            cuts = np.cumsum([x.shape[0] for x, _ in parts])[:-1]
             results: Sequence[Arr | BaseException] = np.split(costs, cuts)
         except Exception as exc:  # every waiting member sees the failure
             results = [exc] * len(members)
@@ -70,8 +73,8 @@ class Lockstep:
 
 
 def run_lockstep(
-    search: Callable[[Callable[[Arr], Arr], int], T],
-    evaluate: Callable[[Arr], Arr],
+    search: Callable[[Callable[[Arr, Arr], Arr], int], T],
+    evaluate: Callable[[Arr, Arr], Arr],
     members: Sequence[int],
 ) -> list[T]:
     """``search(cost, member)`` for each member, each in its thread, their ``cost``
@@ -82,7 +85,7 @@ def run_lockstep(
 
     def one(member: int) -> None:
         try:
-            results[member] = search(lambda x: meet.cost(member, x), member)
+            results[member] = search(lambda x, bound: meet.cost(member, x, bound), member)
         except BaseException as exc:  # re-raised in the caller's thread
             errors.append(exc)
         finally:

@@ -16,12 +16,14 @@ import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from rigd.tune.batch import Arr, LoopSpec
 from rigd.tune.lockstep import run_lockstep
-from rigd.tune.tuner import Plant, Scenario, cost, gains_of
+from rigd.tune.objective import cost
+from rigd.tune.tuner import Plant, Scenario, gains_of
 
 AGREE_PCT = 5.0
 RESTARTS = 8
@@ -83,10 +85,11 @@ class Budget:
     maxiter: int = MAXITER
     popsize: int = POPSIZE
     polish_iter: int = POLISH_ITER
+    reject_early: bool = True  # a trial's flight ends once it has lost (evolve)
 
 
 def search_once(
-    cost_z: Callable[[Arr], Arr],
+    cost_z: Callable[[Arr, Arr], Arr],
     seed: int,
     budget: Budget,
     gains_at: Callable[[Arr], dict[str, float]],
@@ -95,18 +98,15 @@ def search_once(
     """One differential evolution over ``search``'s log coordinates, then a second one
     in a box of ±:data:`POLISH_BOX` around its best (starting from it): the global
     search finds the basin in a few dozen generations but creeps within it.
-    ``cost_z`` costs candidates (S, 6) in those coordinates; ``gains_at`` turns
-    one point of them into gains."""
-    from scipy.optimize import differential_evolution
-
-    def objective(z: Arr) -> Arr:  # scipy hands (parameters, candidates)
-        return cost_z(np.ascontiguousarray(np.asarray(z).T))
-
+    ``cost_z`` costs candidates (S, 6) in those coordinates, each within a bound
+    (objective.cost's); ``gains_at`` turns one point of them into gains."""
     bounds = np.log([(lo, hi) for _, lo, hi in search])
-    common = {"vectorized": True, "updating": "deferred", "polish": False, "seed": seed}
-    found = differential_evolution(
-        objective,
+    # `rng`: what differential_evolution hands its solver for `seed`
+    common = {"vectorized": True, "updating": "deferred", "polish": False, "rng": seed}
+    found = evolve(
+        cost_z,
         bounds,
+        budget.reject_early,
         maxiter=budget.maxiter,
         popsize=budget.popsize,
         tol=1e-3,
@@ -114,9 +114,10 @@ def search_once(
         **common,
     )
     box = np.clip(found.x[:, None] + [-POLISH_BOX, POLISH_BOX], bounds[:, :1], bounds[:, 1:])
-    polished = differential_evolution(
-        objective,
+    polished = evolve(
+        cost_z,
         box,
+        budget.reject_early,
         maxiter=budget.polish_iter,
         popsize=POLISH_POPSIZE,
         tol=1e-4,
@@ -128,14 +129,44 @@ def search_once(
     return Restart(seed, gains_at(polished.x), float(polished.fun), generations)
 
 
+def evolve(
+    cost_z: Callable[[Arr, Arr], Arr], bounds: Arr, reject_early: bool, **options: Any
+) -> Any:
+    """scipy's differential evolution (``updating="deferred"``, ``vectorized``), each
+    generation's trials costed within their parents' costs when ``reject_early``.
+
+    A generation's trial k replaces parent k only if its cost is no higher (scipy's
+    selection), so beyond the parent's cost the exact value is never used: a
+    trial past it is dropped from the simulation there (objective.cost). The
+    solver class is scipy's own, behind ``differential_evolution``; its
+    ``population_energies`` are the parents' costs, in the trials' order, when
+    the objective is called (test_tune_search holds the result to the plain
+    search's, bit for bit)."""
+    from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
+
+    solvers: list[Any] = []  # the one below, once made
+
+    def objective(z: Arr) -> Arr:  # scipy hands (parameters, candidates)
+        trials = np.ascontiguousarray(np.asarray(z).T)
+        parents = getattr(solvers[0], "population_energies", None) if solvers else None
+        within = np.full(trials.shape[0], np.inf)
+        if reject_early and parents is not None and np.shape(parents) == within.shape:
+            within = np.array(parents, dtype=np.float64)
+        return cost_z(trials, within)
+
+    with DifferentialEvolutionSolver(objective, bounds, **options) as solver:
+        solvers.append(solver)
+        return solver.solve()
+
+
 def search_group(
     plant: Plant, loop: LoopSpec, sc: Scenario, seeds: Sequence[int], budget: Budget
 ) -> list[Restart]:
     """The restarts ``seeds`` in lockstep (:mod:`.lockstep`): one batched simulation
     a generation for all of them."""
 
-    def evaluate(z: Arr) -> Arr:
-        return cost(gains_of(z, plant, sc), plant, loop, sc)
+    def evaluate(z: Arr, within: Arr) -> Arr:
+        return cost(gains_of(z, plant, sc), plant, loop, sc, within)
 
     def gains_at(z: Arr) -> dict[str, float]:
         x = gains_of(np.asarray(z)[None, :], plant, sc)[0]
@@ -166,12 +197,13 @@ def tune(
     on_restart: Callable[[Restart], None] | None = None,
     polish_iter: int = POLISH_ITER,
     lockstep: int = LOCKSTEP,
+    reject_early: bool = True,
 ) -> TuneResult:
     """``restarts`` searches from seeds derived from ``seed``, in lockstep groups
     spread over ``jobs`` processes (default: one per core); the same seed gives the
     same result, however many jobs."""
     sc = sc or Scenario()
-    budget = Budget(maxiter, popsize, polish_iter)
+    budget = Budget(maxiter, popsize, polish_iter, reject_early)
     seeds = [seed * 1000 + k for k in range(restarts)]
     jobs = max(1, jobs or os.cpu_count() or 1)
     groups = groups_of(seeds, jobs, lockstep)

@@ -22,7 +22,8 @@ import numpy as np
 from rigd.config import TrajectoryConfig
 from rigd.core.trajectory import Dynamics
 from rigd.replay.steps import StepTracker
-from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, RefTrace, simulate
+from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, RefTrace
+from rigd.tune.batchrun import simulate
 from rigd.tune.reference import reference_trace
 
 PARAMS = ("kp", "ki", "kd", "d_filter_hz", "setpoint_rate_deg_s", "i_band_deg")
@@ -59,17 +60,6 @@ FLOOR_STEP, CAPTURE_STEP_HZ = 0.005, 0.5
 I_SEED = 0.0
 PERTURBED = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
 MAX_OVERSHOOT_PCT = 2.0
-# The step's quality (ITAE, settling, overshoot) is measured on the nominal model with
-# an exact sensor and the throttle the sensor's noise gives on average (batch.simulate's
-# `exact`). Measured through ORIENT8's quantisation and noise instead, it is a chaotic
-# function of the gains: a change of 1e-6 in a gain moved a candidate's overshoot of
-# the 60→120° step from 1.9 to 3.4 %, so the search picked whichever candidates were
-# lucky with their three noise draws, a different one for every seed. The noisy runs
-# stay for what noise does to the loop itself: chatter, and settling on every model.
-NOISY_RUNS = 2
-SMOOTH, NOISY = 0, slice(1, 1 + NOISY_RUNS)  # variant indices
-SETTLE_WEIGHT = 0.1  # per second outside the 2 % band, against ITAE's few hundredths a step
-UNSETTLED_WEIGHT = 1000.0  # per unit of the step the worst model is still off at its end
 
 
 @dataclass(frozen=True)
@@ -183,125 +173,6 @@ def reference_of(
         np.stack([r.u_ff for r in refs], axis=1),
         column,
     )
-
-
-def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
-    """The nominal model 1 + NOISY_RUNS times (the first with an exact sensor, the
-    others each with its own sensor noise), then each parameter ×0.8 and ×1.2:
-    (model arrays for n candidates, variants)."""
-    variants = [plant] * (1 + NOISY_RUNS)
-    for name in PERTURBED:
-        for f in (0.8, 1.2):
-            variants.append(replace(plant, **{name: getattr(plant, name) * f}))
-    v = len(variants)
-    cols = {name: np.repeat([getattr(p, name) for p in variants], n) for name in PERTURBED}
-    return BeamModel(**cols), v
-
-
-def run_batch(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[Any, int]:
-    """Simulate candidates ``x`` (shape (S, P), the scenario's PARAMS) on every model
-    variant; a variant's sensor noise is the same for every candidate and every call."""
-    s = x.shape[0]
-    model, reps = _models(plant, s)
-    col = {name: np.tile(x[:, k], reps) for k, name in enumerate(sc.params)}
-    g = Gains(
-        col["kp"],
-        col["ki"],
-        col["kd"],
-        np.full(s * reps, plant.hover_gain),
-        col["d_filter_hz"],
-        np.full(s * reps, 0.5),
-        np.radians(col["i_band_deg"]),
-    )
-    rate = np.radians(col["setpoint_rate_deg_s"]) if "setpoint_rate_deg_s" in col else None
-    trace = simulate(
-        model,
-        g,
-        replace(loop, setpoint_rate_rad_s=0.0),
-        np.radians(sc.targets_deg),
-        np.arange(len(sc.targets_deg), dtype=np.float64) * sc.segment_s,
-        sc.duration_s,
-        setpoint_rate=rate,
-        i_term0=I_SEED,
-        noise_block=s,
-        exact=np.arange(s * reps) < s,
-        reference=reference_of(plant, loop, sc, _pilots(col, s), reps),
-    )
-    return trace, reps
-
-
-def _pilots(col: dict[str, Arr], s: int) -> list[tuple[float, float]]:
-    if "floor" not in col:
-        return []
-    return [(float(col["floor"][k]), float(col["capture_hz"][k])) for k in range(s)]
-
-
-def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> Arr:
-    """ITAE plus penalties, per candidate; ``x`` has shape (S, 6)."""
-    trace, reps = run_batch(x, plant, loop, sc)
-    s = x.shape[0]
-    seg_n = round(sc.segment_s * loop.rate_hz)
-    total = np.zeros(s)
-    prev = 0.0
-    for k, target_deg in enumerate(sc.targets_deg):
-        sl = slice(k * seg_n, (k + 1) * seg_n)
-        th = trace.theta[sl].reshape(seg_n, reps, s)
-        u = trace.u[sl].reshape(seg_n, reps, s)
-        total += _segment_cost(th, u, math.radians(prev), math.radians(target_deg), loop, sc)
-        prev = target_deg
-    return np.asarray(total, dtype=np.float64)
-
-
-def _segment_cost(
-    th: Arr, u: Arr, start: float, target: float, loop: LoopSpec, sc: Scenario
-) -> Arr:
-    """One step's cost per candidate; ``th`` and ``u`` are (samples, variants, S)."""
-    span = target - start
-    err = np.abs(target - th)
-    smooth = err[:, SMOOTH, :]
-    tau = np.arange(th.shape[0]) / loop.rate_hz
-    itae = np.sum(tau[:, None] * smooth, axis=0) / loop.rate_hz
-    beyond = np.max(np.sign(span) * (th - target), axis=0) / abs(span) * 100  # (variants, S)
-    over_pct = beyond[SMOOTH]
-    robust = 0.0
-    if sc.robust_overshoot_pct is not None:
-        # and the worst model's time outside the band, as the nominal one's counts
-        worst_s = np.max(
-            _time_outside_s(err.reshape(err.shape[0], -1), 0.02 * abs(span), loop.rate_hz).reshape(
-                err.shape[1:]
-            ),
-            axis=0,
-        )
-        robust = 500.0 * np.maximum(0.0, np.max(beyond, axis=0) - sc.robust_overshoot_pct)
-        robust = robust + SETTLE_WEIGHT * worst_s
-    # every model must be inside ±2 % of the step over the segment's last 0.5 s;
-    # the penalty grows with the distance (a flat one is a plateau on which the
-    # search's population converges, far from any feasible gains)
-    tail = err[-round(0.5 * loop.rate_hz) :]
-    unsettled = np.maximum(0.0, np.max(tail, axis=(0, 1)) / abs(span) - 0.02)
-    sat = (u[-round(1.0 * loop.rate_hz) :, NOISY, :] <= 0.0) | (
-        u[-round(1.0 * loop.rate_hz) :, NOISY, :] >= 1.0
-    )
-    chatter = np.max(np.sum(np.abs(np.diff(sat.astype(int), axis=0)), axis=0), axis=0)
-    return np.asarray(
-        itae
-        + SETTLE_WEIGHT * _time_outside_s(smooth, 0.02 * abs(span), loop.rate_hz)
-        + 500.0 * np.maximum(0.0, over_pct - sc.max_overshoot_pct)
-        + UNSETTLED_WEIGHT * unsettled
-        + 0.5 * np.maximum(0, chatter - 2)
-        + robust,
-        dtype=np.float64,
-    )
-
-
-def _time_outside_s(err: Arr, band: float, rate_hz: float) -> Arr:
-    """Time spent outside the band, per candidate (``err`` is (samples, S)), each
-    sample counted in part within ±25 % of the band's edge: a continuous stand-in
-    for the settling time. The settling time itself (the last exit from the band)
-    jumps where a swing's peak touches the band, and the search then chased narrow
-    ledges of the gains where a peak just stayed inside (a different one per seed)."""
-    weight = np.clip((err - band) / (0.5 * band) + 0.5, 0.0, 1.0)
-    return np.asarray(np.sum(weight, axis=0) / rate_hz, dtype=np.float64)
 
 
 def _nominal(gains: dict[str, float], plant: Plant, n: int) -> tuple[Gains, BeamModel]:

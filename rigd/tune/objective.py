@@ -1,0 +1,198 @@
+"""The tune's objective: a candidate's cost, flown on the nominal model and on every
+model with one parameter off by ±20 % in one batched simulation
+(:mod:`.batchrun`), and judged step by step (docs/identification.md, "The
+objective"); and the search's shortcut, a candidate dropped as soon as it is
+decided (:func:`cost`'s ``bound``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import numpy.typing as npt
+
+from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec
+from rigd.tune.batchrun import BatchRun
+from rigd.tune.tuner import I_SEED, PERTURBED, Plant, Scenario, reference_of
+
+# The step's quality (ITAE, settling, overshoot) is measured on the nominal model with
+# an exact sensor and the throttle the sensor's noise gives on average (batchrun.simulate's
+# `exact`). Measured through ORIENT8's quantisation and noise instead, it is a chaotic
+# function of the gains: a change of 1e-6 in a gain moved a candidate's overshoot of
+# the 60→120° step from 1.9 to 3.4 %, so the search picked whichever candidates were
+# lucky with their three noise draws, a different one for every seed. The noisy runs
+# stay for what noise does to the loop itself: chatter, and settling on every model.
+NOISY_RUNS = 2
+SMOOTH, NOISY = 0, slice(1, 1 + NOISY_RUNS)  # variant indices
+SETTLE_WEIGHT = 0.1  # per second outside the 2 % band, against ITAE's few hundredths a step
+UNSETTLED_WEIGHT = 1000.0  # per unit of the step the worst model is still off at its end
+# How often a bounded candidate's cost so far is weighed against its bound, in
+# seconds of the flight: often enough that a lost trial stops soon, seldom enough
+# that weighing costs little beside flying.
+CHECK_S = 0.5
+
+
+def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
+    """The nominal model 1 + NOISY_RUNS times (the first with an exact sensor, the
+    others each with its own sensor noise), then each parameter ×0.8 and ×1.2:
+    (model arrays for n candidates, variants)."""
+    variants = [plant] * (1 + NOISY_RUNS)
+    for name in PERTURBED:
+        for f in (0.8, 1.2):
+            variants.append(replace(plant, **{name: getattr(plant, name) * f}))
+    v = len(variants)
+    cols = {name: np.repeat([getattr(p, name) for p in variants], n) for name in PERTURBED}
+    return BeamModel(**cols), v
+
+
+def batch_run(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[BatchRun, int]:
+    """Candidates ``x`` (shape (S, P), the scenario's PARAMS) on every model variant,
+    ready to fly: (the run, variants). A variant's sensor noise is the same for
+    every candidate and every call."""
+    s = x.shape[0]
+    model, reps = _models(plant, s)
+    col = {name: np.tile(x[:, k], reps) for k, name in enumerate(sc.params)}
+    g = Gains(
+        col["kp"],
+        col["ki"],
+        col["kd"],
+        np.full(s * reps, plant.hover_gain),
+        col["d_filter_hz"],
+        np.full(s * reps, 0.5),
+        np.radians(col["i_band_deg"]),
+    )
+    rate = np.radians(col["setpoint_rate_deg_s"]) if "setpoint_rate_deg_s" in col else None
+    run = BatchRun(
+        model,
+        g,
+        replace(loop, setpoint_rate_rad_s=0.0),
+        np.radians(sc.targets_deg),
+        np.arange(len(sc.targets_deg), dtype=np.float64) * sc.segment_s,
+        setpoint_rate=rate,
+        i_term0=I_SEED,
+        noise_block=s,
+        exact=np.arange(s * reps) < s,
+        reference=reference_of(plant, loop, sc, _pilots(col, s), reps),
+    )
+    return run, reps
+
+
+def _pilots(col: dict[str, Arr], s: int) -> list[tuple[float, float]]:
+    if "floor" not in col:
+        return []
+    return [(float(col["floor"][k]), float(col["capture_hz"][k])) for k in range(s)]
+
+
+def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario, bound: Arr | None = None) -> Arr:
+    """ITAE plus penalties, per candidate; ``x`` has shape (S, P).
+
+    With ``bound`` (per candidate), a candidate is flown only while its cost so far
+    stays within its bound: every term of the cost only grows along the run, so
+    one already past it is decided. Its value is then that cost so far, which is
+    above its bound and below its cost; every other candidate's is exact. The
+    search bounds a trial by its parent's cost, the only comparison it makes."""
+    run, reps = batch_run(x, plant, loop, sc)
+    flight = _Flight(run, reps, x.shape[0], bound)
+    seg_n = round(sc.segment_s * loop.rate_hz)
+    check_n = seg_n if bound is None else max(1, round(CHECK_S * loop.rate_hz))
+    prev = 0.0
+    for target_deg in sc.targets_deg:
+        span = (math.radians(prev), math.radians(target_deg))
+        th: list[Arr] = []
+        u: list[Arr] = []
+        while flight.live.size and sum(len(a) for a in th) < seg_n:
+            stretch = run.advance(min(check_n, seg_n - sum(len(a) for a in th)))
+            th.append(stretch.theta.reshape(-1, reps, flight.live.size))
+            u.append(stretch.u.reshape(-1, reps, flight.live.size))
+            whole = sum(len(a) for a in th) == seg_n
+            seg = _segment_cost(np.concatenate(th), np.concatenate(u), *span, loop, sc, whole)
+            kept = flight.judge(seg, whole)
+            th, u = [a[:, :, kept] for a in th], [a[:, :, kept] for a in u]
+        prev = target_deg
+    return flight.total
+
+
+class _Flight:
+    """The candidates of one costing: their totals, and which are still flown."""
+
+    def __init__(self, run: BatchRun, reps: int, s: int, bound: Arr | None) -> None:
+        self.run, self.reps = run, reps
+        self.total = np.zeros(s)
+        self.live = np.arange(s)
+        # a relative margin for rounding: a sum in another order may differ in its last bits
+        self.limit = None if bound is None else bound + 1e-9 * np.abs(bound)
+
+    def judge(self, seg: Arr, whole: bool) -> npt.NDArray[np.bool_]:
+        """Add a finished segment's cost, or weigh an unfinished one's so far; drop
+        the candidates past their bound. Which of the live ones fly on."""
+        if whole:
+            self.total[self.live] += seg
+            so_far = self.total[self.live]
+        else:
+            so_far = self.total[self.live] + seg
+        if self.limit is None:
+            return np.ones(self.live.size, dtype=bool)
+        out = so_far > self.limit[self.live]
+        if out.any():
+            self.total[self.live[out]] = so_far[out]
+            self.run.keep(np.tile(~out, self.reps))
+            self.live = self.live[~out]
+        return ~out
+
+
+def _segment_cost(
+    th: Arr, u: Arr, start: float, target: float, loop: LoopSpec, sc: Scenario, whole: bool
+) -> Arr:
+    """One step's cost per candidate; ``th`` and ``u`` are (samples, variants, S).
+    Of a step not ``whole`` (its first samples), the terms so far: a lower bound of
+    the whole step's cost (the terms of its end, settling and chatter, left out)."""
+    span = target - start
+    err = np.abs(target - th)
+    smooth = err[:, SMOOTH, :]
+    tau = np.arange(th.shape[0]) / loop.rate_hz
+    itae = np.sum(tau[:, None] * smooth, axis=0) / loop.rate_hz
+    beyond = np.max(np.sign(span) * (th - target), axis=0) / abs(span) * 100  # (variants, S)
+    over_pct = beyond[SMOOTH]
+    robust = 0.0
+    if sc.robust_overshoot_pct is not None:
+        # and the worst model's time outside the band, as the nominal one's counts
+        worst_s = np.max(
+            _time_outside_s(err.reshape(err.shape[0], -1), 0.02 * abs(span), loop.rate_hz).reshape(
+                err.shape[1:]
+            ),
+            axis=0,
+        )
+        robust = 500.0 * np.maximum(0.0, np.max(beyond, axis=0) - sc.robust_overshoot_pct)
+        robust = robust + SETTLE_WEIGHT * worst_s
+    so_far = (
+        itae
+        + SETTLE_WEIGHT * _time_outside_s(smooth, 0.02 * abs(span), loop.rate_hz)
+        + 500.0 * np.maximum(0.0, over_pct - sc.max_overshoot_pct)
+    )
+    if not whole:
+        return np.asarray(so_far + robust, dtype=np.float64)
+    # every model must be inside ±2 % of the step over the segment's last 0.5 s;
+    # the penalty grows with the distance (a flat one is a plateau on which the
+    # search's population converges, far from any feasible gains)
+    tail = err[-round(0.5 * loop.rate_hz) :]
+    unsettled = np.maximum(0.0, np.max(tail, axis=(0, 1)) / abs(span) - 0.02)
+    sat = (u[-round(1.0 * loop.rate_hz) :, NOISY, :] <= 0.0) | (
+        u[-round(1.0 * loop.rate_hz) :, NOISY, :] >= 1.0
+    )
+    chatter = np.max(np.sum(np.abs(np.diff(sat.astype(int), axis=0)), axis=0), axis=0)
+    return np.asarray(
+        so_far + UNSETTLED_WEIGHT * unsettled + 0.5 * np.maximum(0, chatter - 2) + robust,
+        dtype=np.float64,
+    )
+
+
+def _time_outside_s(err: Arr, band: float, rate_hz: float) -> Arr:
+    """Time spent outside the band, per candidate (``err`` is (samples, S)), each
+    sample counted in part within ±25 % of the band's edge: a continuous stand-in
+    for the settling time. The settling time itself (the last exit from the band)
+    jumps where a swing's peak touches the band, and the search then chased narrow
+    ledges of the gains where a peak just stayed inside (a different one per seed)."""
+    weight = np.clip((err - band) / (0.5 * band) + 0.5, 0.0, 1.0)
+    return np.asarray(np.sum(weight, axis=0) / rate_hz, dtype=np.float64)
