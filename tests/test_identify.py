@@ -155,7 +155,11 @@ def test_identify_write_fills_the_model_step_by_step(
     assert model.j_kgm2 == pytest.approx(true.j_kgm2, rel=0.02)
     assert model.f_max_n == pytest.approx(true.f_max_n, rel=0.03)
     assert model.motor_tau_s == pytest.approx(true.motor_tau_s, rel=0.15)
-    assert main(["tune", "--config", str(toml), "--maxiter", "1"]) == 0
+    # accepted by `rigd tune` (a token search: the search itself is test_tune_search's)
+    assert (
+        main(["tune", "--config", str(toml), "--maxiter", "1", "--restarts", "1", "--jobs", "1"])
+        == 0
+    )
 
 
 def test_identify_write_never_leaves_an_invalid_file(
