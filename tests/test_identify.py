@@ -157,7 +157,7 @@ def test_identify_write_fills_the_model_step_by_step(
     assert model.motor_tau_s == pytest.approx(true.motor_tau_s, rel=0.15)
     # accepted by `rigd tune` (a token search: the search itself is test_tune_search's)
     assert (
-        main(["tune", "--config", str(toml), "--maxiter", "1", "--restarts", "1", "--jobs", "1"])
+        main(["tune", "--config", str(toml), "--maxiter", "1", "--restarts", "2", "--jobs", "1"])
         == 0
     )
 
