@@ -28,6 +28,9 @@ def check(*sim_flags: str) -> tuple[int, list[dict[str, Any]]]:
     return r.returncode, json.loads(r.stdout)
 
 
+DRIFT = "MCU clock drift against the host"
+
+
 def failed(results: list[dict[str, Any]]) -> list[str]:
     return [r["name"] for r in results if not r["passed"]]
 
@@ -43,22 +46,24 @@ def test_a_conforming_device_passes_every_check(flags: tuple[str, ...], load: st
         code, results = check(*flags)
     assert failed(results) == [] and code == 0, results
     names = {r["name"] for r in results}
-    assert {"watchdog: commands stop → motor off", "MCU clock drift against the host"} <= names
+    assert {"watchdog: commands stop → motor off", DRIFT} <= names
 
 
 @pytest.mark.realtime
-def test_a_fast_devices_drift_is_read_within_100_ppm_beside_busy_processes() -> None:
-    """`rigd sim --clock-ppm 200` beside two busy processes: the drift is read off
-    the delay's floor, within 100 ppm of 200 (a least-squares line through every
-    arrival read a correct device's clock thousands of ppm off under load). Over the
-    check's 9 s the floor itself wanders: 10 runs of each device beside two busy
-    processes read −58 to +52 ppm for a 0 ppm clock (bench/devicecheck_load.py), so
-    20 ppm is not what a single check can promise; the pass limit is ±500 ppm."""
+@pytest.mark.parametrize("clock_ppm", [200, -300, 700])
+def test_a_clocks_drift_is_read_within_20_ppm_beside_busy_processes(clock_ppm: int) -> None:
+    """`rigd sim --clock-ppm` beside two busy processes: the drift is read off the
+    delay's floor over the whole check (22 s), within 20 ppm of the device's clock,
+    so a wrong clock reads wrong, and +700 ppm fails the drift check (±500 ppm) and
+    nothing else. Twenty runs of each beside two busy processes
+    (bench/devicecheck_load.py) read +200 ppm at 197 to 210, −300 at −305 to −297,
+    +700 at 693 to 705; over the check's former 7 s, +200 read 189 to 226."""
     with busy():
-        code, results = check("--clock-ppm", "200")
-    (drift,) = [r for r in results if r["name"] == "MCU clock drift against the host"]
-    assert abs(float(drift["figure"].split()[0]) - 200) <= 100, drift
-    assert code == 0, results
+        code, results = check("--clock-ppm", str(clock_ppm))
+    (drift,) = [r for r in results if r["name"] == DRIFT]
+    assert abs(float(drift["figure"].split()[0]) - clock_ppm) <= 20, drift
+    assert failed(results) == ([] if abs(clock_ppm) <= 500 else [DRIFT]), results
+    assert code == (0 if abs(clock_ppm) <= 500 else 1)
 
 
 @pytest.mark.realtime
@@ -114,7 +119,7 @@ def test_the_clock_drift_is_read_off_the_delay_floor_not_through_late_arrivals()
     the check did before) is thousands of ppm off."""
     import numpy as np
 
-    from rigd.devicecheck.checks import floor_slope
+    from rigd.devicecheck.clock import floor_slope
 
     rng = np.random.default_rng(1)
     mcu_s = np.arange(1600) * 0.005
@@ -127,3 +132,55 @@ def test_the_clock_drift_is_read_off_the_delay_floor_not_through_late_arrivals()
     assert abs(drift - 200) < 5
     lsq = (1 / float(np.polyfit(mcu_s, host_s, 1)[0]) - 1) * 1e6
     assert abs(lsq - 200) > 1000
+
+
+def test_a_wandering_floor_moves_the_drift_by_at_most_twice_its_wander_over_the_span() -> None:
+    """The delay's floor steps by up to W = 150 µs, for 0.5 to 3 s at a time, as the
+    simulated device's own latency did beside busy processes: the drift read stays
+    within 2 W over the span of the truth (the floor's line lies under every frame
+    and highest at the mean time), so the check's 22 s hold a 200 ppm clock within
+    14 ppm where its former 7 s allowed 43."""
+    import numpy as np
+
+    from rigd.devicecheck.clock import floor_slope
+
+    wander_s, period_s = 150e-6, 0.005
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        for span_s in (7.0, 22.0):
+            mcu_s = np.arange(round(span_s / period_s)) * period_s
+            edges = np.cumsum(rng.uniform(0.5, 3.0, 50))
+            floor_s = rng.uniform(0, wander_s, 51)[np.searchsorted(edges, mcu_s)]
+            delay_s = 0.0002 + floor_s + rng.exponential(0.0003, mcu_s.size)
+            host_s = 50.0 + mcu_s / (1 + 200e-6) + delay_s
+            drift = (1 / (1 + floor_slope(mcu_s, host_s - mcu_s)) - 1) * 1e6
+            # 10 µs: how far above the floor the soonest frame of a stretch may be
+            assert abs(drift - 200) <= 2 * (wander_s + 10e-6) / span_s * 1e6, (seed, span_s)
+
+
+def test_a_clock_that_stands_still_in_the_hosts_stalls_is_read_between_its_stops() -> None:
+    """rigd sim and the firmware's board take a stall of theirs over 20 ms out of the
+    device's time: its clock stands still while the host's runs on, and host − MCU
+    steps up for good (a +700 ppm device read −9744 ppm, with 154 ms of such stops in
+    22 s beside two busy processes). The check finds each stop, none where the host
+    was late to read (the frames that waited come in at once), and reads the drift
+    between them; one line through all of it is thousands of ppm off."""
+    import numpy as np
+
+    from rigd.devicecheck.clock import clock_stops, drift_ppm, floor_slope
+
+    rng = np.random.default_rng(3)
+    mcu_s = np.arange(4400) * 0.005
+    host_s = 10.0 + mcu_s / (1 + 700e-6) + 0.0002 + rng.exponential(0.0003, mcu_s.size)
+    for k, stood_s in ((1000, 0.020), (2000, 0.050), (3000, 0.080)):
+        host_s[k:] += stood_s
+    read_s = host_s[1487] + 0.060  # the host reads nothing for 60 ms, then all at once
+    host_s[1488:1500] = np.maximum(host_s[1488:1500], read_s)
+
+    stops = clock_stops(host_s, mcu_s)
+    assert [k for k, _ in stops] == [1000, 2000, 3000]
+    assert np.allclose([dt for _, dt in stops], [0.020, 0.050, 0.080], atol=0.001)
+    drift, _ = drift_ppm(host_s, mcu_s)
+    assert abs(drift - 700) < 5
+    one_line = (1 / (1 + floor_slope(mcu_s, host_s - mcu_s)) - 1) * 1e6
+    assert abs(one_line - 700) > 1000

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -12,6 +11,7 @@ import numpy as np
 from rigd.config import SafetyConfig
 from rigd.core.orientation import is_rotation, orthonormality_error
 from rigd.core.protocol import DecoderStats, Status
+from rigd.devicecheck import clock
 from rigd.devicecheck.session import Recording
 
 MIN_FRAME_HZ = 50.0
@@ -53,8 +53,6 @@ def frame_timing(rec: Recording) -> list[Check]:
     period_us = float(np.median(d))
     rate = 1e6 / period_us if period_us > 0 else 0.0
     jitter = float(np.percentile(np.abs(d - period_us), 99))
-    slope = floor_slope(mcu_us * 1e-6, host - mcu_us * 1e-6) + 1.0  # host s per MCU s
-    drift_ppm = (1.0 / slope - 1.0) * 1e6 if slope > 0 else float("inf")
     return [
         Check(
             "orientation frame rate",
@@ -68,37 +66,25 @@ def frame_timing(rec: Recording) -> list[Check]:
             f"≤ {MAX_JITTER_SHARE * period_us:.0f} µs (25 % of the period)",
             jitter <= MAX_JITTER_SHARE * period_us,
         ),
-        Check(
-            "MCU clock drift against the host",
-            f"{drift_ppm:+.0f} ppm",
-            f"within ±{MAX_DRIFT_PPM:.0f} ppm",
-            abs(drift_ppm) <= MAX_DRIFT_PPM,
-        ),
+        clock_drift(host, mcu_us * 1e-6),
     ]
 
 
-def floor_slope(x: np.ndarray, y: np.ndarray) -> float:
-    """The slope of the delay's floor: of the lower convex hull of (x, y), the edge
-    above the mean of x. y is host − MCU time, the transport delay plus the clock
-    offset; a busy host only ever adds delay, so the frames that came soonest, not
-    a least-squares line through every late one, trace the clocks' drift. This is
-    the linear programme of Moon, Skelly & Towsley (1999), "Estimation and removal
-    of clock skew from network delay measurements", whose solution is that edge."""
-    hull: list[int] = []
-    for k in np.argsort(x, kind="stable"):
-        while len(hull) >= 2 and _cross(x, y, hull[-2], hull[-1], int(k)) <= 0:
-            hull.pop()
-        hull.append(int(k))
-    x_mean = float(np.mean(x))
-    for a, b in pairwise(hull):
-        if x[b] >= x_mean and x[b] > x[a]:
-            return float((y[b] - y[a]) / (x[b] - x[a]))
-    return 0.0
-
-
-def _cross(x: np.ndarray, y: np.ndarray, o: int, a: int, b: int) -> float:
-    """> 0 when o → a → b turns counter-clockwise (a stays on the lower hull)."""
-    return float((x[a] - x[o]) * (y[b] - y[o]) - (y[a] - y[o]) * (x[b] - x[o]))
+def clock_drift(host_s: np.ndarray, mcu_s: np.ndarray) -> Check:
+    """The MCU clock's drift against the host's over every frame of the check (the
+    longer the span, the less a wandering floor of the delay moves it); where the
+    clock stood still, the figure says so and the stretches around are read apart."""
+    drift, stops = clock.drift_ppm(host_s, mcu_s)
+    figure = f"{drift:+.0f} ppm over {mcu_s[-1] - mcu_s[0]:.0f} s"
+    if stops:
+        stood_ms = sum(dt for _, dt in stops) * 1e3
+        figure += f", the clock stood still {len(stops)}× ({stood_ms:.0f} ms)"
+    return Check(
+        "MCU clock drift against the host",
+        figure,
+        f"within ±{MAX_DRIFT_PPM:.0f} ppm",
+        abs(drift) <= MAX_DRIFT_PPM,
+    )
 
 
 def link_integrity(rec: Recording, stats: DecoderStats) -> list[Check]:

@@ -1,5 +1,6 @@
-"""The device check, phase by phase, with the propeller off: it listens, then
-walks the device rules of docs/protocol.md at 3 % throttle (never over 5 %)."""
+"""The device check, phase by phase, with the propeller off: it listens, walks
+the device rules of docs/protocol.md at 3 % throttle (never over 5 %), and
+listens again, so that the MCU clock's drift is read over the whole check."""
 
 from __future__ import annotations
 
@@ -11,7 +12,13 @@ from rigd.devicecheck.checks import Check
 from rigd.devicecheck.session import Session
 
 LOW = 300  # 3 %: enough to see the throttle echoed, not enough to fly
-LISTEN_S = 5.0
+# Each listen is the disarmed heartbeat. The drift is read off the floor of the
+# frames' delay from the first listen to the last, and a floor that wanders by W
+# misreads it by up to 2 W over the span: beside two busy processes, with one 5 s
+# listen (7 s of frames) a +200 ppm clock read 189-226 ppm, with two of 10 s (22 s)
+# 197-210 (bench/devicecheck_load.py). A user waits about 23 s for the whole check.
+LISTEN_S = 10.0
+CLOCK_LISTEN_S = 10.0
 MAX_WAIT_S = 1.0
 
 
@@ -40,7 +47,9 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     out += _arm_and_echo(session, "re-arm at throttle 0 after the watchdog")
     progress("ARM clear")
     out.append(_disarm(session))
-    session.run(0.3)  # the disarmed heartbeat again
+    progress("the MCU clock (listening again)")
+    session.mark("clock")
+    session.run(CLOCK_LISTEN_S)
     out += checks.frame_timing(rec)
     out += checks.link_integrity(rec, session.decoder.stats)
     out.append(checks.status_consistent(rec))

@@ -84,6 +84,11 @@ class Session:
             data = os.read(self._fd, 4096)
         except BlockingIOError:
             return False
+        # Stamped after the read, never before: a stamp taken as select returned
+        # could precede bytes that came in before the read, and the drift is read
+        # off the earliest arrivals. Frames read together share this time (about 1
+        # in 100 beside two busy processes): the earlier read late, which a floor
+        # of the delay passes over.
         now, hit = self.clock(), False
         for frame in self.decoder.feed(data):
             if isinstance(frame, Orientation):

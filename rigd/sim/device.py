@@ -120,9 +120,9 @@ class SimDevice:
         """The host's time of a device time (they differ by clock_ppm)."""
         return dev_ns if self._rate == 1.0 else round(dev_ns / self._rate)
 
-    def next_event_ns(self) -> int:
-        """When (host time) the device next has something to send."""
-        return self._host_ns(min(self._next_frame_ns, self._next_status_ns))
+    def next_tick_ns(self) -> int:
+        """When (host time) the MCU's loop next ticks (every 1 ms of device time)."""
+        return self._host_ns(self._dev_ns + STEP_NS)
 
     def advance(self, t_ns: int) -> list[tuple[int, bytes]]:
         """Run the MCU up to host time ``t_ns``; the frames it sent, with their send times."""

@@ -85,7 +85,12 @@ class PtyRig:
                 break
             self._read(t_dev)
             last = now
-            asked = max(0, min(MAX_WAIT_NS, dev.next_event_ns() + 1 - t_dev))
+            # Wake for every tick of the MCU's 1 kHz loop, not only when it next
+            # sends, so that a frame leaves right after its own tick. Asleep until
+            # the next frame, it left 0.1-0.5 ms after its t_us beside busy
+            # processes, the later the longer it had slept (cold caches): a delay
+            # set by where the host's last COMMAND fell, not by the device.
+            asked = max(0, min(MAX_WAIT_NS, dev.next_tick_ns() + 1 - t_dev))
             ready, _, _ = select.select(watch, [], [], asked / 1e9)
             if lifeline_fd is not None and lifeline_fd in ready and not os.read(lifeline_fd, 64):
                 break
