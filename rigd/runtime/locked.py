@@ -8,8 +8,9 @@ the arrivals: their 99th percentile, at least ``loop.lock_margin_us``). The
 cycle runs the moment the slot's frame (by the MCU's timestamp, or a newer one)
 is in within the slot, or at the slot's end, its deadline, without it. A
 deadline stays a deadline: a lost frame is coasted, and the cycle runs anyway;
-a late one is taken by the next slot's cycle. One cycle per slot, whatever
-wakes it: the loop's rate is the device's.
+a late one is taken by the next slot's cycle, and a slot whose frame a late
+cycle (the host's lateness) already took still has its cycle at its deadline.
+One cycle per slot, whatever wakes it: the loop's rate is the device's.
 
 So the loop's rate is the device's, whatever its crystal (no phase walking
 through the period, no saw-tooth in the frames' age), a frame is answered as
@@ -67,6 +68,16 @@ class _Slots:
         period, step_us = lock.period_ns, self.period_ns // 1000
         expected = float(lock.next_ns)  # the next frame not yet used, if it came in time
         frame_us = lock.next_us
+        if self._took_a_later_slots_frame(frame_us, step_us):
+            # The host woke late and the cycle took the next slot's frame too: that
+            # slot still has its cycle at its deadline, without a new frame, as a lost
+            # frame's slot has. Else a late wake-up less than a period long costs a
+            # command and is counted nowhere. A deadline stays a deadline.
+            deadline_ns = round(expected - period) + lock.margin_ns
+            if deadline_ns > now_ns:
+                self.frame_us = frame_us  # a newer frame in first runs it
+                self.open_ns = self.deadline_ns = deadline_ns
+                return
         while expected + lock.margin_ns <= now_ns:  # lost or late: the one after
             expected += period
             frame_us += step_us
@@ -84,6 +95,14 @@ class _Slots:
         self.frame_us = frame_us
         self.open_ns = round(expected - period / 2)
         self.deadline_ns = round(expected) + lock.margin_ns
+
+    def _took_a_later_slots_frame(self, next_us: int, step_us: int) -> bool:
+        """Did the cycle of this slot take a frame after the slot's own, so that the
+        lock's next frame is two or more steps on? (Not after a lock restart.)"""
+        if self.frame_us is None:
+            return False
+        steps = ((next_us - self.frame_us + step_us // 2) % _U32) // step_us
+        return 2 <= steps < MAX_COAST_PERIODS
 
 
 def _at_or_after(t_us: int, ref_us: int, period_ns: int) -> bool:
