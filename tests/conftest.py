@@ -21,10 +21,20 @@ settings.register_profile("dev", max_examples=100, deadline=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 
+def _seconds(item: pytest.Item) -> float:
+    mark = item.get_closest_marker("long")
+    return 0.0 if mark is None else float(mark.args[0])
+
+
 @pytest.hookimpl(trylast=True)  # after -m has deselected
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The real-time tier judges real time: two of its runs side by side on two
-    cores would measure each other. Under xdist's workers it refuses to start."""
+    """The long tests first, the longest first (``@pytest.mark.long(seconds)``): with
+    ``--maxschedchunk=1`` xdist hands a worker its next test as it nears the end of
+    its queue, so no long search starts last while the other core idles.
+
+    The real-time tier judges real time: two of its runs side by side on two cores
+    would measure each other. Under xdist's workers it refuses to start."""
+    items.sort(key=_seconds, reverse=True)  # stable: the rest keep their order
     if os.environ.get("PYTEST_XDIST_WORKER") and any(
         item.get_closest_marker("realtime") for item in items
     ):

@@ -129,6 +129,7 @@ f_max_n = 8.0       # datasheet guess
 """
 
 
+@pytest.mark.long(32)
 def test_identify_write_fills_the_model_step_by_step(
     swing_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

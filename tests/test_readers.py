@@ -94,6 +94,7 @@ def judge(rc: int, out: str, err: str, reader: str) -> None:
     assert not verdict(rc, out, err, reader), (verdict(rc, out, err, reader), rc, out, err)
 
 
+@pytest.mark.long(13)
 def test_every_truncation_at_a_record_boundary(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

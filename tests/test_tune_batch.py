@@ -86,6 +86,7 @@ def test_batch_pid_matches_the_daemons_pid_term_by_term() -> None:
         assert u == pytest.approx(float(trace.u[k, 0]), abs=1e-9), k
 
 
+@pytest.mark.long(14)
 def test_tune_cli_prints_and_writes(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     """`rigd tune --model-from-sim --write` (two generations, to keep it short) prints
     current against tuned gains and predicted metrics, and rewrites [control]
@@ -133,6 +134,7 @@ def test_tune_needs_a_complete_model(tmp_path, capsys) -> None:  # type: ignore[
     assert "j_kgm2" in capsys.readouterr().err
 
 
+@pytest.mark.long(73)
 def test_full_tune_meets_the_seed_targets() -> None:
     """`rigd tune`'s whole search (default settings, about 100 s on 2 cores) on the
     seed's beam with a 30 ms motor lag, 200 Hz ORIENT8: the chosen gains' predicted
@@ -182,6 +184,7 @@ def test_batch_predicts_the_daemons_trajectory_step() -> None:
     assert b["overshoot_pct"] == pytest.approx(d["overshoot_pct"], abs=0.5)
 
 
+@pytest.mark.long(57)
 def test_the_trajectory_modes_tune_meets_its_goals_and_is_no_lottery() -> None:
     """`rigd tune` in the trajectory mode (4 restarts, about 90 s on 2 cores) on the
     seed's beam: a second restart confirms the best (within 5 %), and the chosen

@@ -42,6 +42,7 @@ def test_the_same_seed_gives_the_same_gains_however_many_jobs() -> None:
     assert {r.seed for r in one.restarts} == {7000, 7001}
 
 
+@pytest.mark.long(73)
 def test_seeds_agree_with_a_reduced_budget() -> None:
     """Three seeds, each with two restarts instead of four (about 50 s each on two
     cores): the tuned gains' predicted 0→90° settling spreads by at most 5 %, with
@@ -76,6 +77,7 @@ def test_a_bounded_cost_is_exact_within_its_bound_and_a_lower_bound_past_it() ->
     assert np.all(got[~within] > bound[~within]) and np.all(got[~within] <= exact[~within])
 
 
+@pytest.mark.long(15)
 def test_dropping_lost_trials_leaves_the_search_as_it_was() -> None:
     """A trial is bounded by its parent's cost, the only comparison the search makes
     with it: every restart ends with the gains, cost and generations of the plain
@@ -97,6 +99,7 @@ def test_restarts_run_in_lockstep_groups_of_at_most_four() -> None:
     assert groups_of(seeds[:3], 8) == [[0], [1], [2]]
 
 
+@pytest.mark.long(109)
 def test_the_light_beam_tunes_alike_from_two_seeds() -> None:
     """The light beam of bench/tune_reliability.py (J ×0.75, thrust ÷0.75, 20 ms
     motor lag), seeds 6 and 10, the default search: the predicted settling within

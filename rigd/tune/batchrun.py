@@ -138,7 +138,7 @@ class BatchRun:
         for j in range(periods):
             t = self.k * self.dt_loop
             total, sp = self._control(t)
-            u = np.clip(total, 0.0, 1.0)
+            u = _clip(total, 0.0, 1.0)
             if exact_at.size:
                 u[exact_at] = expected_clip(total[exact_at], sigma_u)
             out.t[j], out.theta[j], out.u[j], out.setpoint[j] = t, self.s.theta, u, sp
@@ -156,9 +156,11 @@ class BatchRun:
         meas = seen[-1]
         # element-wise, not a matrix product: a loop's result must not depend on how
         # many others share its batch (BLAS may block a product by its size)
-        rate = sum((self.slope_w[i] * seen[i] for i in range(w)), np.zeros(n))
+        rate = self.slope_w[0] * seen[0]
+        for i in range(1, w):
+            rate += self.slope_w[i] * seen[i]
         if self.reference is None:
-            s.sp = s.sp + np.clip(target - s.sp, -self.ramp, self.ramp)
+            s.sp = s.sp + _clip(target - s.sp, -self.ramp, self.ramp)
             ff = g.ks * np.sin(s.sp)
         else:
             theta_ref, omega_seen, u_ff = self.reference.at(self.k)
@@ -172,15 +174,15 @@ class BatchRun:
         frozen = ((unclamped >= 1.0) & (err > 0)) | ((unclamped <= 0.0) & (err < 0))
         # as rigd.core.pid: far from the setpoint the integrator bleeds toward zero
         bleed_max = g.ki * g.i_band_rad * self.dt_loop
-        bleed = np.clip(s.i_term, -bleed_max, bleed_max)
+        bleed = _clip(s.i_term, -bleed_max, bleed_max)
         integrated = np.where(frozen, s.i_term, s.i_term + g.ki * err * self.dt_loop)
-        s.i_term = np.clip(
+        s.i_term = _clip(
             np.where(np.abs(err) >= g.i_band_rad, s.i_term - bleed, integrated),
             -g.i_limit,
             g.i_limit,
         )
         # as rigd.core.pid: I + FF stays inside the output range
-        s.i_term = np.clip(s.i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
+        s.i_term = _clip(s.i_term, 0.0 - ff, np.maximum(0.0 - ff, 1.0 - ff))
         return p + s.i_term + d + ff, s.sp
 
     def _fly(self, u: Arr) -> None:
@@ -194,9 +196,16 @@ class BatchRun:
         self.frame_clock += loop.frame_rate_hz / loop.rate_hz
         if self.frame_clock >= 1.0 - 1e-9:  # a new frame this period
             self.frame_clock -= 1.0
-            s.window = np.roll(s.window, -1, axis=0)
+            s.window[:-1] = s.window[1:]  # the oldest frame out (numpy copies the overlap)
             exact = self.exact if self.has_exact else None
             s.window[-1] = sense(s.theta, loop, self.rng, self.noise_block, exact)
+
+
+def _clip(x: Arr, lo: Arr | float, hi: Arr | float) -> Arr:
+    """np.clip's values (NaN stays NaN; lo > hi gives hi) in two ufunc calls: np.clip
+    itself goes through three Python layers first, which at a thousand loops cost
+    as much as the clipping, five times a period."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _per_loop(params: _P, n: tuple[int, ...]) -> _P:
