@@ -102,14 +102,22 @@ def cost(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario, bound: Arr | None =
         span = (math.radians(prev), math.radians(target_deg))
         th: list[Arr] = []
         u: list[Arr] = []
-        while flight.live.size and sum(len(a) for a in th) < seg_n:
-            stretch = run.advance(min(check_n, seg_n - sum(len(a) for a in th)))
+        flown = 0
+        terms = _Terms(*span, loop, sc, reps, flight.live.size)
+        while flight.live.size and flown < seg_n:
+            stretch = run.advance(min(check_n, seg_n - flown))
             th.append(stretch.theta.reshape(-1, reps, flight.live.size))
             u.append(stretch.u.reshape(-1, reps, flight.live.size))
-            whole = sum(len(a) for a in th) == seg_n
-            seg = _segment_cost(np.concatenate(th), np.concatenate(u), *span, loop, sc, whole)
+            flown += len(stretch.t)
+            whole = flown == seg_n
+            if whole:  # in one piece, as without a bound: the same cost, bit for bit
+                seg = _segment_cost(np.concatenate(th), np.concatenate(u), *span, loop, sc)
+            else:  # the step so far, stretch by stretch: a lower bound of its cost
+                terms.add(th[-1], flown - len(stretch.t))
+                seg = terms.value()
             kept = flight.judge(seg, whole)
             th, u = [a[:, :, kept] for a in th], [a[:, :, kept] for a in u]
+            terms.keep(kept)
         prev = target_deg
     return flight.total
 
@@ -142,37 +150,67 @@ class _Flight:
         return ~out
 
 
-def _segment_cost(
-    th: Arr, u: Arr, start: float, target: float, loop: LoopSpec, sc: Scenario, whole: bool
-) -> Arr:
-    """One step's cost per candidate; ``th`` and ``u`` are (samples, variants, S).
-    Of a step not ``whole`` (its first samples), the terms so far: a lower bound of
-    the whole step's cost (the terms of its end, settling and chatter, left out)."""
-    span = target - start
-    err = np.abs(target - th)
-    smooth = err[:, SMOOTH, :]
-    tau = np.arange(th.shape[0]) / loop.rate_hz
-    itae = np.sum(tau[:, None] * smooth, axis=0) / loop.rate_hz
-    beyond = np.max(np.sign(span) * (th - target), axis=0) / abs(span) * 100  # (variants, S)
-    over_pct = beyond[SMOOTH]
-    robust = 0.0
-    if sc.robust_overshoot_pct is not None:
-        # and the worst model's time outside the band, as the nominal one's counts
-        worst_s = np.max(
-            _time_outside_s(err.reshape(err.shape[0], -1), 0.02 * abs(span), loop.rate_hz).reshape(
-                err.shape[1:]
-            ),
-            axis=0,
-        )
-        robust = 500.0 * np.maximum(0.0, np.max(beyond, axis=0) - sc.robust_overshoot_pct)
-        robust = robust + SETTLE_WEIGHT * worst_s
-    so_far = (
-        itae
-        + SETTLE_WEIGHT * _time_outside_s(smooth, 0.02 * abs(span), loop.rate_hz)
-        + 500.0 * np.maximum(0.0, over_pct - sc.max_overshoot_pct)
-    )
-    if not whole:
+class _Terms:
+    """The terms of a step's cost that only grow along it (ITAE, the time outside the
+    band, the largest overshoot; and the robust ones), summed over the samples so
+    far, a stretch at a time: per candidate, (variants, S) samples in."""
+
+    def __init__(
+        self, start: float, target: float, loop: LoopSpec, sc: Scenario, reps: int, s: int
+    ) -> None:
+        self.target, self.span, self.loop, self.sc = target, target - start, loop, sc
+        self.band = 0.02 * abs(self.span)
+        self.itae, self.outside = np.zeros(s), np.zeros(s)
+        self.beyond = np.full((reps, s), -np.inf)  # the largest overshoot, per variant
+        self.outside_v = np.zeros((reps, s))  # the time outside, per variant
+
+    def add(self, th: Arr, first: int) -> Arr:
+        """The samples ``th`` (samples, variants, S), the first of them the step's
+        ``first``; their errors |target − θ|."""
+        rate = self.loop.rate_hz
+        err = np.abs(self.target - th)
+        smooth = err[:, SMOOTH, :]
+        tau = (first + np.arange(th.shape[0])) / rate
+        self.itae = self.itae + np.sum(tau[:, None] * smooth, axis=0) / rate
+        self.outside = self.outside + _time_outside_s(smooth, self.band, rate)
+        beyond = np.max(np.sign(self.span) * (th - self.target), axis=0) / abs(self.span) * 100
+        self.beyond = np.maximum(self.beyond, beyond)
+        if self.sc.robust_overshoot_pct is not None:
+            flat = _time_outside_s(err.reshape(err.shape[0], -1), self.band, rate)
+            self.outside_v = self.outside_v + flat.reshape(err.shape[1:])
+        return err
+
+    def value(self) -> Arr:
+        """The step's cost so far: a lower bound of the whole step's."""
+        so_far, robust = self.parts()
         return np.asarray(so_far + robust, dtype=np.float64)
+
+    def parts(self) -> tuple[Arr, Arr | float]:
+        """(the nominal model's terms, the robust ones: 0 without a robust bound)."""
+        sc = self.sc
+        so_far = (
+            self.itae
+            + SETTLE_WEIGHT * self.outside
+            + 500.0 * np.maximum(0.0, self.beyond[SMOOTH] - sc.max_overshoot_pct)
+        )
+        if sc.robust_overshoot_pct is None:
+            return so_far, 0.0
+        # and the worst model's time outside the band, as the nominal one's counts
+        robust = 500.0 * np.maximum(0.0, np.max(self.beyond, axis=0) - sc.robust_overshoot_pct)
+        return so_far, robust + SETTLE_WEIGHT * np.max(self.outside_v, axis=0)
+
+    def keep(self, kept: npt.NDArray[np.bool_]) -> None:
+        self.itae, self.outside = self.itae[kept], self.outside[kept]
+        self.beyond, self.outside_v = self.beyond[:, kept], self.outside_v[:, kept]
+
+
+def _segment_cost(
+    th: Arr, u: Arr, start: float, target: float, loop: LoopSpec, sc: Scenario
+) -> Arr:
+    """One whole step's cost per candidate; ``th`` and ``u`` are (samples, variants, S)."""
+    terms = _Terms(start, target, loop, sc, th.shape[1], th.shape[2])
+    err = terms.add(th, 0)
+    span = target - start
     # every model must be inside ±2 % of the step over the segment's last 0.5 s;
     # the penalty grows with the distance (a flat one is a plateau on which the
     # search's population converges, far from any feasible gains)
@@ -182,6 +220,7 @@ def _segment_cost(
         u[-round(1.0 * loop.rate_hz) :, NOISY, :] >= 1.0
     )
     chatter = np.max(np.sum(np.abs(np.diff(sat.astype(int), axis=0)), axis=0), axis=0)
+    so_far, robust = terms.parts()
     return np.asarray(
         so_far + UNSETTLED_WEIGHT * unsettled + 0.5 * np.maximum(0, chatter - 2) + robust,
         dtype=np.float64,
