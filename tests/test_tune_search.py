@@ -44,8 +44,8 @@ def test_the_same_seed_gives_the_same_gains_however_many_jobs() -> None:
 
 @pytest.mark.long(73)
 def test_seeds_agree_with_a_reduced_budget() -> None:
-    """Three seeds, each with two restarts instead of four (about 50 s each on two
-    cores): the tuned gains' predicted 0→90° settling spreads by at most 5 %, with
+    """Three seeds, each with two restarts instead of eight (about 25 s each, in one
+    process): the tuned gains' predicted 0→90° settling spreads by at most 5 %, with
     the overshoot bound held. Today's search before issue 14 (differential evolution
     over the raw gains, stepped penalties, 60 generations) gave 0.565, 0.34 and
     0.705 s on seeds 1–3 of this model, the second on gains that failed the
@@ -107,7 +107,7 @@ def test_the_light_beam_tunes_alike_from_two_seeds() -> None:
     apart in cost; with four restarts (the search before they ran in lockstep),
     all four of seed 10 ended in the worse one: 0.445 and 0.48 s, 7.9 %. Eight
     restarts in two lockstep groups (about the time four took) settle 0.445 and
-    0.46 s. About four minutes on two cores."""
+    0.46 s. About two minutes, in one process."""
     light = replace(
         PLANT, j_kgm2=PLANT.j_kgm2 * 0.75, thrust_nm=PLANT.thrust_nm / 0.75, motor_tau_s=0.02
     )
