@@ -33,8 +33,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from ptykit import RIGD, device, sim  # noqa: E402
 
 from hostload import busy  # noqa: E402
+from rigd.devicecheck.checks import DRIFT_CHECK as DRIFT  # noqa: E402
 
-DRIFT = "MCU clock drift against the host"
 WITHIN_PPM = 20.0  # issue 26: +200 ppm read within 20 ppm beside two busy processes
 # name → (sim flags, the device's true clock in ppm)
 DEVICES: dict[str, tuple[tuple[str, ...], float]] = {

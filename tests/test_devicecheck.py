@@ -13,6 +13,7 @@ from ptykit import RIGD, device, sim
 
 from conftest import ROOT
 from hostload import busy
+from rigd.devicecheck.checks import DRIFT_CHECK as DRIFT
 
 
 def check(*sim_flags: str) -> tuple[int, list[dict[str, Any]]]:
@@ -26,9 +27,6 @@ def check(*sim_flags: str) -> tuple[int, list[dict[str, Any]]]:
         )
     assert r.returncode in (0, 1), r.stderr
     return r.returncode, json.loads(r.stdout)
-
-
-DRIFT = "MCU clock drift against the host"
 
 
 def failed(results: list[dict[str, Any]]) -> list[str]:

@@ -15,6 +15,7 @@ from rigd.devicecheck import clock
 from rigd.devicecheck.session import Recording
 
 MIN_FRAME_HZ = 50.0
+DRIFT_CHECK = "MCU clock drift against the host"  # the check's name, as reported
 # of the frame period, p99, on the MCU's own clock. rigd dates every frame by its
 # own t_us, so jitter costs it only uneven sample spacing; a board's timer-driven
 # loop gives microseconds, a loop that a quarter period does not hold is late.
@@ -80,7 +81,7 @@ def clock_drift(host_s: np.ndarray, mcu_s: np.ndarray) -> Check:
         stood_ms = sum(dt for _, dt in stops) * 1e3
         figure += f", the clock stood still {len(stops)}× ({stood_ms:.0f} ms)"
     return Check(
-        "MCU clock drift against the host",
+        DRIFT_CHECK,
         figure,
         f"within ±{MAX_DRIFT_PPM:.0f} ppm",
         abs(drift) <= MAX_DRIFT_PPM,
