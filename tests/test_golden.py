@@ -1,5 +1,6 @@
 """The golden logs (tests/golden/, recorded by tests/golden/record.py against
-`rigd sim` over a pty, raw bytes included, before issue 16's restructuring):
+`rigd sim` over a pty, raw bytes included, before issue 16's restructuring; the
+trajectory mode's before issue 27's):
 `rigd replay --verify` re-executes each from its bytes and logged inputs and must
 reproduce every command, state and record exactly. This is what "behaviour
 unchanged" means for a refactor."""
@@ -19,6 +20,7 @@ RUNS = {
     "tip_over": "FAULT axis_tilt",
     "corrupted_link": "CRC errors",
     "steered": "clean stop (ctl stop)",
+    "trajectory": "clean stop (end of the bounded run)",  # the trajectory mode's reference
 }
 
 

@@ -27,6 +27,17 @@ PROFILE = (
 )
 
 
+# The trajectory mode on the simulated beam's own model (ModelConfig.of_plant of the
+# defaults): recorded before issue 27 wrote the beam's equation once, which the
+# mode's reference steps every cycle.
+TRAJECTORY = (
+    '[control]\nmode = "trajectory"\nprofile = [{ t_s = 0.0, setpoint_deg = 90.0 }, '
+    "{ t_s = 4.0, setpoint_deg = 30.0 }, { t_s = 7.0, setpoint_deg = 120.0 }]\n"
+    "[model]\nmass_kg = 0.181\nl_m_m = 0.13882\nl_t_m = 0.254\nf_max_n = 10.0\n"
+    "j_kgm2 = 0.0055247116244\nk_v = 1.850e-4\nk_a = 1.058e-4\nmotor_tau_s = 0.03\n"
+)
+
+
 def keep(log_dir: Path, name: str) -> None:
     (log,) = log_dir.glob("*.mcap")
     shutil.copyfile(log, HERE / f"{name}.mcap")
@@ -74,6 +85,7 @@ def main() -> None:
     bounded("tip_over", ["--tip-at", "9"], 14.0)
     bounded("corrupted_link", ["--corrupt-rate", "0.0005", "--drop-rate", "0.01"], 12.0)
     steered()
+    bounded("trajectory", [], 14.0, TRAJECTORY)
 
 
 if __name__ == "__main__":
