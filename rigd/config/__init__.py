@@ -227,6 +227,9 @@ class PlantConfig(_Section):
     k_v: float = Field(1.850e-4, ge=0.0, le=10.0)
     k_a: float = Field(1.058e-4, ge=0.0, le=10.0)
     motor_tau_s: float = Field(0.03, ge=0.0, le=5.0)
+    # PX4's THR_MDL_FAC: thrust = F_max·((1 − k)·u + k·u²); 0 is a linear propeller,
+    # a real one is nearer ArduPilot's MOT_THST_EXPO default, 0.65 (rigd.core.beam)
+    thrust_k: float = Field(0.0, ge=0.0, le=1.0, description="the propeller's thrust curve")
     g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
     stop_deg: float = Field(175.0, gt=0.0, le=180.0, description="mechanical end stop")
 

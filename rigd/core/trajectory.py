@@ -26,18 +26,14 @@ from collections import deque
 from dataclasses import dataclass
 
 from rigd.config import ModelConfig, TrajectoryConfig
+from rigd.core import beam
+from rigd.core.beam import Beam
 
 
 @dataclass(frozen=True, slots=True)
-class Dynamics:
-    """The beam per unit inertia: θ̈ = thrust·u_m − gravity·sin θ − k_v·θ̇ − k_a·θ̇|θ̇|,
-    and the motor τ·u̇_m = u − u_m (θ from rest)."""
-
-    gravity: float  # m·g·l_m / J, rad/s²
-    thrust: float  # F_max·l_T / J, rad/s² at full throttle
-    k_v: float  # 1/s
-    k_a: float  # 1/rad
-    motor_tau_s: float
+class Dynamics(Beam[float]):
+    """The stand's beam (rigd.core.beam) as the virtual pilot flies it: one beam,
+    in floats, θ from rest."""
 
     @classmethod
     def of(cls, m: ModelConfig) -> Dynamics:
@@ -58,28 +54,15 @@ class Dynamics:
         return self.gravity * math.sin(theta) / self.thrust
 
     def accel(self, theta: float, omega: float, u_m: float) -> float:
-        drag = omega * (self.k_v + self.k_a * abs(omega))
-        return self.thrust * u_m - self.gravity * math.sin(theta) - drag
+        return beam.accel(self, theta, omega, u_m, math.sin)
 
     def step(
         self, theta: float, omega: float, u_m: float, u: float, dt_s: float
     ) -> tuple[float, float, float]:
-        """One RK4 step with the throttle ``u`` held; the motor's thrust at each stage
-        is the lag's exact value there (as ``rigd.tune.batch.step_plant``)."""
+        """One RK4 step with the throttle ``u`` held (rigd.core.beam)."""
         tau = self.motor_tau_s
         decay_half = math.exp(-0.5 * dt_s / tau) if tau > 0.0 else 0.0
-        u_half = u + (u_m - u) * decay_half
-        u_end = u + (u_half - u) * decay_half
-        a1 = self.accel(theta, omega, u_m)
-        o2 = omega + 0.5 * dt_s * a1
-        a2 = self.accel(theta + 0.5 * dt_s * omega, o2, u_half)
-        o3 = omega + 0.5 * dt_s * a2
-        a3 = self.accel(theta + 0.5 * dt_s * o2, o3, u_half)
-        o4 = omega + dt_s * a3
-        a4 = self.accel(theta + dt_s * o3, o4, u_end)
-        theta_next = theta + dt_s / 6.0 * (omega + 2 * o2 + 2 * o3 + o4)
-        omega_next = omega + dt_s / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-        return theta_next, omega_next, u_end
+        return beam.step(self, theta, omega, u_m, u, decay_half, dt_s, math.sin)
 
 
 _LAG_STEPS = 6  # half a motor lag each: the lag's first 3 τ, integrated

@@ -23,6 +23,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rigd.core import beam
+from rigd.core.beam import Beam
+
 Arr = npt.NDArray[np.float64]
 G = 9.81
 
@@ -48,31 +51,19 @@ class FitResult:
 def simulate(
     w0sq: float, kv_j: float, ka_j: float, y0: tuple[float, float], t: Arr, h: float = 0.0025
 ) -> Arr:
-    """θ at the times ``t`` (from 0): fixed-step RK4 in plain floats, then linear
-    interpolation. A minute of swing takes tens of milliseconds, where scipy's
+    """θ at the times ``t`` (from 0): the beam's RK4 step (rigd.core.beam) in plain
+    floats, then linear interpolation. A minute of swing takes tens of milliseconds, where scipy's
     adaptive solvers, calling back into Python, take a good part of a second."""
     n = math.ceil(float(t[-1]) / h) + 1
     out = np.empty(n)
     th, om = y0
-    sin, fabs = math.sin, abs
-
-    def acc(th: float, om: float) -> float:
-        return -w0sq * sin(th) - kv_j * om - ka_j * om * fabs(om)
-
+    swing = Beam(gravity=w0sq, thrust=0.0, k_v=kv_j, k_a=ka_j, motor_tau_s=0.0)  # motor off
     for k in range(n):
         out[k] = th
         if not -1e3 < om < 1e3:  # diverged (absurd parameters): say so, do not crash
             out[k:] = math.nan
             break
-        a1 = acc(th, om)
-        o2 = om + 0.5 * h * a1
-        a2 = acc(th + 0.5 * h * om, o2)
-        o3 = om + 0.5 * h * a2
-        a3 = acc(th + 0.5 * h * o2, o3)
-        o4 = om + h * a3
-        a4 = acc(th + h * o3, o4)
-        th += h / 6.0 * (om + 2 * o2 + 2 * o3 + o4)
-        om += h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        th, om, _ = beam.step(swing, th, om, 0.0, 0.0, 0.0, h, math.sin)
     y = np.interp(t, np.arange(n) * h, out)
     return np.asarray(np.where(np.isfinite(y), y, 10.0), dtype=np.float64)
 

@@ -1,24 +1,38 @@
-"""The seed's beam equation with a first-order motor, integrated with RK4.
-
-    θ̈ = (F_max·u_m·l_T − m·g·l_m·sin θ − k_v·θ̇ − k_a·θ̇²·sign θ̇) / J
-    u̇_m = (u − u_m) / τ
-
-θ is measured from rest (hanging), so the seed's φ does not appear.
+"""The simulated stand's beam: the equation of rigd.core.beam, which the tune's
+batch and the trajectory reference share, with what only a real stand has: the
+mechanical end stops, a beam held still (fault injection) and a tipped stand
+(gravity scaled by the cosine of the tip). θ is measured from rest (hanging),
+so the seed's φ does not appear.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from rigd.config import PlantConfig
+from rigd.core import beam
+from rigd.core.beam import Beam
 
 
 @dataclass(slots=True)
 class PlantState:
     theta: float = 0.0  # rad
     omega: float = 0.0  # rad/s
-    u_motor: float = 0.0  # thrust fraction actually produced, 0…1
+    u_motor: float = 0.0  # the motor's state, 0…1 (thrust is the curve's of it)
+
+
+def beam_of(p: PlantConfig) -> Beam[float]:
+    """The simulated beam per unit inertia."""
+    return Beam.of_torques(
+        p.j_kgm2,
+        p.mass_kg * p.g_m_s2 * p.l_m_m,
+        p.f_max_n * p.l_t_m,
+        p.k_v,
+        p.k_a,
+        p.motor_tau_s,
+        p.thrust_k or None,  # k = 0: a linear propeller, without the curve's arithmetic
+    )
 
 
 class BeamPlant:
@@ -28,40 +42,28 @@ class BeamPlant:
         self.gravity_scale = 1.0  # cos of the stand's tip angle
         self.blocked = False  # the beam is held at its current angle (fault injection)
         self._stop = math.radians(p.stop_deg)
+        self._upright = beam_of(p)
+        self._beam = (1.0, self._upright)  # (gravity scale, the beam at it)
 
-    def _deriv(self, theta: float, omega: float, u_m: float) -> tuple[float, float]:
-        p = self.p
-        torque = (
-            p.f_max_n * u_m * p.l_t_m
-            - p.mass_kg * p.g_m_s2 * self.gravity_scale * p.l_m_m * math.sin(theta)
-            - p.k_v * omega
-            - p.k_a * omega * abs(omega)
-        )
-        return omega, torque / p.j_kgm2
+    def _at_tip(self) -> Beam[float]:
+        scale, b = self._beam
+        if scale != self.gravity_scale:
+            b = replace(self._upright, gravity=self._upright.gravity * self.gravity_scale)
+            self._beam = (self.gravity_scale, b)
+        return b
 
     def step(self, u_cmd: float, dt_s: float) -> PlantState:
         """Advance by ``dt_s`` with the commanded throttle ``u_cmd`` held constant."""
-        s, p = self.s, self.p
+        s, tau = self.s, self.p.motor_tau_s
         u_cmd = min(1.0, max(0.0, u_cmd))
-        if p.motor_tau_s > 0.0:
-            # The motor lag is linear: integrate it exactly, then use the mean
-            # thrust over the step for the mechanics.
-            decay = math.exp(-dt_s / p.motor_tau_s)
-            u_next = u_cmd + (s.u_motor - u_cmd) * decay
-        else:
-            u_next = u_cmd
-        u_mid = 0.5 * (s.u_motor + u_next)
-        s.u_motor = u_next
+        decay_half = math.exp(-0.5 * dt_s / tau) if tau > 0.0 else 0.0
         if self.blocked:
+            s.u_motor = u_cmd + (s.u_motor - u_cmd) * decay_half * decay_half
             s.omega = 0.0
             return s
-        th, om = s.theta, s.omega
-        k1t, k1o = self._deriv(th, om, u_mid)
-        k2t, k2o = self._deriv(th + 0.5 * dt_s * k1t, om + 0.5 * dt_s * k1o, u_mid)
-        k3t, k3o = self._deriv(th + 0.5 * dt_s * k2t, om + 0.5 * dt_s * k2o, u_mid)
-        k4t, k4o = self._deriv(th + dt_s * k3t, om + dt_s * k3o, u_mid)
-        s.theta = th + dt_s / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
-        s.omega = om + dt_s / 6.0 * (k1o + 2 * k2o + 2 * k3o + k4o)
+        s.theta, s.omega, s.u_motor = beam.step(
+            self._at_tip(), s.theta, s.omega, s.u_motor, u_cmd, decay_half, dt_s, math.sin
+        )
         if abs(s.theta) > self._stop:  # mechanical end stop: inelastic
             s.theta = math.copysign(self._stop, s.theta)
             s.omega = 0.0

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from rigd.core.beam import Beam, step
+
 Arr = npt.NDArray[np.float64]
 
 
@@ -99,40 +101,16 @@ class Trace:
     extra: dict[str, Arr] = field(default_factory=dict)
 
 
-def per_inertia(m: BeamModel) -> BeamModel:
-    """The model's torques divided by J once (the plant step needs accelerations)."""
-    j = m.j_kgm2
-    return BeamModel(j / j, m.mgl_nm / j, m.thrust_nm / j, m.k_v / j, m.k_a / j, m.motor_tau_s)
-
-
-def _deriv(m: BeamModel, theta: Arr, omega: Arr, u_m: Arr) -> Arr:
-    """θ̈ of a model from :func:`per_inertia` (J = 1)."""
-    drag = omega * (m.k_v + m.k_a * np.abs(omega))
-    return np.asarray(m.thrust_nm * u_m - m.mgl_nm * np.sin(theta) - drag, dtype=np.float64)
+def per_inertia(m: BeamModel) -> Beam[Arr]:
+    """The model per unit inertia, as the beam's step takes it (rigd.core.beam)."""
+    return Beam.of_torques(m.j_kgm2, m.mgl_nm, m.thrust_nm, m.k_v, m.k_a, m.motor_tau_s)
 
 
 def step_plant(
-    m: BeamModel, theta: Arr, omega: Arr, u_m: Arr, u: Arr, decay_half: Arr, dt: float
+    beam: Beam[Arr], theta: Arr, omega: Arr, u_m: Arr, u: Arr, decay_half: Arr, dt: float
 ) -> tuple[Arr, Arr, Arr]:
-    """One RK4 step of the beam (a model from :func:`per_inertia`) with the throttle
-    ``u`` held: (θ, θ̇, u_m) after ``dt``. The motor's thrust at each stage is the
-    first-order lag's exact value there (``decay_half`` = e^(−dt/2τ)), so a step
-    can span a whole loop period: the lag is what needs small steps if it is
-    averaged."""
-    u_half = u + (u_m - u) * decay_half
-    u_end = u + (u_half - u) * decay_half
-    a1 = _deriv(m, theta, omega, u_m)
-    o2 = omega + 0.5 * dt * a1
-    a2 = _deriv(m, theta + 0.5 * dt * omega, o2, u_half)
-    o3 = omega + 0.5 * dt * a2
-    a3 = _deriv(m, theta + 0.5 * dt * o2, o3, u_half)
-    o4 = omega + dt * a3
-    a4 = _deriv(m, theta + dt * o3, o4, u_end)
-    theta_next = theta + dt / 6.0 * (omega + 2 * o2 + 2 * o3 + o4)
-    omega_next = omega + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-    # u_m after dt, as u_end but in one rounding (the bench's committed results were
-    # computed with this expression)
-    return theta_next, omega_next, u + (u_m - u) * decay_half**2
+    """One RK4 step of every loop's beam with the throttle ``u`` held (rigd.core.beam)."""
+    return step(beam, theta, omega, u_m, u, decay_half, dt, np.sin)
 
 
 def output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr:

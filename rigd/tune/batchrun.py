@@ -20,6 +20,7 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from rigd.core.beam import Beam
 from rigd.tune.batch import (
     Arr,
     BeamModel,
@@ -34,7 +35,7 @@ from rigd.tune.batch import (
     step_plant,
 )
 
-_P = TypeVar("_P", Gains, BeamModel)
+_P = TypeVar("_P", Gains, Beam[Arr])
 
 
 @dataclass
@@ -212,12 +213,23 @@ def _per_loop(params: _P, n: tuple[int, ...]) -> _P:
     """Every field as an array of one entry per loop (keep() can then select)."""
     return replace(
         params,
-        **{f.name: np.broadcast_to(getattr(params, f.name), n) for f in fields(params)},
+        **{
+            f.name: np.broadcast_to(getattr(params, f.name), n)
+            for f in fields(params)
+            if getattr(params, f.name) is not None  # a linear beam's curve
+        },
     )
 
 
 def _select(params: _P, live: npt.NDArray[np.bool_]) -> _P:
-    return replace(params, **{f.name: getattr(params, f.name)[live] for f in fields(params)})
+    return replace(
+        params,
+        **{
+            f.name: getattr(params, f.name)[live]
+            for f in fields(params)
+            if getattr(params, f.name) is not None
+        },
+    )
 
 
 def simulate(
