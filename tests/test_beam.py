@@ -25,8 +25,7 @@ def throttle(k: int, hold: float) -> float:
 
 
 def model_of(p: PlantConfig) -> BeamModel:
-    cols = (p.j_kgm2, p.mass_kg * p.g_m_s2 * p.l_m_m, p.f_max_n * p.l_t_m, p.k_v, p.k_a)
-    return BeamModel(*(np.array([x, x]) for x in (*cols, p.motor_tau_s)))
+    return BeamModel(*(np.array([x, x]) for x in p.torques()))
 
 
 @pytest.mark.parametrize(("thrust_k", "hold"), [(0.0, 0.06), (0.65, 0.1)])

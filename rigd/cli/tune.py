@@ -66,15 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def plant_of(cfg: RigConfig, from_sim: bool, where: str) -> Plant:
     if from_sim:
-        sp = cfg.sim.plant
-        return Plant(
-            sp.j_kgm2,
-            sp.mass_kg * sp.g_m_s2 * sp.l_m_m,
-            sp.f_max_n * sp.l_t_m,
-            sp.k_v,
-            sp.k_a,
-            sp.motor_tau_s,
-        )
+        return Plant(*cfg.sim.plant.torques())
     m = cfg.model
     if m is None or None in (m.j_kgm2, m.k_v, m.k_a, m.motor_tau_s):
         raise ConfigError(

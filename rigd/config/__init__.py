@@ -233,6 +233,11 @@ class PlantConfig(_Section):
     g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
     stop_deg: float = Field(175.0, gt=0.0, le=180.0, description="mechanical end stop")
 
+    def torques(self) -> tuple[float, float, float, float, float, float]:
+        """(J, m·g·l_m, F_max·l_T, k_v, k_a, τ): the beam as its torques (N·m) and J."""
+        mgl_nm, thrust_nm = self.mass_kg * self.g_m_s2 * self.l_m_m, self.f_max_n * self.l_t_m
+        return self.j_kgm2, mgl_nm, thrust_nm, self.k_v, self.k_a, self.motor_tau_s
+
 
 class SimConfig(_Section):
     plant: PlantConfig = Field(default_factory=PlantConfig)

@@ -24,15 +24,8 @@ class PlantState:
 
 def beam_of(p: PlantConfig) -> Beam[float]:
     """The simulated beam per unit inertia."""
-    return Beam.of_torques(
-        p.j_kgm2,
-        p.mass_kg * p.g_m_s2 * p.l_m_m,
-        p.f_max_n * p.l_t_m,
-        p.k_v,
-        p.k_a,
-        p.motor_tau_s,
-        p.thrust_k or None,  # k = 0: a linear propeller, without the curve's arithmetic
-    )
+    # k = 0: a linear propeller, without the curve's arithmetic
+    return Beam.of_torques(*p.torques(), p.thrust_k or None)
 
 
 class BeamPlant:
