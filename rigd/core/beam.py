@@ -96,6 +96,6 @@ def step(
     a4 = accel(beam, theta + dt_s * o3, o4, u_end, sin)
     theta_next = theta + dt_s / 6.0 * (omega + 2 * o2 + 2 * o3 + o4)
     omega_next = omega + dt_s / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-    # u_m after dt_s in one rounding, not u_end's two (the tune's committed results
-    # were computed with this expression)
-    return theta_next, omega_next, u + (u_m - u) * decay_half * decay_half
+    # u_m after dt_s with the decay squared first, not u_end's two roundings: the
+    # tune's committed results were computed with this expression
+    return theta_next, omega_next, u + (u_m - u) * (decay_half * decay_half)
