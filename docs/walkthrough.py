@@ -60,7 +60,7 @@ def main() -> None:
     logs.mkdir()
     swing = experiment(logs, toml, "free-swing", "--max-swing-s", "20")
     rigd("identify", swing, "--write", str(toml), "--plot", str(HERE / "free_swing.png"))
-    stairs = experiment(logs, toml, "staircase", "--angles-deg", "30,60,90,120,150")
+    stairs = experiment(logs, toml, "staircase")
     rigd("identify", stairs, "--write", str(toml), "--plot", str(HERE / "staircase.png"))
     steps = experiment(logs, toml, "steps", "--angles-deg", "30,60,90,120", "--dwell-s", "2.5")
     rigd("identify", steps, "--write", str(toml), "--plot", str(HERE / "steps_lag.png"))

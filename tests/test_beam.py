@@ -25,7 +25,8 @@ def throttle(k: int, hold: float) -> float:
 
 
 def model_of(p: PlantConfig) -> BeamModel:
-    return BeamModel(*(np.array([x, x]) for x in p.torques()))
+    j, mgl, thrust, k_v, k_a, tau = (np.array([x, x]) for x in p.torques())
+    return BeamModel(j, mgl, thrust, k_v, k_a, tau, np.full(2, p.thrust_k) if p.thrust_k else None)
 
 
 @pytest.mark.parametrize(("thrust_k", "hold"), [(0.0, 0.06), (0.65, 0.1)])
@@ -38,8 +39,6 @@ def test_the_simulator_the_batch_and_the_reference_fly_the_same_beam(
     p = PlantConfig(thrust_k=thrust_k)
     plant = BeamPlant(p, PlantState())
     batch = per_inertia(model_of(p))
-    if thrust_k:  # the batch's model has no curve yet: the tune's comes with issue 27
-        batch = Beam(**{**_fields(batch), "thrust_k": np.full(2, thrust_k)})
     dyn = Dynamics(**_fields(beam_of(p)))
     decay_half = np.full(2, math.exp(-0.5 * DT_S / p.motor_tau_s))
     th, om, um = np.zeros(2), np.zeros(2), np.zeros(2)

@@ -1,6 +1,7 @@
 """``rigd identify LOG.mcap``: the beam's physics from an experiment's log.
 
-A free swing gives J, k_v and k_a; a staircase the hover gain (hence f_max_n);
+A free swing gives J, k_v and k_a; a staircase the thrust curve and the hover
+gain (hence f_max_n and thrust_k);
 steps the motor lag. The result is a TOML block to paste, or ``--write`` puts
 it into a rig.toml (validated first, comments kept).
 """
@@ -108,18 +109,29 @@ def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
     points = staircase.plateaus(args.run)
     res = staircase.identify(points)
     k = res["hover_gain"]
+    share, curve_k = res["hover_share"], res["thrust_k"]
     lines = [
         f"staircase: {res['plateaus']} plateaus, u = u0 + K·sin θ: K = {k:.5f}"
         f" ± {res['hover_gain_sigma']:.1e}, u0 = {res['u0']:.5f} ± {res['u0_sigma']:.1e}, "
-        f"R² {res['r2']:.5f}, RMS {res['rms']:.5f}"
+        f"R² {res['r2']:.5f}, RMS {res['rms']:.5f}",
+        f"  thrust curve f(u) = (1 − k)·u + k·u²: k = {res['curve_k']:.3f}"
+        f" ± {res['curve_k_sigma']:.3f}"
+        + ("" if res["curve_significant"] else " (within 2σ of 0: taken as linear)")
+        + f"; u = f⁻¹(K·sin θ): K = {share:.5f} ± {res['hover_share_sigma']:.1e},"
+        f" RMS {res['curve_rms']:.5f}",
     ]
     if args.plot is not None:
         staircase.plot(points, res, args.plot)
     if model is None:  # without a model the feed-forward gain is all there is to set
         return Found(lines, "control", {"ks": round(k, 5)}, {"ks": "m·g·l_m / (F_max·l_T)"})
-    f_max = model.mass_kg * model.g_m_s2 * model.l_m_m / (k * model.l_t_m)
-    sigma = f_max * res["hover_gain_sigma"] / k
-    return Found(lines, "model", {"f_max_n": round(f_max, 4)}, {"f_max_n": f"± {sigma:.1e}"})
+    # F_max is thrust at full throttle: the curve's K, which the linear fit's K is
+    # only on a linear propeller
+    f_max = model.mass_kg * model.g_m_s2 * model.l_m_m / (share * model.l_t_m)
+    sigma = f_max * res["hover_share_sigma"] / share
+    values = {"f_max_n": round(f_max, 4), "thrust_k": round(min(0.95, max(0.0, curve_k)), 3)}
+    k_note = f"± {res['curve_k_sigma']:.3f}" + ("" if res["curve_significant"] else ", linear")
+    notes = {"f_max_n": f"± {sigma:.1e}", "thrust_k": k_note}
+    return Found(lines, "model", values, notes)
 
 
 def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
@@ -134,6 +146,7 @@ def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
         model.f_max_n * model.l_t_m,
         model.k_v,
         model.k_a,
+        model.curve_k,
     )
     windows, skipped = motorlag.step_windows(args.run)
     res = motorlag.identify(plant, windows)

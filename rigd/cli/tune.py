@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def plant_of(cfg: RigConfig, from_sim: bool, where: str) -> Plant:
     if from_sim:
-        return Plant(*cfg.sim.plant.torques())
+        return Plant(*cfg.sim.plant.torques(), cfg.sim.plant.thrust_k)
     m = cfg.model
     if m is None or None in (m.j_kgm2, m.k_v, m.k_a, m.motor_tau_s):
         raise ConfigError(
@@ -77,9 +77,8 @@ def plant_of(cfg: RigConfig, from_sim: bool, where: str) -> Plant:
         )
     assert m.j_kgm2 is not None and m.k_v is not None and m.k_a is not None
     assert m.motor_tau_s is not None
-    return Plant(
-        m.j_kgm2, m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m, m.k_v, m.k_a, m.motor_tau_s
-    )
+    mgl_nm, thrust_nm = m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m
+    return Plant(m.j_kgm2, mgl_nm, thrust_nm, m.k_v, m.k_a, m.motor_tau_s, m.thrust_k)
 
 
 def loop_of(cfg: RigConfig) -> LoopSpec:

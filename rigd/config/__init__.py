@@ -192,6 +192,14 @@ class ModelConfig(_Section):
     k_v: float | None = Field(None, ge=0.0, le=10.0, description="viscous drag, N·m·s")
     k_a: float | None = Field(None, ge=0.0, le=10.0, description="air drag, N·m·s²")
     motor_tau_s: float | None = Field(None, ge=0.0, le=5.0, description="motor lag")
+    # The propeller's thrust curve, as [sim.plant]'s (rigd.core.beam); the cycle
+    # commands thrust and maps it through the curve's inverse, as PX4 does.
+    thrust_k: float = Field(0.0, ge=0.0, lt=1.0, description="thrust = F_max·((1 − k)·u + k·u²)")
+
+    @property
+    def curve_k(self) -> float | None:
+        """The thrust curve's k, None for a linear propeller (no arithmetic at all)."""
+        return self.thrust_k or None
 
     @classmethod
     def of_plant(cls, p: PlantConfig) -> ModelConfig:
@@ -207,11 +215,13 @@ class ModelConfig(_Section):
             k_v=p.k_v,
             k_a=p.k_a,
             motor_tau_s=p.motor_tau_s,
+            thrust_k=p.thrust_k,
         )
 
     @property
     def hover_gain(self) -> float:
-        """The throttle that holds the beam level (90°): m·g·l_m / (F_max·l_T).
+        """The share of full thrust that holds the beam level (90°): m·g·l_m / (F_max·l_T)
+        (the throttle too, for a linear propeller).
         ``rigd tune``'s Plant computes the same from the same products."""
         return self.mass_kg * self.g_m_s2 * self.l_m_m / (self.f_max_n * self.l_t_m)
 
@@ -229,7 +239,7 @@ class PlantConfig(_Section):
     motor_tau_s: float = Field(0.03, ge=0.0, le=5.0)
     # PX4's THR_MDL_FAC: thrust = F_max·((1 − k)·u + k·u²); 0 is a linear propeller,
     # a real one is nearer ArduPilot's MOT_THST_EXPO default, 0.65 (rigd.core.beam)
-    thrust_k: float = Field(0.0, ge=0.0, le=1.0, description="the propeller's thrust curve")
+    thrust_k: float = Field(0.0, ge=0.0, lt=1.0, description="the propeller's thrust curve")
     g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
     stop_deg: float = Field(175.0, gt=0.0, le=180.0, description="mechanical end stop")
 

@@ -62,9 +62,29 @@ class Beam(Generic[X]):
 
 def thrust_of(beam: Beam[X], u_m: X) -> X:
     """f(u_m): the share of full thrust at the motor's state ``u_m``."""
-    if beam.thrust_k is None:
-        return u_m
-    return u_m + beam.thrust_k * (u_m * u_m - u_m)
+    return curve(beam.thrust_k, u_m)
+
+
+def curve(k: X | float | None, u: X) -> X:
+    """f(u) for a thrust curve ``k`` (None: linear): the share of full thrust."""
+    return u if k is None else u + k * (u * u - u)
+
+
+def slope(k: float | None, u: float) -> float:
+    """f'(u): the thrust's share per unit of throttle at ``u``."""
+    return 1.0 if k is None else 1.0 - k + 2.0 * k * u
+
+
+def throttle_for(k: X | float | None, share: X, sqrt: Callable[[X], X]) -> X:
+    """f⁻¹: the throttle whose thrust is ``share`` of full (0…1), as PX4 maps its
+    thrust command through ``THR_MDL_FAC``: a controller that commands thrust has
+    the same loop gain at every throttle. The root is written 2T/(b + √(b² + 4kT)),
+    b = 1 − k, which is exact at k = 0 (T itself) and does not cancel near it; k < 1
+    keeps b > 0, so a share of 0 is a throttle of 0."""
+    if k is None:
+        return share
+    b = 1.0 - k
+    return 2.0 * share / (b + sqrt(b * b + 4.0 * k * share))
 
 
 def accel(beam: Beam[X], theta: X, omega: X, u_m: X, sin: Callable[[X], X]) -> X:

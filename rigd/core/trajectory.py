@@ -40,18 +40,31 @@ class Dynamics(Beam[float]):
         if m.j_kgm2 is None or m.k_v is None or m.k_a is None or m.motor_tau_s is None:
             raise ValueError("the trajectory mode needs [model] j_kgm2, k_v, k_a and motor_tau_s")
         mgl, thrust = m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m
-        return cls.per_inertia(m.j_kgm2, mgl, thrust, m.k_v, m.k_a, m.motor_tau_s)
+        return cls.per_inertia(m.j_kgm2, mgl, thrust, m.k_v, m.k_a, m.motor_tau_s, m.curve_k)
 
     @classmethod
     def per_inertia(
-        cls, j_kgm2: float, mgl_nm: float, thrust_nm: float, k_v: float, k_a: float, tau_s: float
+        cls,
+        j_kgm2: float,
+        mgl_nm: float,
+        thrust_nm: float,
+        k_v: float,
+        k_a: float,
+        tau_s: float,
+        thrust_k: float | None = None,
     ) -> Dynamics:
         """From the torques (N·m, as ``rigd tune``'s Plant holds them) and J."""
-        return cls(mgl_nm / j_kgm2, thrust_nm / j_kgm2, k_v / j_kgm2, k_a / j_kgm2, tau_s)
+        return cls(mgl_nm / j_kgm2, thrust_nm / j_kgm2, k_v / j_kgm2, k_a / j_kgm2, tau_s, thrust_k)
 
     def hover(self, theta: float) -> float:
         """The throttle that holds ``theta``."""
-        return self.gravity * math.sin(theta) / self.thrust
+        return beam.throttle_for(
+            self.thrust_k, self.gravity * math.sin(theta) / self.thrust, math.sqrt
+        )
+
+    def force(self, u: float) -> float:
+        """The thrust's angular acceleration at the throttle (or motor state) ``u``."""
+        return self.thrust * beam.thrust_of(self, u)
 
     def accel(self, theta: float, omega: float, u_m: float) -> float:
         return beam.accel(self, theta, omega, u_m, math.sin)
@@ -188,12 +201,12 @@ class Reference:
                 return sign * (stop - self.target)
             state = (theta, omega, u_m)
         theta, omega, u_m = state
-        kick = d.thrust * (u_m - u) * tau
+        kick = d.thrust * (beam.thrust_of(d, u_m) - beam.thrust_of(d, u)) * tau
         theta_e, omega_e = theta - kick * tau, omega + kick
-        work = d.gravity * (math.cos(theta_e) - math.cos(self.target)) + d.thrust * u * (
+        work = d.gravity * (math.cos(theta_e) - math.cos(self.target)) + d.force(u) * (
             theta_e - self.target
         )
-        decel = abs(d.thrust * u - d.gravity * math.sin(self.target))
+        decel = abs(d.force(u) - d.gravity * math.sin(self.target))
         return (0.5 * omega_e * omega_e - work) / max(decel, 1e-6)
 
     def _capture_can_stop(self) -> bool:
@@ -202,7 +215,8 @@ class Reference:
         near rest, inside its linear range, instead of braking with authority it
         does not have."""
         d = self.dyn
-        kick = d.thrust * (self.u_m - d.hover(self.target)) * d.motor_tau_s
+        share = beam.thrust_of(d, self.u_m) - beam.thrust_of(d, d.hover(self.target))
+        kick = d.thrust * share * d.motor_tau_s
         omega_e = self.omega + kick
         return omega_e * (1.0 if self._up else -1.0) <= 0.0
 
@@ -221,12 +235,13 @@ def _capture_gains(dyn: Dynamics, target: float, pole_rad_s: float) -> tuple[flo
     """State feedback u = u_f − k·x on the model linearised at the target, with
     x = (θ − θ_t, ω, u_m − u_f), placing all three poles at −``pole_rad_s``:
     critically damped, no overshoot of its own. The open loop's characteristic
-    gravity's stiffness there is g·cos θ_t; the motor's input gain b = thrust/τ."""
+    gravity's stiffness there is g·cos θ_t; the motor's input gain b = thrust·f'(u_f)/τ,
+    the thrust curve's slope at the target's hover throttle."""
     tau = max(dyn.motor_tau_s, 1e-3)
     g_lin = dyn.gravity * math.cos(target)
     p = pole_rad_s
     c2, c1, c0 = 3 * p, 3 * p * p, p**3  # (s + p)³
-    b = dyn.thrust / tau
+    b = dyn.thrust * beam.slope(dyn.thrust_k, dyn.hover(target)) / tau
     # Closed loop: s³ + (k_v + c) s² + (k_v c + g_lin + b k_ω) s + (g_lin c + b k_θ),
     # c = (1 + k_u)/τ
     k_u = (c2 - dyn.k_v) * tau - 1.0

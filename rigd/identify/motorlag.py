@@ -27,10 +27,21 @@ H_S = 0.001  # plant step
 HOLD_CYCLES = 20  # a step must follow this many cycles of holding (the motor's start)
 
 
-def beam(j_kgm2: float, mgl_nm: float, thrust_nm: float, k_v: float, k_a: float) -> BeamModel:
-    """The known beam, as the one-column model the vectorised RK4 takes."""
-    cols = (j_kgm2, mgl_nm, thrust_nm, k_v, k_a, 0.0)
-    return BeamModel(*(np.array([x], dtype=np.float64) for x in cols))
+def beam(
+    j_kgm2: float,
+    mgl_nm: float,
+    thrust_nm: float,
+    k_v: float,
+    k_a: float,
+    thrust_k: float | None = None,
+) -> BeamModel:
+    """The known beam, as the one-column model the vectorised RK4 takes (the logged
+    command is a throttle: the thrust is the curve's of the motor's state)."""
+    j, mgl, thrust, kv, ka, tau = (
+        np.array([x], dtype=np.float64) for x in (j_kgm2, mgl_nm, thrust_nm, k_v, k_a, 0.0)
+    )
+    k = None if thrust_k is None else np.array([thrust_k])
+    return BeamModel(j, mgl, thrust, kv, ka, tau, k)
 
 
 @dataclass

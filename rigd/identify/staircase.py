@@ -1,8 +1,14 @@
-"""Identify the static hover map from a staircase: ``u(θ) ≈ u0 + K·sin θ``.
+"""Identify the static hover map from a staircase: the thrust curve and the hover gain.
 
-At rest at angle θ the thrust balances gravity: ``F_max·l_T·u = m·g·l_m·sin θ``
-(plus whatever the motor needs to start turning, u0). K is therefore the
-feed-forward gain ``m·g·l_m / (F_max·l_T)`` (the seed's Ks).
+At rest at angle θ the thrust balances gravity: ``F_max·l_T·f(u) = m·g·l_m·sin θ``
+with the propeller's curve ``f(u) = (1 − k)·u + k·u²`` (rigd.core.beam), so the
+throttle held at each plateau is ``u = f⁻¹(K·sin θ)``, K the share of full thrust
+that holds 90°, ``m·g·l_m / (F_max·l_T)``. Each plateau gives thrust at one
+throttle; K and k are fitted to the plateaus' mean throttles by least squares
+(the throttle is what is noisy: the angle's mean is the PID's target). A linear
+fit ``u ≈ u0 + K·sin θ``, the seed's Ks with whatever the motor needs to start
+turning, is kept beside it: it is the feed-forward gain for a rig without a
+model, and its u0 says whether the curve's zero offset holds.
 """
 
 from __future__ import annotations
@@ -11,8 +17,10 @@ import math
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import orjson
 
+from rigd.core.beam import throttle_for
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
 
@@ -41,6 +49,8 @@ def plateaus(path: Source, settle_fraction: float = 0.6) -> list[tuple[float, fl
 
 
 def identify(points: list[tuple[float, float, int]]) -> dict[str, Any]:
+    """The linear fit's hover gain and u0, and the curve's K and k, each with its
+    standard error."""
     if len(points) < 3:
         raise ValueError("fewer than three settled plateaus: run `rigd experiment staircase`")
     s = np.array([p[0] for p in points])
@@ -56,6 +66,54 @@ def identify(points: list[tuple[float, float, int]]) -> dict[str, Any]:
         "r2": r2,
         "rms": float(np.sqrt(np.mean(resid**2))),
         "plateaus": len(points),
+        **_curve(s, u),
+    }
+
+
+def _curve(s: npt.NDArray[np.float64], u: npt.NDArray[np.float64]) -> dict[str, Any]:
+    """K and k of ``u = f⁻¹(K·s)`` by least squares in u, from the linear start
+    ``s = b·u + c·u²`` (K = 1/(b + c), k = c/(b + c)). The curve is kept where its
+    k differs from 0 by more than twice its standard error; else the propeller is
+    taken as linear and K refitted with k = 0. On a stand whose hover throttles
+    are few and low (the seed's beam holds 90° at 0.097) the curvature is weak and
+    K, extrapolated to full throttle, comes out with a 3 % error the linear model
+    does not have (0.3 %)."""
+    (b, c), *_ = np.linalg.lstsq(np.stack([u, u * u], axis=1), s, rcond=None)
+    start = 1.0 / (b + c), min(0.9, max(-0.5, c / (b + c)))
+    curve = _fit(s, u, start)
+    significant = abs(curve["thrust_k"]) > 2.0 * curve["thrust_k_sigma"]
+    chosen = curve if significant else _fit(s, u, (start[0],))
+    return {
+        **chosen,
+        "curve_significant": significant,
+        "curve_k": curve["thrust_k"],
+        "curve_k_sigma": curve["thrust_k_sigma"],
+    }
+
+
+def _fit(
+    s: npt.NDArray[np.float64], u: npt.NDArray[np.float64], start: tuple[float, ...]
+) -> dict[str, float]:
+    """The least-squares fit from ``start``: (K, k), or (K,) with k = 0; standard
+    errors from the residuals."""
+    from scipy.optimize import least_squares  # the tune extra's, as the free swing's
+
+    def residual(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        share = np.asarray(x[0] * s, dtype=np.float64)
+        k = float(x[1]) if len(x) > 1 else None
+        return throttle_for(k, share, np.sqrt) - u
+
+    lo, hi = [1e-6, -1.0][: len(start)], [10.0, 0.99][: len(start)]
+    fit = least_squares(residual, start, bounds=(lo, hi))
+    sigma2 = float(np.sum(fit.fun**2)) / max(1, len(s) - len(start))
+    cov = sigma2 * np.linalg.pinv(fit.jac.T @ fit.jac)
+    k, k_sigma = (float(fit.x[1]), math.sqrt(cov[1, 1])) if len(start) > 1 else (0.0, 0.0)
+    return {
+        "hover_share": float(fit.x[0]),
+        "hover_share_sigma": math.sqrt(cov[0, 0]),
+        "thrust_k": k,
+        "thrust_k_sigma": k_sigma,
+        "curve_rms": math.sqrt(float(np.mean(fit.fun**2))),
     }
 
 
@@ -76,6 +134,13 @@ def plot(points: list[tuple[float, float, int]], res: dict[str, Any], out: Any) 
         res["u0"] + res["hover_gain"] * line,
         color="#d62728",
         label=f"u0 + K·sin θ: K = {res['hover_gain']:.5f}, u0 = {res['u0']:.4f}",
+    )
+    ax.plot(
+        line,
+        throttle_for(res["thrust_k"], np.clip(res["hover_share"] * line, 0.0, None), np.sqrt),
+        color="#1f77b4",
+        linestyle="--",
+        label=f"f⁻¹(K·sin θ): K = {res['hover_share']:.5f}, k = {res['thrust_k']:.3f}",
     )
     ax.set_xlabel("sin θ")
     ax.set_ylabel("mean throttle u")

@@ -36,6 +36,9 @@ class BeamModel:
     k_v: Arr
     k_a: Arr
     motor_tau_s: Arr
+    # The propeller's thrust curve (rigd.core.beam); None: linear. The loop commands
+    # thrust and maps it through the curve's inverse, as the daemon's cycle does.
+    thrust_k: Arr | None = None
 
 
 @dataclass
@@ -81,15 +84,15 @@ class RefTrace:
 
     theta: Arr
     omega_seen: Arr
-    u_ff: Arr
+    ff: Arr  # the pilot's throttle as a share of thrust: the PID's feed-forward
     column: npt.NDArray[np.intp] | None = None
 
     def at(self, k: int) -> tuple[Arr, Arr, Arr]:
         """Period ``k``'s θ_ref, ω_ref seen and feed-forward, per loop."""
         if self.column is None:
-            return self.theta[k], self.omega_seen[k], self.u_ff[k]
+            return self.theta[k], self.omega_seen[k], self.ff[k]
         c = self.column
-        return self.theta[k, c], self.omega_seen[k, c], self.u_ff[k, c]
+        return self.theta[k, c], self.omega_seen[k, c], self.ff[k, c]
 
 
 @dataclass
@@ -103,7 +106,7 @@ class Trace:
 
 def per_inertia(m: BeamModel) -> Beam[Arr]:
     """The model per unit inertia, as the beam's step takes it (rigd.core.beam)."""
-    return Beam.of_torques(m.j_kgm2, m.mgl_nm, m.thrust_nm, m.k_v, m.k_a, m.motor_tau_s)
+    return Beam.of_torques(m.j_kgm2, m.mgl_nm, m.thrust_nm, m.k_v, m.k_a, m.motor_tau_s, m.thrust_k)
 
 
 def step_plant(

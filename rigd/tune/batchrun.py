@@ -20,7 +20,7 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from rigd.core.beam import Beam
+from rigd.core.beam import Beam, throttle_for
 from rigd.tune.batch import (
     Arr,
     BeamModel,
@@ -142,6 +142,8 @@ class BatchRun:
             u = _clip(total, 0.0, 1.0)
             if exact_at.size:
                 u[exact_at] = expected_clip(total[exact_at], sigma_u)
+            if self.plant.thrust_k is not None:  # thrust commanded: the throttle that gives it
+                u = throttle_for(self.plant.thrust_k, u, np.sqrt)
             out.t[j], out.theta[j], out.u[j], out.setpoint[j] = t, self.s.theta, u, sp
             self._fly(u)
             self.k += 1
@@ -164,9 +166,9 @@ class BatchRun:
             s.sp = s.sp + _clip(target - s.sp, -self.ramp, self.ramp)
             ff = g.ks * np.sin(s.sp)
         else:
-            theta_ref, omega_seen, u_ff = self.reference.at(self.k)
+            theta_ref, omega_seen, ref_ff = self.reference.at(self.k)
             s.sp = np.broadcast_to(theta_ref, n).copy()
-            ff = np.broadcast_to(u_ff, n)
+            ff = np.broadcast_to(ref_ff, n)
             rate = rate - omega_seen
         s.rate_f = s.rate_f + self.alpha * (rate - s.rate_f)
         err = s.sp - meas

@@ -44,7 +44,9 @@ def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
             variants.append(replace(plant, **{name: getattr(plant, name) * f}))
     v = len(variants)
     cols = {name: np.repeat([getattr(p, name) for p in variants], n) for name in PERTURBED}
-    return BeamModel(**cols), v
+    # The curve is not perturbed: the cycle maps thrust through the model's curve, and
+    # a curve off by some share is the thrust's gain off by about as much (thrust_nm's).
+    return BeamModel(**cols, thrust_k=plant.curve_column(n * v)), v
 
 
 def batch_run(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[BatchRun, int]:

@@ -70,11 +70,20 @@ class Plant:
     k_v: float
     k_a: float
     motor_tau_s: float
+    thrust_k: float = 0.0  # the propeller's thrust curve (rigd.core.beam)
 
     @property
     def hover_gain(self) -> float:
-        """The feed-forward gain m·g·l_m/(F_max·l_T): throttle to hold 90°."""
+        """The feed-forward gain m·g·l_m/(F_max·l_T): the share of thrust to hold 90°."""
         return self.mgl_nm / self.thrust_nm
+
+    @property
+    def curve_k(self) -> float | None:
+        return self.thrust_k or None
+
+    def curve_column(self, n: int) -> Arr | None:
+        """The thrust curve's k for ``n`` loops (None: linear, no arithmetic)."""
+        return None if self.curve_k is None else np.full(n, self.thrust_k)
 
 
 @dataclass(frozen=True)
@@ -136,7 +145,13 @@ def _reference(
     segment_s: float,
 ) -> RefTrace:
     dyn = Dynamics.per_inertia(
-        plant.j_kgm2, plant.mgl_nm, plant.thrust_nm, plant.k_v, plant.k_a, plant.motor_tau_s
+        plant.j_kgm2,
+        plant.mgl_nm,
+        plant.thrust_nm,
+        plant.k_v,
+        plant.k_a,
+        plant.motor_tau_s,
+        plant.curve_k,
     )
     times = np.arange(len(targets_deg), dtype=np.float64) * segment_s
     duration = segment_s * len(targets_deg)
@@ -170,7 +185,7 @@ def reference_of(
     return RefTrace(
         np.stack([r.theta for r in refs], axis=1),
         np.stack([r.omega_seen for r in refs], axis=1),
-        np.stack([r.u_ff for r in refs], axis=1),
+        np.stack([r.ff for r in refs], axis=1),
         column,
     )
 
@@ -187,7 +202,8 @@ def _nominal(gains: dict[str, float], plant: Plant, n: int) -> tuple[Gains, Beam
         math.radians(gains["i_band_deg"]),
     )
     g = Gains(*(np.full(n, v) for v in values))
-    return g, BeamModel(**{name: np.full(n, getattr(plant, name)) for name in PERTURBED})
+    cols = {name: np.full(n, getattr(plant, name)) for name in PERTURBED}
+    return g, BeamModel(**cols, thrust_k=plant.curve_column(n))
 
 
 def step_metrics(

@@ -11,6 +11,7 @@ import math
 from pydantic import ValidationError
 
 from rigd.config import ControlConfig, RigConfig, TrajectoryConfig
+from rigd.core.beam import curve, throttle_for
 from rigd.core.estimator import Estimate
 from rigd.core.inputs import RunInputs
 from rigd.core.pid import Pid, PidGains, PidTerms
@@ -47,7 +48,12 @@ class Controller:
         self._from_lift = False
         self._ramp_rate = 0.0
         self.profile = SetpointProfile(c.setpoint_deg, c.profile)
-        # The throttle that holds 90°: the model's when there is one, else ks.
+        # The PID, the feed-forward and the rest brake command a share of full
+        # thrust; the throttle is the propeller's curve's inverse of it (PX4's
+        # THR_MDL_FAC), so the loop's gain is the same at every throttle. Without
+        # a model's curve the two are the same.
+        self._curve_k = None if cfg.model is None else cfg.model.curve_k
+        # The thrust that holds 90°: the model's when there is one, else ks.
         self._hover_gain = c.ks if cfg.model is None else cfg.model.hover_gain
         self.rest_brake = RestBrake(self._hover_gain, cfg.loop.rate_hz)
         self._setpoint_rate = math.radians(c.setpoint_rate_deg_s)
@@ -87,12 +93,21 @@ class Controller:
     def feed_forward(self, setpoint: float) -> float:
         return self._hover_gain * math.sin(setpoint)
 
+    def _throttle(self, thrust: float) -> float:
+        """The throttle that gives ``thrust`` (a share of full, 0…1)."""
+        return throttle_for(self._curve_k, thrust, math.sqrt)
+
+    @property
+    def thrust(self) -> float:
+        """The share of full thrust the last throttle commanded."""
+        return curve(self._curve_k, self.u)
+
     def on_enter(self, st: State, est: Estimate, calibrated: bool) -> None:
         """A bumpless start of the PID where the beam is, on entering RUN or LANDING."""
         if st is State.RUN:
             self.ramp.reset(est.theta)
             ff = self.feed_forward(est.theta)
-            self.pid.seed(self.u, est.theta, est.theta, est.omega, ff)
+            self.pid.seed(self.thrust, est.theta, est.theta, est.omega, ff)
             self._ref_live = False
             self._from_lift = True
         elif st is State.LANDING:
@@ -105,7 +120,7 @@ class Controller:
                 # Stopped straight out of the lift: land from where the beam is.
                 ff = self.feed_forward(est.theta)
                 self.ramp.reset(est.theta)
-                self.pid.seed(self.u, est.theta, est.theta, est.omega, ff)
+                self.pid.seed(self.thrust, est.theta, est.theta, est.omega, ff)
 
     def lift(self, in_state_s: float) -> float:
         """The lift: a throttle ramp up to its cap, before the axis is known."""
@@ -169,9 +184,9 @@ class Controller:
         # zero at 0° (no feed-forward there), so that the hand-back is bumpless.
         self.terms = self.pid.update(sp, est.theta, est.omega, ff, dt_s, 0.0 if rest else None)
         if rest:
-            return self.rest_brake.update(t_ns / NS, est.theta)
+            return self._throttle(self.rest_brake.update(t_ns / NS, est.theta))
         self.rest_brake.reset()
-        return self.terms.u
+        return self._throttle(self.terms.u)
 
     def _track(self, target: float, est: Estimate, dt_s: float) -> float:
         ref = self.reference
@@ -188,8 +203,10 @@ class Controller:
         self.omega_ref = self._omega_ref_seen.push(ref.omega)
         point = ref.step(dt_s)
         self.ramp.reset(self._theta_ref)  # a hand-back to the ramp starts here
+        # The pilot commands a throttle (its model has the curve); the PID adds thrust.
+        ff = curve(self._curve_k, point.u_ff)
         self.terms = self.pid.update(
-            self._theta_ref, est.theta, est.omega - self.omega_ref, point.u_ff, dt_s
+            self._theta_ref, est.theta, est.omega - self.omega_ref, ff, dt_s
         )
         self.rest_brake.reset()
-        return self.terms.u
+        return self._throttle(self.terms.u)
