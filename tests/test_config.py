@@ -50,6 +50,8 @@ def test_sim_toml_plant_is_the_seed_script() -> None:
     cfg = load(ROOT / "config" / "sim.toml")
     assert cfg.sim.plant.model_dump() == pytest.approx(RigConfig().sim.plant.model_dump(), rel=1e-3)
     assert cfg.serial.port == "sim"
+    # its [sim.imu] and [sim.timing] state the defaults too
+    assert cfg.sim.imu == RigConfig().sim.imu and cfg.sim.timing == RigConfig().sim.timing
 
 
 CASES = [

@@ -1,5 +1,7 @@
 """One contract, every link backend: the in-process virtual rig and a serial port
-to `rigd sim` on a real pty. The runner must not be able to tell them apart."""
+to `rigd sim` on a real pty, each with the ideal device and with a stand drawn
+from the population (an IMU through a fusion, a soft-timed loop with pauses,
+USB-CDC's delivery). The runner must not be able to tell them apart."""
 
 from __future__ import annotations
 
@@ -7,7 +9,7 @@ import asyncio
 import subprocess
 import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
-from contextlib import asynccontextmanager
+from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -18,6 +20,7 @@ from rigd.core.clock import SimClock
 from rigd.core.protocol import Decoder, FrameType, Orientation, Status, encode_command
 from rigd.runtime.hostclock import MonotonicClock
 from rigd.runtime.link import SerialLink
+from rigd.sim import population
 from rigd.sim.device import SimDevice
 from rigd.sim.virtual import VirtualLink
 
@@ -35,10 +38,14 @@ class Backend:
     wait: Callable[[], Awaitable[None]]  # until more bytes may be there
 
 
+STAND = 0  # a soft-timed loop with pauses, the sensor beside the motor (docs/stands.md)
+
+
 @asynccontextmanager
-async def virtual() -> AsyncIterator[Backend]:
+async def virtual(stand: int | None = None) -> AsyncIterator[Backend]:
     clock = SimClock()
-    link = VirtualLink(SimDevice(RigConfig().sim, FrameType.ORIENT8), clock)
+    cfg = RigConfig() if stand is None else population.draw(stand).apply(RigConfig())
+    link = VirtualLink(SimDevice(cfg.sim, FrameType.orientation(cfg.serial.frame_type)), clock)
 
     async def wait() -> None:
         clock.advance(1_000_000)
@@ -47,9 +54,10 @@ async def virtual() -> AsyncIterator[Backend]:
 
 
 @asynccontextmanager
-async def serial_pty() -> AsyncIterator[Backend]:
+async def serial_pty(stand: int | None = None) -> AsyncIterator[Backend]:
+    flags = [] if stand is None else ["--stand", f"random:{stand}"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rigd", "sim", "--lifeline"],
+        [sys.executable, "-m", "rigd", "sim", "--lifeline", *flags],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
@@ -72,7 +80,12 @@ async def serial_pty() -> AsyncIterator[Backend]:
         proc.wait(10)
 
 
-BACKENDS = {"virtual": virtual, "serial-pty": serial_pty}
+BACKENDS: dict[str, Callable[[], AbstractAsyncContextManager[Backend]]] = {
+    "virtual": virtual,
+    "serial-pty": serial_pty,
+    "virtual-stand": lambda: virtual(STAND),
+    "serial-pty-stand": lambda: serial_pty(STAND),
+}
 
 
 async def exchange(

@@ -16,6 +16,7 @@ from rigd.config import RigConfig, SimConfig, load
 from rigd.core.protocol import FrameType
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
+from rigd.sim import population
 from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
 from rigd.sim.pty import PtyRig
@@ -46,6 +47,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="rig.toml whose [sim] and serial.frame_type to use")
     p.add_argument("--frame-type", choices=("orient8", "orient16"))
     p.add_argument("--lifeline", action="store_true", help="exit when stdin closes")
+    p.add_argument(
+        "--stand",
+        metavar="random:SEED",
+        help="a stand drawn from the population (docs/stands.md): its beam, propeller, "
+        "motor, sensor and device timing replace [sim], its frame type serial.frame_type",
+    )
+    p.add_argument(
+        "--print-stand",
+        action="store_true",
+        help="print the stand's [serial] and [sim] as rig.toml sections, and exit",
+    )
     p.add_argument(
         "--clock-ppm",
         type=float,
@@ -129,6 +141,16 @@ def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
         cfg = load(args.config) if args.config else RigConfig()
+        if args.stand:
+            try:
+                stand = population.draw(population.parse(args.stand))
+            except ValueError as exc:
+                print(f"rigd sim: {exc}", file=sys.stderr)
+                return EXIT_USAGE
+            cfg = stand.apply(cfg)
+            if args.print_stand:
+                print(stand.toml(), end="")
+                return 0
         if args.clock_ppm is not None:
             sim_cfg = cfg.sim.model_copy(update={"clock_ppm": args.clock_ppm})
             cfg = cfg.model_copy(update={"sim": SimConfig.model_validate(sim_cfg.model_dump())})

@@ -11,22 +11,42 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     field_validator,
     model_validator,
 )
 
+from rigd.config._section import _Section
+from rigd.config.sim import ImuConfig, PlantConfig, SimConfig, TimingConfig
 from rigd.errors import ConfigError
 from rigd.units import NS
 
+__all__ = [
+    "SIM_PORT",
+    "CalibrationConfig",
+    "ControlConfig",
+    "CtlConfig",
+    "ImuConfig",
+    "LandingConfig",
+    "LogConfig",
+    "LoopConfig",
+    "ModelConfig",
+    "PlantConfig",
+    "RigConfig",
+    "SafetyConfig",
+    "SerialConfig",
+    "ServiceConfig",
+    "SimConfig",
+    "StepConfig",
+    "TimingConfig",
+    "TrajectoryConfig",
+    "in_time_order",
+    "load",
+    "validate",
+]
+
 SIM_PORT = "sim"  # serial.port value that starts the built-in simulated rig on a pty
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class SerialConfig(_Section):
@@ -224,44 +244,6 @@ class ModelConfig(_Section):
         (the throttle too, for a linear propeller).
         ``rigd tune``'s Plant computes the same from the same products."""
         return self.mass_kg * self.g_m_s2 * self.l_m_m / (self.f_max_n * self.l_t_m)
-
-
-class PlantConfig(_Section):
-    """The simulated beam (defaults: the seed's script values)."""
-
-    j_kgm2: float = Field(2036.662e-6 + 0.181 * 0.13882**2, gt=0.0, le=100.0)
-    mass_kg: float = Field(0.181, gt=0.0, le=100.0)
-    l_m_m: float = Field(0.13882, gt=0.0, le=10.0)
-    l_t_m: float = Field(0.254, gt=0.0, le=10.0)
-    f_max_n: float = Field(10.0, gt=0.0, le=10_000.0)
-    k_v: float = Field(1.850e-4, ge=0.0, le=10.0)
-    k_a: float = Field(1.058e-4, ge=0.0, le=10.0)
-    motor_tau_s: float = Field(0.03, ge=0.0, le=5.0)
-    # PX4's THR_MDL_FAC: thrust = F_max·((1 − k)·u + k·u²); 0 is a linear propeller,
-    # a real one is nearer ArduPilot's MOT_THST_EXPO default, 0.65 (rigd.core.beam)
-    thrust_k: float = Field(0.0, ge=0.0, lt=1.0, description="the propeller's thrust curve")
-    g_m_s2: float = Field(9.81, gt=0.0, le=100.0)
-    stop_deg: float = Field(175.0, gt=0.0, le=180.0, description="mechanical end stop")
-
-    def torques(self) -> tuple[float, float, float, float, float, float]:
-        """(J, m·g·l_m, F_max·l_T, k_v, k_a, τ): the beam as its torques (N·m) and J."""
-        mgl_nm, thrust_nm = self.mass_kg * self.g_m_s2 * self.l_m_m, self.f_max_n * self.l_t_m
-        return self.j_kgm2, mgl_nm, thrust_nm, self.k_v, self.k_a, self.motor_tau_s
-
-
-class SimConfig(_Section):
-    plant: PlantConfig = Field(default_factory=PlantConfig)
-    frame_rate_hz: float = Field(200.0, ge=1.0, le=5000.0)
-    status_rate_hz: float = Field(20.0, ge=10.0, le=1000.0)
-    noise: float = Field(0.002, ge=0.0, le=0.2, description="σ per matrix element")
-    heading_drift_deg_s: float = Field(0.2, ge=-90.0, le=90.0)
-    heading_deg: float = Field(30.0, ge=-360.0, le=360.0, description="bearing axis azimuth")
-    mounting_seed: int | None = Field(7, description="random sensor mounting; none = aligned")
-    seed: int = Field(1, ge=0)
-    watchdog_ms: float = Field(100.0, ge=10.0, le=10_000.0)
-    clock_ppm: float = Field(
-        0.0, ge=-10_000.0, le=10_000.0, description="the MCU's crystal against the host's clock"
-    )
 
 
 class ServiceConfig(_Section):

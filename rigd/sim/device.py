@@ -1,9 +1,11 @@
 """The simulated MCU, sans-I/O: bytes in, bytes out, time passed in.
 
 It plays the firmware's side of protocol v1 (see docs/protocol.md, "Device
-rules"), drives :class:`BeamPlant` at 1 kHz and renders the orientation matrix
-the way a 6-axis fusion on a randomly mounted sensor would: with noise, a slow
-heading drift and the quantisation of the frame type.
+rules") and drives :class:`BeamPlant` at 1 kHz. Its orientation matrix is, with
+``device = "ideal"``, the true attitude of a randomly mounted sensor with white
+noise and a slow heading drift; with ``device = "imu"``, what an MPU6050 at its
+pose on the beam reads, through a 6-axis fusion (rigd.sim.attitude). Either way
+the frame type quantises it.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigd.config import SimConfig
+from rigd.core.beam import curve
 from rigd.core.orientation import Mat3, rot
 from rigd.core.protocol import (
     PC_TO_MCU,
@@ -27,8 +30,11 @@ from rigd.core.protocol import (
     encode_orientation,
     encode_status,
 )
+from rigd.sim.attitude import ImuAttitude
 from rigd.sim.faults import FaultPlan
+from rigd.sim.imu import rows_of
 from rigd.sim.plant import BeamPlant
+from rigd.sim.timing import SoftLoop
 from rigd.units import NS
 
 STEP_NS = 1_000_000  # plant integration step: 1 kHz
@@ -85,7 +91,11 @@ class SimDevice:
         # timestamps are in device time, clock_ppm off the host's.
         self._dev_ns = 0
         self._rate = 1.0 + cfg.clock_ppm * 1e-6
-        self._next_frame_ns = round(NS / cfg.frame_rate_hz)  # device time
+        self._next_frame_ns = round(NS / cfg.frame_rate_hz)  # device time, as scheduled
+        # a soft-timed loop samples each frame late, or after a pause (its own draws)
+        self.soft = SoftLoop(cfg.timing, np.random.default_rng(cfg.seed + 0x50F7))
+        self._frame_at_ns = self.soft.sample_ns(self._next_frame_ns)
+        self._theta_before = 0.0  # the beam at the tick before (a sample between ticks)
         self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
         self._invalid_left = self.faults.invalid_frames
@@ -93,6 +103,11 @@ class SimDevice:
         # orientation frame (MCU µs, degrees), when a test asks for them.
         self.sent_clean: list[bytes] | None = None
         self.trace: list[tuple[int, float]] | None = None
+        self.imu: ImuAttitude | None = None
+        if cfg.device == "imu":
+            axis = (float(self.axis_world[0]), float(self.axis_world[1]), float(self.axis_world[2]))
+            boot = self.true_matrix(0.0)
+            self.imu = ImuAttitude(cfg.imu, axis, self.mount, boot, STEP_NS / NS, self.rng)
 
     # -- host → device --------------------------------------------------------
     def receive(self, data: bytes, t_ns: int) -> None:
@@ -148,16 +163,35 @@ class SimDevice:
                     self.counters.motor_cut_ns = t_ns
             self.armed, self.throttle, self.watchdog_flag = False, 0, True
         self.plant.gravity_scale = math.cos(f.tip_rad(t_s))
+        omega_before, self._theta_before = self.plant.s.omega, self.plant.s.theta
         self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
         if f.pushing(t_s):
             self._push()
-        if self._dev_ns >= self._next_frame_ns:
-            self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)
-            if not f.active(f.stop_at_s, t_s):
-                self._emit(out, self._orientation_frame(t_ns, t_s))
+        if self.imu is not None:
+            self._sense(t_s, omega_before)
+        if self.soft.ideal:  # sampled at the tick its schedule falls in
+            if self._dev_ns >= self._next_frame_ns:
+                self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)
+                if not f.active(f.stop_at_s, t_s):
+                    self._emit(out, self._orientation_frame(t_s, self._dev_ns, 1.0))
+        else:
+            self._soft_frames(out, t_s)
         if self._dev_ns >= self._next_status_ns:
             self._next_status_ns += round(NS / self.cfg.status_rate_hz)
             self._emit(out, self._status_frame())
+
+    def _soft_frames(self, out: list[tuple[int, bytes]], t_s: float) -> None:
+        """The frames a soft-timed loop sampled since the last tick, each at its own
+        time (the beam's state between the ticks, linearly), sent when sampled."""
+        f = self.faults
+        while self._frame_at_ns <= self._dev_ns:
+            at = self._frame_at_ns
+            self._next_frame_ns += round(NS / self.cfg.frame_rate_hz)
+            self._frame_at_ns = self.soft.sample_ns(self._next_frame_ns)
+            if not f.active(f.stop_at_s, t_s):
+                share = 1.0 - (self._dev_ns - at) / STEP_NS
+                frame = self._orientation_frame(at / NS, at, max(0.0, share))
+                self._emit(out, frame, self._host_ns(at))
 
     def _push(self) -> None:
         """A hand moves the beam up at a fixed rate, whatever the thrust, to the stop."""
@@ -166,7 +200,7 @@ class SimDevice:
         s.theta = min(stop, s.theta + rate * STEP_NS / NS)
         s.omega = rate if s.theta < stop else 0.0
 
-    def _emit(self, out: list[tuple[int, bytes]], frame: bytes) -> None:
+    def _emit(self, out: list[tuple[int, bytes]], frame: bytes, sent_ns: int | None = None) -> None:
         f = self.faults
         if f.drop_rate and self.rng.random() < f.drop_rate:
             self.counters.frames_dropped += 1
@@ -178,7 +212,7 @@ class SimDevice:
             self.counters.frames_corrupted += damaged is not frame
             frame = damaged
         self.counters.frames_sent += 1
-        out.append((self.t_ns, frame))
+        out.append((self.t_ns if sent_ns is None else sent_ns, frame))
 
     def summary(self) -> dict[str, int | float | bool]:
         """What the device did, for whoever ran it (``rigd sim`` prints it at exit)."""
@@ -219,31 +253,60 @@ class SimDevice:
         self._seq[ft] = (seq + 1) & 0xFF
         return seq
 
-    def true_matrix(self, t_s: float) -> Mat3:
-        """Sensor→world rotation of the ideal fusion at time ``t_s``."""
-        tip = rot(self._across, self.faults.tip_rad(t_s))
+    def _stand(self, t_s: float) -> Mat3 | None:
+        """The stand's rotation in the world: tipped, shaken; None while upright."""
+        tip_rad = self.faults.tip_rad(t_s)
         across_rad, along_rad = self.faults.shake(t_s)
+        if not (tip_rad or across_rad or along_rad):
+            return None
+        tip = rot(self._across, tip_rad)
         if across_rad or along_rad:
             tip = rot(self._across, across_rad) @ rot(self.axis_world, along_rad) @ tip
-        drift = rot(UP, math.radians(self.cfg.heading_drift_deg_s * t_s))
-        beam = rot(self.axis_world, self.plant.s.theta)
-        return np.asarray(drift @ tip @ beam @ self.mount, dtype=np.float64)
+        return tip
 
-    def _orientation_frame(self, t_ns: int, t_s: float) -> bytes:
+    def _sense(self, t_s: float, omega_before: float) -> None:
+        """The IMU's sample of this tick and the fusion's step on it."""
+        assert self.imu is not None
+        s, dt_s = self.plant.s, STEP_NS / NS
+        stand = self._stand(t_s)
+        rows = (
+            ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)) if stand is None else rows_of(stand)
+        )
+        alpha = (s.omega - omega_before) / dt_s  # an end stop's impact too
+        self.imu.tick(
+            rows, s.theta, s.omega, alpha, curve(self.cfg.plant.thrust_k or None, s.u_motor)
+        )
+
+    def true_matrix(self, t_s: float, theta: float | None = None) -> Mat3:
+        """Sensor→world rotation at time ``t_s`` (the beam at ``theta``, else where it
+        is): the true attitude, with the ideal device's heading drift."""
+        stand = self._stand(t_s)
+        drift = rot(UP, math.radians(self.cfg.heading_drift_deg_s * t_s))
+        beam = rot(self.axis_world, self.plant.s.theta if theta is None else theta)
+        if stand is not None:
+            beam = stand @ beam
+        return np.asarray(drift @ beam @ self.mount, dtype=np.float64)
+
+    def _orientation_frame(self, t_s: float, at_ns: int, share: float) -> bytes:
+        """The frame sampled at device time ``at_ns``, ``share`` of the way from the
+        last tick to this one (1: at this tick)."""
         f = self.faults
         seq = self._next_seq(self.frame_type)
+        theta = self.plant.s.theta
+        if share < 1.0:
+            theta = self._theta_before + share * (theta - self._theta_before)
         if self.trace is not None:
-            self.trace.append((self._dev_ns // 1000, math.degrees(self.plant.s.theta)))
+            self.trace.append((at_ns // 1000, math.degrees(theta)))
         if self._frozen is not None:  # the link still works; clock and content do not
             return encode_orientation(seq, self._frozen[0], self._frozen[1], self.frame_type)
-        m = self.true_matrix(t_s)
+        m = self.true_matrix(t_s, theta) if self.imu is None else self.imu.matrix(share)
         if f.active(f.invalid_at_s, t_s) and self._invalid_left > 0:
             self._invalid_left -= 1
             m = 0.6 * m  # CRC-valid, but not a rotation
-        if self.cfg.noise:
+        if self.cfg.noise and self.imu is None:  # the IMU's noise is its sensors'
             m = m + self.rng.normal(scale=self.cfg.noise, size=(3, 3))
         scale, lim = (127.0, 127) if self.frame_type is FrameType.ORIENT8 else (16384.0, 32767)
         raw = np.clip(np.rint(m * scale), -lim, lim).astype(int).ravel().tolist()
         if f.active(f.freeze_at_s, t_s):
-            self._frozen = (self._dev_ns // 1000, raw)
-        return encode_orientation(seq, self._dev_ns // 1000, raw, self.frame_type)
+            self._frozen = (at_ns // 1000, raw)
+        return encode_orientation(seq, at_ns // 1000, raw, self.frame_type)

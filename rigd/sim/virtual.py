@@ -17,15 +17,20 @@ from rigd.core.runner import Runner
 from rigd.core.sink import MemorySink, Sink
 from rigd.sim.device import SimDevice
 from rigd.sim.faults import FaultPlan
+from rigd.sim.timing import UsbDelivery, usb_pair
 
 DEFAULT_LATENCY_NS = 200_000  # one way, USB-CDC-like
 
 
 class VirtualLink:
+    """The device's bytes a fixed ``latency_ns`` each way, or with the device's
+    ``[sim.timing] transport = "usb"``, as USB-CDC delivers them (rigd.sim.timing)."""
+
     def __init__(self, device: SimDevice, clock: SimClock, latency_ns: int = DEFAULT_LATENCY_NS):
         self.device = device
         self.clock = clock
         self.latency_ns = latency_ns
+        self._usb: tuple[UsbDelivery, UsbDelivery] | None = usb_pair(device.cfg)
         self._inflight: list[tuple[int, bytes]] = []
         self.bytes_rx = 0
         self.bytes_tx = 0
@@ -37,8 +42,12 @@ class VirtualLink:
     def take_rx(self) -> list[tuple[int, bytes]]:
         """Everything the device sent that has arrived by now, with arrival times."""
         now = self.clock.now_ns()
-        lat = self.latency_ns
-        self._inflight.extend((t + lat, b) for t, b in self.device.advance(now - lat))
+        if self._usb is None:
+            lat = self.latency_ns
+            self._inflight.extend((t + lat, b) for t, b in self.device.advance(now - lat))
+        else:
+            up = self._usb[0]
+            self._inflight.extend((up.arrival_ns(t), b) for t, b in self.device.advance(now))
         ready = [c for c in self._inflight if c[0] <= now]
         self._inflight = [c for c in self._inflight if c[0] > now]
         self.bytes_rx += sum(len(b) for _, b in ready)
@@ -47,9 +56,14 @@ class VirtualLink:
     def send(self, data: bytes) -> None:
         if not self.up:
             return
-        t = self.clock.now_ns() + self.latency_ns
-        lat = self.latency_ns
-        self._inflight.extend((ts + lat, b) for ts, b in self.device.advance(t))
+        now = self.clock.now_ns()
+        if self._usb is None:
+            t, lat = now + self.latency_ns, self.latency_ns
+            self._inflight.extend((ts + lat, b) for ts, b in self.device.advance(t))
+        else:
+            up, down = self._usb
+            t = down.arrival_ns(now)
+            self._inflight.extend((up.arrival_ns(ts), b) for ts, b in self.device.advance(t))
         self.device.receive(data, t)
         self.bytes_tx += len(data)
 
