@@ -167,6 +167,7 @@ def test_hand_lift_arms_only_after_the_axis_is_known() -> None:
     [
         (FaultPlan(stop_at_s=5.0), FaultCode.STALE),
         (FaultPlan(freeze_at_s=5.0), FaultCode.FROZEN),
+        (FaultPlan(stick_at_s=5.0), FaultCode.FROZEN),
         (FaultPlan(invalid_at_s=5.0, invalid_frames=50), FaultCode.INVALID_FRAMES),
         (FaultPlan(close_at_s=5.0), FaultCode.LINK_LOST),
         (FaultPlan(sensor_fault_at_s=5.0), FaultCode.DEVICE_SENSOR),
@@ -181,6 +182,17 @@ def test_injected_device_faults_latch_the_right_code(plan: FaultPlan, code: Faul
     faulted = next(k for k, c in enumerate(sink.cycles) if c["state"] == "FAULT")
     assert sink.cycles[faulted]["t"] >= 5.0
     assert all(not c.arm and c.throttle == 0 for c in commands(sink)[faulted:])
+
+
+def test_a_stuck_sensor_faults_with_what_the_throttle_did() -> None:
+    """A sensor whose readings stick while its clock runs (the MCU alive, the I²C
+    bus hung): FAULT frozen_sensor once the bytes have repeated frozen_content_s
+    while the throttle moved by frozen_content_du, the values in the fault."""
+    cfg, _, runner, _ = run(10.0, FaultPlan(stick_at_s=4.0))
+    fault = runner.cycle.snapshot.fault
+    assert fault is not None and fault.code is FaultCode.FROZEN, fault
+    assert fault.values["seconds"] > cfg.safety.frozen_content_s
+    assert fault.values["throttle_moved"] >= cfg.safety.frozen_content_du
 
 
 def test_stale_fault_within_the_configured_age() -> None:

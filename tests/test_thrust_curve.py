@@ -52,7 +52,8 @@ def _stand(thrust_k: float, model_k: float | None, **control: Any) -> RigConfig:
 def test_the_staircase_identifies_the_thrust_curve(
     tmp_path: Path, thrust_k: float, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """`rigd experiment staircase` (seven angles, 6 s each) on the seed's beam,
+    """`rigd experiment staircase --gains config` (the seed's gains, tuned on this
+    beam: seven angles to 150°, 6 s each) on the seed's beam,
     the [model] of the scale and tape measure known, then `rigd identify --write`:
     F_max within 3 % and k within 0.05 of the simulator's, each within two of its
     reported standard errors; on a linear propeller the curve is not significant
@@ -60,7 +61,7 @@ def test_the_staircase_identifies_the_thrust_curve(
     from rigd.cli.experiment import build_parser, plan
     from rigd.identify import staircase
 
-    control, _, duration = plan(build_parser().parse_args(["staircase"]))
+    control, _, duration = plan(build_parser().parse_args(["staircase", "--gains", "config"]))
     cfg = _stand(thrust_k, thrust_k, **control)
     path = tmp_path / "stairs.mcap"
     meta = run_metadata(cfg, "virtual", WALL0, duration, "staircase")

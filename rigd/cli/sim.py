@@ -26,6 +26,7 @@ _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--tip-rate": ("tip_rate_deg_s", float, "tip rate, deg/s (5 = slow lean)"),
     "--mount-tilt": ("mount_tilt_deg", float, "bearing axis tilted by DEG from the start"),
     "--freeze-at": ("freeze_at_s", float, "freeze the sensor at SECONDS"),
+    "--stick-at": ("stick_at_s", float, "the sensor's readings stick at SECONDS (clock runs)"),
     "--stop-at": ("stop_at_s", float, "stop sending orientation frames at SECONDS"),
     "--close-at": ("close_at_s", float, "unplug the device (close the pty) at SECONDS"),
     "--sensor-fault-at": ("sensor_fault_at_s", float, "report a sensor fault from SECONDS"),

@@ -133,6 +133,10 @@ class SafetyConfig(_Section):
     stale_ms: float = Field(100.0, ge=5.0, le=5000.0)
     frozen_frames: int = Field(20, ge=2, le=10_000, description="MCU clock not advancing")
     frozen_content_s: float = Field(2.0, ge=0.0, le=60.0, description="identical bytes; 0 = off")
+    # ...while the throttle moved at least this much: a still beam on a quiet device
+    # sends identical ORIENT8 frames for seconds (0.45° steps), a stuck sensor under a
+    # throttle that moves cannot
+    frozen_content_du: float = Field(0.05, ge=0.0, le=1.0, description="throttle moved, 0…1")
     invalid_streak: int = Field(10, ge=1, le=10_000)
     rotation_tol: float = Field(0.06, gt=0.0, le=0.5, description="max |MᵀM − I| element")
     late_streak: int = Field(5, ge=1, le=10_000, description="consecutive overrun cycles")

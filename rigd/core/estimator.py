@@ -192,6 +192,11 @@ class FrameTracker:
         the part after the latest frame's arrival is taken off that frame's age."""
         self.stalls.append((start_ns, end_ns))
 
+    @property
+    def content_since_ns(self) -> int:
+        """When the frames' content last changed (their arrival)."""
+        return self._raw_since_ns
+
     def content_frozen_ns(self, now_ns: int) -> int:
         return 0 if self._last_raw is None else now_ns - self._raw_since_ns
 

@@ -98,6 +98,7 @@ class SimDevice:
         self._theta_before = 0.0  # the beam at the tick before (a sample between ticks)
         self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
+        self._stuck: list[int] | None = None  # the raw matrix of a stuck sensor
         self._invalid_left = self.faults.invalid_frames
         # Every frame as it was before any corruption, and the true beam angle at each
         # orientation frame (MCU µs, degrees), when a test asks for them.
@@ -309,4 +310,7 @@ class SimDevice:
         raw = np.clip(np.rint(m * scale), -lim, lim).astype(int).ravel().tolist()
         if f.active(f.freeze_at_s, t_s):
             self._frozen = (at_ns // 1000, raw)
+        if f.active(f.stick_at_s, t_s):  # the content sticks; the timestamps do not
+            self._stuck = self._stuck or raw
+            raw = self._stuck
         return encode_orientation(seq, at_ns // 1000, raw, self.frame_type)

@@ -20,6 +20,9 @@ class FaultPlan(BaseModel):
     tip_max_deg: float = Field(80.0, gt=0.0, le=90.0)
     mount_tilt_deg: float = Field(0.0, ge=-90.0, le=90.0, description="axis tilt at start")
     freeze_at_s: float | None = Field(None, ge=0.0, description="sensor freezes")
+    stick_at_s: float | None = Field(
+        None, ge=0.0, description="the sensor's readings stick, the MCU clock runs on"
+    )
     stop_at_s: float | None = Field(None, ge=0.0, description="orientation frames stop")
     close_at_s: float | None = Field(None, ge=0.0, description="the device is unplugged")
     blocked: bool = Field(False, description="the beam cannot move")

@@ -43,6 +43,9 @@ class Monitors:
         self.cfg, self.per, self.seq = cfg, per, seq
         self.tracker, self.safety = per.tracker, cfg.safety  # read by most, every cycle
         self._t0_ns: int | None = None  # the first cycle's time
+        # the throttle's range since the frames' content last changed
+        self._content_since = -1
+        self._u_lo = self._u_hi = 0.0
         self._order: tuple[Callable[[CycleInput, float], Fault | Refusal | None], ...] = (
             self._link,
             self._device,
@@ -161,12 +164,27 @@ class Monitors:
                 "sensor frozen: MCU clock stopped advancing",
                 {"frames": t.clock_frozen_frames, "t_us": t.est.t_us},
             )
+        if t.content_since_ns != self._content_since:
+            self._content_since, self._u_lo, self._u_hi = t.content_since_ns, u, u
+        else:
+            self._u_lo, self._u_hi = min(self._u_lo, u), max(self._u_hi, u)
         frozen_s = t.content_frozen_ns(inp.t_ns) / NS
-        if cfg.frozen_content_s > 0 and frozen_s > cfg.frozen_content_s and self.seq.state.armed:
+        moved = self._u_hi - self._u_lo
+        if (
+            cfg.frozen_content_s > 0
+            and frozen_s > cfg.frozen_content_s
+            and moved >= cfg.frozen_content_du
+            and self.seq.state.armed
+        ):
             return Fault(
                 FaultCode.FROZEN,
-                "sensor frozen: identical frames",
-                {"seconds": round(frozen_s, 3), "limit_s": cfg.frozen_content_s},
+                "sensor frozen: identical frames while the throttle moved",
+                {
+                    "seconds": round(frozen_s, 3),
+                    "limit_s": cfg.frozen_content_s,
+                    "throttle_moved": round(moved, 4),
+                    "limit_du": cfg.frozen_content_du,
+                },
             )
         return None
 
