@@ -28,12 +28,14 @@ def one(x: float) -> np.ndarray:
     return np.array([x])
 
 
-def test_batch_predicts_the_daemons_step() -> None:
-    """Seed gains, a 0→90° step from rest: the batch simulation's rise time,
-    settling time and overshoot are within 10 % of the daemon's own run on the
-    simulated rig (same plant, loop rate, frame type, noise)."""
+def _daemon_and_batch_step(frame_rate_hz: float) -> tuple[dict, dict]:  # type: ignore[type-arg]
+    """Seed gains, a 0→90° step from rest, frames at ``frame_rate_hz``: the metrics
+    of the daemon's own run on the simulated rig, and of the batch simulation's
+    (same plant, loop rate, frame type and rate, noise)."""
     profile = [{"t_s": 0.0, "setpoint_deg": 0.0}, {"t_s": 3.0, "setpoint_deg": 90.0}]
-    cfg = RigConfig.model_validate({"control": {"profile": profile}})
+    cfg = RigConfig.model_validate(
+        {"control": {"profile": profile}, "sim": {"frame_rate_hz": frame_rate_hz}}
+    )
     runner, _ = run_virtual(cfg, 10.0)
     cycles = runner.sink.cycles  # type: ignore[attr-defined]
     ev = next(
@@ -56,13 +58,36 @@ def test_batch_predicts_the_daemons_step() -> None:
         one(p.motor_tau_s),
     )
     gains = Gains(one(c.kp), one(c.ki), one(c.kd), one(c.ks), one(c.d_filter_hz), one(c.i_limit))
-    loop = LoopSpec(setpoint_rate_rad_s=math.radians(c.setpoint_rate_deg_s))
+    loop = LoopSpec(
+        frame_rate_hz=frame_rate_hz, setpoint_rate_rad_s=math.radians(c.setpoint_rate_deg_s)
+    )
     trace = simulate(model, gains, loop, np.array([math.pi / 2]), np.array([0.0]), 7.0)
     batch = StepTracker(0.0, 0.0, math.pi / 2)
     for t, th in zip(trace.t, trace.theta[:, 0], strict=True):
         batch.add(float(t), float(th))
-    d, b = daemon.metrics(), batch.metrics()
+    return daemon.metrics(), batch.metrics()
+
+
+def test_batch_predicts_the_daemons_step() -> None:
+    """Seed gains, a 0→90° step from rest: the batch simulation's rise time,
+    settling time and overshoot are within 10 % of the daemon's own run on the
+    simulated rig (same plant, loop rate, frame type, noise)."""
+    d, b = _daemon_and_batch_step(200.0)
     for key in ("rise_time_s", "settling_time_s", "overshoot_pct"):
+        assert b[key] == pytest.approx(d[key], rel=0.10), key
+
+
+@pytest.mark.parametrize("frame_rate_hz", [100.0, 500.0])
+def test_batch_predicts_the_daemons_step_at_any_frame_rate(frame_rate_hz: float) -> None:
+    """Frames slower or faster than the 200 Hz loop: the daemon fits its rate to the
+    angle as each cycle saw it, a period apart, and so does the batch. (It fitted
+    over frames: at 500 Hz a rate through 6 ms instead of the daemon's 15 ms, its
+    D term 2.5× noisier, and it predicted 27.9 % overshoot where the daemon flew
+    11.7 %; at 100 Hz, 16.3 % for 11.8 %. Gains tuned on it went unstable on a
+    drawn stand with 500 Hz frames.) Rise and overshoot within 10 %; at 100 Hz
+    the ORIENT8 hold wanders past 2 %, so settling is not compared."""
+    d, b = _daemon_and_batch_step(frame_rate_hz)
+    for key in ("rise_time_s", "overshoot_pct"):
         assert b[key] == pytest.approx(d[key], rel=0.10), key
 
 

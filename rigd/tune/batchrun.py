@@ -48,7 +48,8 @@ class _LoopState:
     i_term: Arr
     rate_f: Arr
     sp: Arr
-    window: Arr  # (w + delay, N): the last frames, oldest first
+    window: Arr  # (w + delay, N): the angle each of the last periods saw, oldest first
+    latest: Arr  # the latest frame's angle
 
 
 class BatchRun:
@@ -77,7 +78,9 @@ class BatchRun:
         self.frame_clock = 0.0
         w = loop.rate_window
         tk = np.arange(w) - (w - 1) / 2.0
-        self.slope_w = tk / (np.sum(tk**2) * (1.0 / loop.frame_rate_hz))  # LS slope weights
+        # the daemon fits its rate to the angle as each cycle saw it, one loop period
+        # apart, whatever the frame rate (rigd.core.cycle.perception, fit_rate)
+        self.slope_w = tk / (np.sum(tk**2) * self.dt_loop)  # LS slope weights
         self.s = _LoopState(
             np.full(n, theta0),
             np.zeros(n),
@@ -86,6 +89,7 @@ class BatchRun:
             np.zeros(n),
             np.full(n, theta0),
             np.full((w + loop.delay_frames, *n), theta0),
+            np.full(n, theta0),
         )
         rate = loop.setpoint_rate_rad_s if setpoint_rate is None else setpoint_rate
         self.ramp = np.broadcast_to(rate, n) * self.dt_loop
@@ -189,7 +193,9 @@ class BatchRun:
         return p + s.i_term + d + ff, s.sp
 
     def _fly(self, u: Arr) -> None:
-        """The plant over one period with ``u`` held, and a frame when one is due."""
+        """The plant over one period with ``u`` held, a frame when one is due, and the
+        angle the next period sees: the latest frame's (the same frame twice when
+        frames are slower than the loop, the newest of several when faster)."""
         s, loop = self.s, self.loop
         dt = self.dt_loop / loop.substeps
         for _ in range(loop.substeps):
@@ -197,11 +203,12 @@ class BatchRun:
                 self.plant, s.theta, s.omega, s.u_m, u, self.decay_half, dt
             )
         self.frame_clock += loop.frame_rate_hz / loop.rate_hz
-        if self.frame_clock >= 1.0 - 1e-9:  # a new frame this period
-            self.frame_clock -= 1.0
-            s.window[:-1] = s.window[1:]  # the oldest frame out (numpy copies the overlap)
+        if self.frame_clock >= 1.0 - 1e-9:  # a new frame this period (the newest of any)
+            self.frame_clock -= int(self.frame_clock + 1e-9)
             exact = self.exact if self.has_exact else None
-            s.window[-1] = sense(s.theta, loop, self.rng, self.noise_block, exact)
+            s.latest = sense(s.theta, loop, self.rng, self.noise_block, exact)
+        s.window[:-1] = s.window[1:]  # the oldest period out (numpy copies the overlap)
+        s.window[-1] = s.latest
 
 
 def _clip(x: Arr, lo: Arr | float, hi: Arr | float) -> Arr:
