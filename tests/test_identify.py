@@ -29,6 +29,27 @@ def swing_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+def test_free_swing_of_a_heavy_beam(tmp_path: Path) -> None:
+    """A drawn stand with a 0.41 kg beam (J = 0.033 kg·m², six times the seed's):
+    its damping is outside the range the seed's beam suggested (the fit's bound
+    held k ≤ 5e-3 N·m·s, and the fit raised "initial guess outside bounds"); it
+    is fitted: J within 1 %, k_v within 10 %."""
+    from rigd.sim import population
+
+    stand = population.draw(3).apply(RigConfig())
+    cfg = stand.model_validate(
+        {**stand.model_dump(), "control": {**stand.control.model_dump(), "setpoint_deg": 40.0}}
+    )
+    path = tmp_path / "swing.mcap"
+    sink = McapSink(path, run_metadata(cfg, "virtual", WALL0, None), WALL0, block_when_full=True)
+    run_virtual(cfg, None, None, sink, experiment=FreeSwing(40.0, 2.0, max_swing_s=40.0))
+    true = cfg.sim.plant
+    res = identify(free_swing(path), true.mass_kg, true.l_m_m, true.g_m_s2)
+    assert true.k_v > 4e-3  # near the old bound: its envelope fit's start was past it
+    assert res["j_kgm2"] == pytest.approx(true.j_kgm2, rel=0.01)
+    assert res["best"].k_v == pytest.approx(true.k_v, rel=0.10)
+
+
 def test_free_swing_identifies_j_kv_ka(swing_log: Path) -> None:
     """J within 2 %, k_v and k_a within 10 % of the simulator's true values (the
     better of the two fits)."""

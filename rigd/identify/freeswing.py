@@ -133,11 +133,14 @@ def envelope_fit(s: Swing, w0sq: float, j: float) -> FitResult:
         return np.asarray(spline(t_pk) - a_pk, dtype=np.float64)
 
     scale = np.array([1e-4, 1e-4])  # the optimiser works on k / 1e-4
+    # up to k/J = 1/s: the seed's bound (1e-2) held a 5 g beam's damping, not a
+    # heavy beam's (k_v = 2ζ·J·ω0 reaches 0.016 N·m·s on the drawn stands)
+    top = max(100.0, j / 1e-4)
     res = minimize(
         lambda z: float(np.sum(residual(z * scale) ** 2)),
         x0=np.zeros(2),
         method="L-BFGS-B",
-        bounds=[(0.0, 100.0), (0.0, 100.0)],
+        bounds=[(0.0, top), (0.0, top)],
     )
     k = res.x * scale
     sigma = _sigma(residual, k)
@@ -162,11 +165,12 @@ def direct_fit(s: Swing, w0sq: float, j: float, k0: tuple[float, float]) -> FitR
     def residual(p: Arr) -> Arr:
         return simulate(w0sq, p[0] * 1e-4 / j, p[1] * 1e-4 / j, (p[2], p[3]), s.t) - s.theta
 
-    p0 = np.array([k0[0] / 1e-4, k0[1] / 1e-4, s.theta[0], 0.0])
+    top = max(50.0, 0.5 * j / 1e-4)  # k/J up to 0.5/s (the seed's: 50, k ≤ 5e-3)
+    p0 = np.array([*np.clip(np.array(k0) / 1e-4, 0.0, 0.999 * top), s.theta[0], 0.0])
     res = least_squares(
         residual,
         p0,
-        bounds=([0, 0, -3, -2], [50, 50, 3, 2]),
+        bounds=([0, 0, -3, -2], [top, top, 3, 2]),
         x_scale=[1, 1, 0.01, 0.1],
         diff_step=1e-3,
     )
