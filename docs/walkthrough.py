@@ -62,7 +62,7 @@ def main() -> None:
     rigd("identify", swing, "--write", str(toml), "--plot", str(HERE / "free_swing.png"))
     stairs = experiment(logs, toml, "staircase")
     rigd("identify", stairs, "--write", str(toml), "--plot", str(HERE / "staircase.png"))
-    steps = experiment(logs, toml, "steps", "--angles-deg", "30,60,90,120", "--dwell-s", "2.5")
+    steps = experiment(logs, toml, "steps", "--dwell-s", "2.5")
     rigd("identify", steps, "--write", str(toml), "--plot", str(HERE / "steps_lag.png"))
     rigd("tune", "--config", str(toml), "--write", "--plot", str(HERE / "tune.png"))
     step = experiment(logs, toml, "step-from-rest", "--dwell-s", "3")

@@ -126,6 +126,7 @@ def main(argv: Sequence[str]) -> int:
     _print_table(plant, loop, sc, current, chosen, before, after, args.target_deg)
     for line in [] if result is None else result.report():
         print(line)
+    print(_limit_line(plant, args.target_deg, after["settling_time_s"]))
     if args.plot:
         curves = [(before, "current"), (after, "tuned")]
         if sc.trajectory is not None:  # and what the pid mode's gains fly, to compare
@@ -174,6 +175,22 @@ def _fly(
             return EXIT_USAGE
         written = args.config
     return tunefly.report(verdict, written)
+
+
+def _limit_line(plant: Plant, target_deg: float, settling_s: float | None) -> str:
+    """The stand's own limit, the time-optimal step under the same model, beside
+    the tuned step: how far the gains are from what the motor allows."""
+    from rigd.tune.limit import time_optimal
+
+    lim = time_optimal(plant, target_deg)
+    ratio = (
+        "" if settling_s is None else f"; the tuned step takes {settling_s / lim.settling_s:.2f}×"
+    )
+    return (
+        f"the stand's limit (0→{target_deg:g}°, the same model): full thrust "
+        f"{lim.full_s * 1e3:.0f} ms, none {lim.coast_s * 1e3:.0f} ms, then hold: "
+        f"settles in {lim.settling_s:.3f} s{ratio}"
+    )
 
 
 def scenario_of(cfg: RigConfig, max_overshoot_pct: float) -> Scenario:

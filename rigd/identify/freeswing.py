@@ -25,6 +25,7 @@ import numpy.typing as npt
 
 from rigd.core import beam
 from rigd.core.beam import Beam
+from rigd.identify._errors import inflation
 
 Arr = npt.NDArray[np.float64]
 G = 9.81
@@ -46,6 +47,9 @@ class FitResult:
     rms_rad: float
     r2: float
     y0: tuple[float, float] = (0.0, 0.0)  # θ, θ̇ the simulation starts from
+    w0sq: float = 0.0  # the ω0² it flies (the period's, or its own), and its J
+    j_kgm2: float = 0.0
+    j_sigma: float = 0.0
 
 
 def simulate(
@@ -155,38 +159,50 @@ def envelope_fit(s: Swing, w0sq: float, j: float) -> FitResult:
         rms,
         r2,
         (float(a_pk[0]), 0.0),
+        w0sq,
+        j,
     )
 
 
 def direct_fit(s: Swing, w0sq: float, j: float, k0: tuple[float, float]) -> FitResult:
-    """Least squares on the whole trajectory: (k_v, k_a, θ(0), θ̇(0))."""
+    """Least squares on the whole trajectory: (k_v, k_a, θ(0), θ̇(0)) and ω0² itself,
+    from the period's. With ω0² held at the period's, a small error in it (the
+    large-amplitude correction, peak times a frame apart) put the phase off over
+    the swing, and the damping bent to fit it: k_v −4.4 %, k_a +4.4 % on the
+    seed's beam, ±30 % on drawn ones; fitted with it, −0.5 % and +0.5 %."""
     from scipy.optimize import least_squares
 
     def residual(p: Arr) -> Arr:
-        return simulate(w0sq, p[0] * 1e-4 / j, p[1] * 1e-4 / j, (p[2], p[3]), s.t) - s.theta
+        return simulate(w0sq * p[4], p[0] * 1e-4 / j, p[1] * 1e-4 / j, (p[2], p[3]), s.t) - s.theta
 
     top = max(50.0, 0.5 * j / 1e-4)  # k/J up to 0.5/s (the seed's: 50, k ≤ 5e-3)
-    p0 = np.array([*np.clip(np.array(k0) / 1e-4, 0.0, 0.999 * top), s.theta[0], 0.0])
+    p0 = np.array([*np.clip(np.array(k0) / 1e-4, 0.0, 0.999 * top), s.theta[0], 0.0, 1.0])
     res = least_squares(
         residual,
         p0,
-        bounds=([0, 0, -3, -2], [top, top, 3, 2]),
-        x_scale=[1, 1, 0.01, 0.1],
+        bounds=([0, 0, -3, -2, 0.8], [top, top, 3, 2, 1.25]),
+        x_scale=[1, 1, 0.01, 0.1, 1e-3],
         diff_step=1e-3,
     )
     n, p = len(s.t), len(res.x)
     cov = np.linalg.pinv(res.jac.T @ res.jac) * float(np.sum(res.fun**2)) / max(1, n - p)
-    sig = np.sqrt(np.abs(np.diag(cov))) * 1e-4
+    sig = np.sqrt(np.abs(np.diag(cov))) * inflation(res.fun)
     rms, r2 = _quality(res.fun, s.theta)
+    ratio = float(res.x[4])  # its ω0² over the period's: its J is the period's over it
+    j_fit = j / ratio
+    per_j = 1e-4 * j_fit / j  # k = (k/J)·J, with the fit's own J
     return FitResult(
         "direct trajectory fit",
-        float(res.x[0] * 1e-4),
-        float(res.x[1] * 1e-4),
-        float(sig[0]),
-        float(sig[1]),
+        float(res.x[0] * per_j),
+        float(res.x[1] * per_j),
+        float(sig[0] * per_j),
+        float(sig[1] * per_j),
         rms,
         r2,
         (float(res.x[2]), float(res.x[3])),
+        w0sq * ratio,
+        j_fit,
+        j_fit * float(sig[4]) / ratio,
     )
 
 
@@ -214,13 +230,17 @@ def identify(s: Swing, mass_kg: float, l_m_m: float, g: float = G) -> dict[str, 
     mgl = mass_kg * g * l_m_m
     j = mgl / w0sq
     env = envelope_fit(swing, w0sq, j)
+    env.j_sigma = j * w0sq_se / w0sq
     direct = direct_fit(swing, w0sq, j, (env.k_v, env.k_a))
+    # the periods' scatter is an error the direct fit's J cannot be surer than: its
+    # own counts the misfit's smooth part, not a clock or a sensor that bends time
+    direct.j_sigma = max(direct.j_sigma, env.j_sigma)
     best = min((env, direct), key=lambda f: f.rms_rad)
     return {
         "w0_rad_s": math.sqrt(w0sq),
         "period_s": 2 * math.pi / math.sqrt(w0sq),
-        "j_kgm2": j,
-        "j_sigma": j * w0sq_se / w0sq,
+        "j_kgm2": best.j_kgm2,  # the better fit's: the direct fit fits ω0 too
+        "j_sigma": best.j_sigma,
         "peaks": len(t_pk),
         "fits": [env, direct],
         "best": best,
@@ -247,8 +267,7 @@ def plot(res: dict[str, Any], out: Any) -> None:
     )
     ax.plot(s.t, np.degrees(s.theta), color="black", lw=0.8, label="recorded")
     for f, colour in zip(res["fits"], ("#1f77b4", "#d62728"), strict=True):
-        j = res["j_kgm2"]
-        sim = simulate(res["w0sq"], f.k_v / j, f.k_a / j, f.y0, s.t)
+        sim = simulate(f.w0sq, f.k_v / f.j_kgm2, f.k_a / f.j_kgm2, f.y0, s.t)
         label = f"{f.method}: k_v {f.k_v:.3e}, k_a {f.k_a:.3e}, RMS {math.degrees(f.rms_rad):.2f}°"
         ax.plot(s.t, np.degrees(sim), color=colour, lw=0.8, label=label)
         ax_r.plot(s.t, np.degrees(s.theta - sim), color=colour, lw=0.6)

@@ -19,6 +19,7 @@ import numpy as np
 import orjson
 from scipy.optimize import least_squares
 
+from rigd.identify._errors import inflation
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
 from rigd.tune.batch import Arr, BeamModel, per_inertia, step_plant
@@ -173,6 +174,8 @@ def identify(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
     r = fit.fun
     dof = max(1, len(r) - len(x0))
     cov = np.linalg.pinv(fit.jac.T @ fit.jac) * float(r @ r) / dof
+    runs = np.split(r, np.cumsum([int(np.count_nonzero(m)) for m in frames])[:-1])
+    cov *= inflation(*runs) ** 2  # one run per step window
     r2 = 1 - float(r @ r) / float(np.sum((used - used.mean()) ** 2))
     return {
         "motor_tau_s": float(fit.x[0]),

@@ -1,0 +1,367 @@
+"""The whole chain on stands drawn from the population, on the simulated clock.
+
+Plain command, not a test:
+
+    python bench/population_chain.py --stands 20                 # the committed run
+    python bench/population_chain.py --first 5 --stands 2 --restarts 4 --maxiter 20
+
+For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
+new stand, as the daemon's runner flies it against the simulated rig:
+
+1. [model] knows what a scale and a tape measure give (mass, l_m, l_T) and a
+   datasheet's F_max, 30 % off;
+2. `rigd experiment free-swing`, `identify` (J, k_v, k_a);
+3. `rigd experiment staircase`, `identify` (F_max, the thrust curve);
+4. `rigd experiment steps`, `identify` (the motor lag);
+5. `rigd tune` (the pid mode) and its predicted 0→90° step with its range;
+6. `rigd experiment step-from-rest` with the tuned gains, judged on the
+   simulator's true angle, the way a scope on the beam would.
+
+Every experiment's faults are counted; every identified parameter is compared
+with the stand's truth and its reported standard error. Writes
+bench/results/population_chain.json: per stand, its draw, what was found, what
+was predicted and what flew; and the worst stand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from rigd.cli.experiment import build_parser, gentle, plan  # noqa: E402
+from rigd.cli.tune import loop_of, plant_of, scenario_of  # noqa: E402
+from rigd.config import RigConfig, load  # noqa: E402
+from rigd.config.write import update_config  # noqa: E402
+from rigd.core.experiments import StepFromRest  # noqa: E402
+from rigd.core.sink import MemorySink  # noqa: E402
+from rigd.recording.mcapfile import McapSink, run_metadata  # noqa: E402
+from rigd.replay.steps import StepTracker  # noqa: E402
+from rigd.sim import population  # noqa: E402
+from rigd.sim.virtual import VirtualRig  # noqa: E402
+
+WALL0 = 1_765_500_000 * 10**9
+DATASHEET_ERROR = 0.7  # the builder's F_max guess, of the truth
+
+
+def _faults(events: list[dict[str, Any]]) -> list[str]:
+    return [e.get("code", "?") for e in events if e.get("kind") == "fault"]
+
+
+def experiment(toml: Path, kind: str, log: Path, extra: list[str] | None = None) -> dict[str, Any]:
+    """One `rigd experiment KIND` on the simulated clock, logged to ``log``, as the
+    CLI makes it (its gentle gains too)."""
+    args = build_parser().parse_args([kind, *(extra or [])])
+    control, exp, duration = plan(args)
+    cfg = load(toml)
+    if args.gains == "gentle":
+        control = {**gentle(kind, cfg.model), **control}
+    cfg = cfg.model_validate(
+        {**cfg.model_dump(), "control": {**cfg.control.model_dump(), **control}}
+    )
+    meta = run_metadata(cfg, "virtual", WALL0, duration, kind)
+    sink = McapSink(log, meta, WALL0, block_when_full=True)
+    memory = MemorySink()
+    rig = VirtualRig(cfg, duration, sink=_Tee(sink, memory), experiment=exp)
+    peak = 0.0
+    while not rig.runner.finished:
+        rig.step()
+        peak = max(peak, math.degrees(rig.device.plant.s.theta))
+    rig.runner.finish(rig.clock.t_ns - rig.runner.period_ns)
+    rig.sink.close()
+    return {"faults": _faults(memory.events), "true_peak_deg": round(peak, 2)}
+
+
+class _Tee:
+    """Two sinks as one (the log file, and memory for the faults)."""
+
+    def __init__(self, *sinks: Any) -> None:
+        self.sinks = sinks
+
+    @property
+    def error(self) -> str | None:
+        return next((s.error for s in self.sinks if s.error), None)
+
+    def _all(self, name: str, *args: Any) -> None:
+        for s in self.sinks:
+            getattr(s, name)(*args)
+
+    def cycle(self, *a: Any) -> None:
+        self._all("cycle", *a)
+
+    def event(self, *a: Any) -> None:
+        self._all("event", *a)
+
+    def stats(self, *a: Any) -> None:
+        self._all("stats", *a)
+
+    def rx(self, *a: Any) -> None:
+        self._all("rx", *a)
+
+    def tx(self, *a: Any) -> None:
+        self._all("tx", *a)
+
+    def pump(self) -> None:
+        self._all("pump")
+
+    def close(self) -> None:
+        self._all("close")
+
+
+def identify_swing(toml: Path, log: Path, found: dict[str, Any]) -> None:
+    """`rigd identify --write` of a free swing: J, k_v, k_a with their errors."""
+    from rigd.identify.freeswing import identify as swing_identify
+    from rigd.identify.fromlog import free_swing
+
+    m = load(toml).model
+    assert m is not None
+    sw = swing_identify(free_swing(log), m.mass_kg, m.l_m_m, m.g_m_s2)
+    best = sw["best"]
+    found["j_kgm2"] = (sw["j_kgm2"], sw["j_sigma"])
+    found["k_v"], found["k_a"] = (best.k_v, best.k_v_sigma), (best.k_a, best.k_a_sigma)
+    update_config(
+        toml, {"model": {"j_kgm2": sw["j_kgm2"], "k_v": best.k_v, "k_a": best.k_a}}, "bench"
+    )
+
+
+def identify_staircase(toml: Path, log: Path, found: dict[str, Any]) -> None:
+    """`rigd identify --write` of a staircase: F_max and the thrust curve."""
+    from rigd.identify import staircase
+
+    m = load(toml).model
+    assert m is not None
+    st = staircase.identify(staircase.plateaus(log))
+    f_max = m.mass_kg * m.g_m_s2 * m.l_m_m / (st["hover_share"] * m.l_t_m)
+    found["f_max_n"] = (f_max, f_max * st["hover_share_sigma"] / st["hover_share"])
+    found["thrust_k"] = (st["curve_k"], st["curve_k_sigma"])
+    k_written = round(min(0.95, max(0.0, st["thrust_k"])), 3)
+    update_config(toml, {"model": {"f_max_n": f_max, "thrust_k": k_written}}, "bench")
+
+
+def identify_steps(toml: Path, log: Path, found: dict[str, Any]) -> None:
+    """`rigd identify --write` of steps: the motor lag, and the steps it kept."""
+    from rigd.identify import motorlag
+
+    m = load(toml).model
+    assert m is not None and m.j_kgm2 is not None and m.k_v is not None and m.k_a is not None
+    plant = motorlag.beam(
+        m.j_kgm2, m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m, m.k_v, m.k_a, m.curve_k
+    )
+    windows, skipped = motorlag.step_windows(log)
+    lag = motorlag.identify(plant, windows)
+    found["motor_tau_s"] = (lag["motor_tau_s"], lag["motor_tau_sigma"])
+    found["steps_kept"], found["steps_left_out"] = lag["steps"], skipped
+    update_config(toml, {"model": {"motor_tau_s": lag["motor_tau_s"]}}, "bench")
+
+
+# each experiment, then its identify: the next one flies what the earlier found
+EXPERIMENTS = (
+    ("free-swing", [], identify_swing),
+    ("staircase", [], identify_staircase),
+    ("steps", ["--dwell-s", "2.5"], identify_steps),  # the gentle steps: 20↔35…90°
+)
+
+
+def tune_stand(toml: Path, restarts: int, maxiter: int, seed: int) -> dict[str, Any]:
+    from rigd.cli.tune import _write
+    from rigd.tune.search import tune
+    from rigd.tune.tuner import step_metrics
+
+    cfg = load(toml)
+    plant, loop = plant_of(cfg, False, str(toml)), loop_of(cfg)
+    sc = scenario_of(cfg, 2.0)
+    t0 = time.perf_counter()
+    result = tune(plant, loop, sc, seed=seed, restarts=restarts, maxiter=maxiter)
+    wall = time.perf_counter() - t0
+    predicted = step_metrics(result.gains, plant, loop)
+    _write(toml, result.gains, plant.hover_gain, sc)
+    return {
+        "wall_s": round(wall, 1),
+        "gains": result.gains,
+        "confirmed": result.confirmed,
+        "predicted": {k: predicted[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")},
+        "predicted_range": predicted["noise"],
+    }
+
+
+def fly_step(toml: Path) -> dict[str, Any]:
+    """`rigd experiment step-from-rest` (0→90°) with the config's gains, measured on
+    the simulator's true angle."""
+    cfg = load(toml)
+    exp = StepFromRest(90.0, hold_s=4.0, max_wait_s=60.0)
+    sink = MemorySink()
+    rig = VirtualRig(cfg, None, sink=sink, experiment=exp)
+    truth: list[tuple[float, float]] = []
+    while not rig.runner.finished:
+        rig.step()
+        if exp.stepped_at is not None and rig.runner.state.name == "RUN":
+            truth.append((rig.clock.t_ns / 1e9, rig.device.plant.s.theta))
+    if not truth:
+        return {"faults": _faults(sink.events), "flown": None}
+    tracker = StepTracker(truth[0][0], truth[0][1], math.pi / 2)
+    for t, th in truth:
+        tracker.add(t, th)
+    m = tracker.metrics()
+    return {
+        "faults": _faults(sink.events),
+        "flown": {k: m[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")},
+    }
+
+
+def limit_of(stand: population.Stand) -> dict[str, float]:
+    """The stand's own limit: the time-optimal 0→90° on its true beam."""
+    from rigd.cli.tune import plant_of
+    from rigd.tune.limit import time_optimal
+
+    lim = time_optimal(plant_of(stand.apply(RigConfig()), True, "sim"))
+    return {"settling_s": lim.settling_s, "burst_s": lim.full_s, "coast_s": lim.coast_s}
+
+
+# What "found" means, per parameter: within this of the truth (relative; k absolute)
+TOLERANCE = {"j_kgm2": 0.02, "f_max_n": 0.05, "thrust_k": 0.05, "motor_tau_s": 0.20}
+
+
+def judge(r: dict[str, Any]) -> dict[str, Any]:
+    """One stand against the issue's criteria: the experiments without FAULT, the
+    parameters within TOLERANCE and within 2σ (the coverage of a reported 95 %
+    interval), the flown step inside the predicted range, overshoot ≤ 2 %,
+    settling ≤ 2× the stand's limit."""
+    out: dict[str, Any] = {
+        "experiments_safe": all(not e["faults"] for e in r["experiments"].values()),
+    }
+    found, truth = r.get("identified", {}), r["truth"]
+    within, covered = {}, {}
+    for key, tol in TOLERANCE.items():
+        if key not in found:
+            continue
+        value, sigma, true = found[key]["value"], found[key]["sigma"], truth[key]
+        err = value - true if key == "thrust_k" else (value - true) / true
+        within[key] = abs(err) <= tol
+        covered[key] = abs(value - true) <= 2.0 * sigma
+    out["within_tolerance"], out["covered_2sigma"] = within, covered
+    flown = (r.get("step") or {}).get("flown")
+    pred = (r.get("tune") or {}).get("predicted_range")
+    if flown and pred and flown["settling_time_s"] is not None:
+        lo, hi = pred["overshoot_pct"]
+        out["overshoot_in_range"] = lo - 0.5 <= flown["overshoot_pct"] <= hi + 0.5
+        lo, hi = pred["settling_time_s"]
+        out["settling_in_range"] = lo - 0.05 <= flown["settling_time_s"] <= hi + 0.05
+        out["overshoot_le_2pct"] = flown["overshoot_pct"] <= 2.0
+        out["settling_ratio_to_limit"] = flown["settling_time_s"] / r["limit"]["settling_s"]
+        out["settling_le_2x_limit"] = out["settling_ratio_to_limit"] <= 2.0
+    else:
+        out["step_flown"] = False
+    return out
+
+
+def truth_of(stand: population.Stand) -> dict[str, float]:
+    p = stand.apply(RigConfig()).sim.plant
+    return {
+        "j_kgm2": p.j_kgm2,
+        "k_v": p.k_v,
+        "k_a": p.k_a,
+        "f_max_n": p.f_max_n,
+        "thrust_k": p.thrust_k,
+        "motor_tau_s": p.motor_tau_s,
+    }
+
+
+def chain(seed: int, restarts: int, maxiter: int) -> dict[str, Any]:
+    stand = population.draw(seed)
+    cfg = stand.apply(RigConfig())
+    p = cfg.sim.plant
+    out: dict[str, Any] = {"seed": seed, "drawn": stand.drawn, "truth": truth_of(stand)}
+    out["limit"] = limit_of(stand)
+    with tempfile.TemporaryDirectory() as tmp:
+        toml = Path(tmp) / "rig.toml"
+        toml.write_text(stand.toml())
+        known = {
+            "mass_kg": p.mass_kg,
+            "l_m_m": p.l_m_m,
+            "l_t_m": p.l_t_m,
+            "f_max_n": round(p.f_max_n * DATASHEET_ERROR, 3),
+        }
+        update_config(toml, {"model": known}, "a scale, a tape measure, a datasheet")
+        found: dict[str, Any] = {}
+        out["experiments"] = {}
+        for kind, extra, identify in EXPERIMENTS:
+            log = Path(tmp) / f"{kind}.mcap"
+            out["experiments"][kind] = experiment(toml, kind, log, extra)
+            try:
+                identify(toml, log, found)
+            except (ValueError, RuntimeError) as exc:
+                out["identify_error"] = f"{kind}: {exc}"
+                return out
+        out["identified"] = {
+            k: v if not isinstance(v, tuple) else {"value": v[0], "sigma": v[1]}
+            for k, v in found.items()
+        }
+        out["tune"] = tune_stand(toml, restarts, maxiter, seed=1)
+        out["step"] = fly_step(toml)
+    return out
+
+
+def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """How many stands meet each criterion, the coverage over every identified
+    parameter, and the worst stand (the one failing most) with its draw."""
+    judged = [r["judged"] for r in results]
+    flags = ("experiments_safe", "overshoot_le_2pct", "settling_le_2x_limit")
+    flags += ("overshoot_in_range", "settling_in_range")
+    counts = {f: sum(bool(j.get(f)) for j in judged) for f in flags}
+    cover = [ok for j in judged for ok in j["covered_2sigma"].values()]
+    within = [ok for j in judged for ok in j["within_tolerance"].values()]
+
+    def failures(j: dict[str, Any]) -> int:
+        bad = sum(not j.get(f, False) for f in flags)
+        return bad + sum(not ok for ok in j["covered_2sigma"].values())
+
+    worst = max(results, key=lambda r: failures(r["judged"]))
+    return {
+        "stands": len(results),
+        "meeting": counts,
+        "parameters_covered_2sigma": f"{sum(cover)}/{len(cover)}",
+        "parameters_within_tolerance": f"{sum(within)}/{len(within)}",
+        "worst": {"seed": worst["seed"], "judged": worst["judged"], "truth": worst["truth"]},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--first", type=int, default=0)
+    ap.add_argument("--stands", type=int, default=20)
+    ap.add_argument("--restarts", type=int, default=8)
+    ap.add_argument("--maxiter", type=int, default=60)
+    ap.add_argument("--out", type=Path, default=HERE / "results" / "population_chain.json")
+    args = ap.parse_args()
+    results = []
+    for seed in range(args.first, args.first + args.stands):
+        t0 = time.perf_counter()
+        r = chain(seed, args.restarts, args.maxiter)
+        r["wall_s"] = round(time.perf_counter() - t0, 1)
+        r["judged"] = judge(r)
+        results.append(r)
+        print(
+            json.dumps({k: r.get(k) for k in ("seed", "experiments", "step", "wall_s")}), flush=True
+        )
+    doc = {
+        "machine": platform.platform(),
+        "budget": {"restarts": args.restarts, "maxiter": args.maxiter},
+        "tolerance": TOLERANCE,
+        "summary": summary(results),
+        "stands": results,
+    }
+    args.out.write_text(json.dumps(doc, indent=1, default=str))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""The stand's own limit: the fastest 0→target step its motor allows.
+
+A PID's step is judged against what the beam could do at all: full thrust,
+then none (gravity brakes: thrust never pulls down), then the thrust that holds
+the target. Over the two switching times this bang–coast–hold is the
+time-optimal step for a throttle in [0, 1] (Pontryagin: bang–bang, the second
+bang the floor), here searched on a grid in one batch of the same beam the
+tune flies (rigd.core.beam), with the motor's lag and the thrust curve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rigd.core import beam
+from rigd.core.beam import Arr
+from rigd.tune.tuner import Plant
+
+DT_S = 0.001
+GRID = 24  # per switching time, per pass
+CAPS = (1.0, 0.7, 0.5, 0.35, 0.25)  # the bursts' thrust, of full
+STAY_S = 0.3  # in the band this long, open loop, counts as settled
+
+
+@dataclass(frozen=True)
+class Limit:
+    settling_s: float  # into the 2 % band to stay, from the step
+    full_s: float  # the burst for this long...
+    coast_s: float  # ...then none for this long, then the thrust that holds
+    burst_share: float = 1.0  # the burst's thrust, of full
+
+
+def time_optimal(plant: Plant, target_deg: float = 90.0, window_s: float = 2.0) -> Limit:
+    """The bang–coast–hold step from rest at 0 to ``target_deg`` that settles in
+    the 2 % band soonest. Its burst may be below full thrust: with a motor's lag
+    the fastest burst is not always the strongest (the true optimum pulses the
+    throttle), so each cap of CAPS is searched and the best kept, which also
+    makes a stronger motor's limit never the slower one."""
+    best: Limit | None = None
+    for cap in CAPS:
+        lim = _capped(plant, math.radians(target_deg), window_s, cap)
+        best = lim if best is None or lim.settling_s < best.settling_s else best
+    assert best is not None
+    return best
+
+
+def _capped(plant: Plant, target: float, window_s: float, cap: float) -> Limit:
+    """The best bang–coast–hold whose burst gives ``cap`` of full thrust: the burst
+    whose coast peaks at the target (every millisecond of burst), then finer grids
+    around it and every switch to the hold before that peak."""
+    u_burst = float(beam.throttle_for(plant.curve_k, cap, math.sqrt))
+    full_s, peak_s = _burst(plant, target, window_s, u_burst)
+    full, coast = (full_s * 0.7, full_s * 1.05), (0.0, peak_s - full_s)
+    best = _search(plant, target, window_s, u_burst, full, coast)
+    for _ in range(2):
+        d_full, d_coast = (full[1] - full[0]) / GRID, (coast[1] - coast[0]) / GRID
+        full = (max(0.0, best.full_s - 2 * d_full), best.full_s + 2 * d_full)
+        coast = (max(0.0, best.coast_s - 2 * d_coast), best.coast_s + 2 * d_coast)
+        best = _search(plant, target, window_s, u_burst, full, coast)
+    return replace(best, burst_share=cap)
+
+
+def _beam(plant: Plant, n: int) -> beam.Beam[Arr]:
+    def col(x: float) -> Arr:
+        return np.full(n, x)
+
+    p = plant
+    return beam.Beam.of_torques(
+        col(p.j_kgm2),
+        col(p.mgl_nm),
+        col(p.thrust_nm),
+        col(p.k_v),
+        col(p.k_a),
+        col(p.motor_tau_s),
+        p.curve_column(n),
+    )
+
+
+def _burst(plant: Plant, target: float, window_s: float, u_burst: float) -> tuple[float, float]:
+    """The burst (s) at ``u_burst`` whose coast peaks at ``target``, and the peak's time."""
+    t_full = np.arange(1, round(window_s / 2 / DT_S)) * DT_S
+    n = t_full.size
+    b = _beam(plant, n)
+    decay_half = np.full(n, math.exp(-0.5 * DT_S / max(plant.motor_tau_s, 1e-9)))
+    theta, omega, u_m = np.zeros(n), np.zeros(n), np.zeros(n)
+    peak, peak_t = np.zeros(n), np.zeros(n)
+    for k in range(round(window_s / DT_S)):
+        t = k * DT_S
+        u = np.where(t < t_full, u_burst, 0.0)
+        theta, omega, u_m = beam.step(b, theta, omega, u_m, u, decay_half, DT_S, np.sin)
+        higher = theta > peak
+        peak, peak_t = np.where(higher, theta, peak), np.where(higher, t + DT_S, peak_t)
+    i = int(np.argmin(np.abs(peak - target)))
+    return float(t_full[i]), float(peak_t[i])
+
+
+def _search(
+    plant: Plant,
+    target: float,
+    window_s: float,
+    u_burst: float,
+    full: tuple[float, float],
+    coast: tuple[float, float],
+) -> Limit:
+    f, c = np.meshgrid(np.linspace(*full, GRID), np.linspace(*coast, GRID))
+    t_full, t_coast = f.ravel(), c.ravel()
+    n = t_full.size
+    b = _beam(plant, n)
+    hold = float(beam.throttle_for(plant.curve_k, plant.hover_gain * math.sin(target), math.sqrt))
+    decay_half = np.full(n, math.exp(-0.5 * DT_S / max(plant.motor_tau_s, 1e-9)))
+    theta, omega, u_m = np.zeros(n), np.zeros(n), np.zeros(n)
+    band = 0.02 * target
+    inside_since = np.full(n, math.inf)  # when the current stay in the band began
+    settled = np.full(n, math.inf)
+    for k in range(round(window_s / DT_S)):
+        t = k * DT_S
+        u = np.where(t < t_full, u_burst, np.where(t < t_full + t_coast, 0.0, hold))
+        theta, omega, u_m = beam.step(b, theta, omega, u_m, u, decay_half, DT_S, np.sin)
+        inside = np.abs(theta - target) <= band
+        inside_since = np.where(inside, np.minimum(inside_since, t + DT_S), math.inf)
+        # open loop at 90° the beam balances on nothing: a stay of STAY_S is what
+        # a holding controller then takes over (the PID must then hold, not land)
+        stayed = inside & (t + DT_S - inside_since >= STAY_S)
+        settled = np.where(stayed, np.minimum(settled, inside_since), settled)
+    i = int(np.argmin(settled))
+    return Limit(float(settled[i]), float(t_full[i]), float(t_coast[i]))

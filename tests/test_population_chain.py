@@ -1,0 +1,57 @@
+"""The chain from a new stand to flying gains, on the suite's drawn stands: the
+code path of bench/population_chain.py (which runs it on twenty, with the full
+search budget), here with a small budget.
+
+What a builder knows is a scale, a tape measure and a datasheet (F_max 30 %
+off); the free swing, the staircase and the steps each fly what the ones before
+them found, `identify` writes each into rig.toml, `rigd tune` tunes, and the
+tuned step is flown and measured on the simulator's true angle.
+
+This asserts what the chain holds on every stand today: the experiments end
+without FAULT and within 10° of their highest setpoint, J, F_max and the thrust
+curve are found (J within 2 %, F_max within 5 %, k within 0.05), the tuned step
+flies without FAULT and overshoots less than 10 %, and the stand's limit is a
+real step. The issue's further goals (the motor lag within 20 %, overshoot
+≤ 2 %, settling in the predicted range, uncertainties that cover) are the
+bench's to measure: they do not hold yet
+(docs/stands.md, "The chain on the population")."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from types import ModuleType
+
+import pytest
+from test_population import SUITE_STANDS
+
+from conftest import ROOT
+
+
+def _bench() -> ModuleType:
+    path = ROOT / "bench" / "population_chain.py"
+    spec = importlib.util.spec_from_file_location("population_chain", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("population_chain", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.long(60)
+@pytest.mark.parametrize("seed", SUITE_STANDS)
+def test_the_chain_on_a_drawn_stand(seed: int) -> None:
+    bench = _bench()
+    r = bench.chain(seed, restarts=2, maxiter=8)
+    assert "identify_error" not in r, r.get("identify_error")
+    for kind, flight in r["experiments"].items():
+        assert flight["faults"] == [], (kind, flight)
+    assert r["experiments"]["staircase"]["true_peak_deg"] < 100.0
+    assert r["experiments"]["steps"]["true_peak_deg"] < 100.0
+    judged = bench.judge(r)
+    within = judged["within_tolerance"]
+    assert within["j_kgm2"] and within["f_max_n"] and within["thrust_k"], r["identified"]
+    step = r["step"]
+    assert step["faults"] == [] and step["flown"]["overshoot_pct"] < 10.0, step
+    assert 0.1 < r["limit"]["settling_s"] < math.inf
