@@ -11,7 +11,7 @@ tune flies (rigd.core.beam), with the motor's lag and the thrust curve.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,30 +37,28 @@ def time_optimal(plant: Plant, target_deg: float = 90.0, window_s: float = 2.0) 
     """The bang–coast–hold step from rest at 0 to ``target_deg`` that settles in
     the 2 % band soonest. Its burst may be below full thrust: with a motor's lag
     the fastest burst is not always the strongest (the true optimum pulses the
-    throttle), so each cap of CAPS is searched and the best kept, which also
-    makes a stronger motor's limit never the slower one."""
-    best: Limit | None = None
-    for cap in CAPS:
-        lim = _capped(plant, math.radians(target_deg), window_s, cap)
-        best = lim if best is None or lim.settling_s < best.settling_s else best
-    assert best is not None
-    return best
+    throttle), so each cap of CAPS is searched (all in one batch) and the best
+    kept, which also makes a stronger motor's limit never the slower one.
 
-
-def _capped(plant: Plant, target: float, window_s: float, cap: float) -> Limit:
-    """The best bang–coast–hold whose burst gives ``cap`` of full thrust: the burst
-    whose coast peaks at the target (every millisecond of burst), then finer grids
-    around it and every switch to the hold before that peak."""
-    u_burst = float(beam.throttle_for(plant.curve_k, cap, math.sqrt))
-    full_s, peak_s = _burst(plant, target, window_s, u_burst)
-    full, coast = (full_s * 0.7, full_s * 1.05), (0.0, peak_s - full_s)
-    best = _search(plant, target, window_s, u_burst, full, coast)
+    Per cap: the burst whose coast peaks at the target (every millisecond of
+    burst), then grids around it and every switch to the hold before that peak,
+    then two finer grids around the best."""
+    target = math.radians(target_deg)
+    u_caps = np.array([float(beam.throttle_for(plant.curve_k, c, math.sqrt)) for c in CAPS])
+    full_s, peak_s = _burst(plant, target, window_s, u_caps)
+    # a stay of STAY_S after the latest peak, and some: the rest flies nothing new
+    window_s = min(window_s, float(np.max(peak_s)) + STAY_S + 0.2)
+    full = np.stack([full_s * 0.7, full_s * 1.05], axis=1)
+    coast = np.stack([np.zeros_like(full_s), peak_s - full_s], axis=1)
+    best = _search(plant, target, window_s, u_caps, full, coast)
     for _ in range(2):
-        d_full, d_coast = (full[1] - full[0]) / GRID, (coast[1] - coast[0]) / GRID
-        full = (max(0.0, best.full_s - 2 * d_full), best.full_s + 2 * d_full)
-        coast = (max(0.0, best.coast_s - 2 * d_coast), best.coast_s + 2 * d_coast)
-        best = _search(plant, target, window_s, u_burst, full, coast)
-    return replace(best, burst_share=cap)
+        d_full = (full[:, 1] - full[:, 0]) / GRID
+        d_coast = (coast[:, 1] - coast[:, 0]) / GRID
+        full = np.stack([np.maximum(0.0, best[1] - 2 * d_full), best[1] + 2 * d_full], axis=1)
+        coast = np.stack([np.maximum(0.0, best[2] - 2 * d_coast), best[2] + 2 * d_coast], axis=1)
+        best = _search(plant, target, window_s, u_caps, full, coast)
+    i = int(np.argmin(best[0]))
+    return Limit(float(best[0][i]), float(best[1][i]), float(best[2][i]), CAPS[i])
 
 
 def _beam(plant: Plant, n: int) -> beam.Beam[Arr]:
@@ -79,9 +77,11 @@ def _beam(plant: Plant, n: int) -> beam.Beam[Arr]:
     )
 
 
-def _burst(plant: Plant, target: float, window_s: float, u_burst: float) -> tuple[float, float]:
-    """The burst (s) at ``u_burst`` whose coast peaks at ``target``, and the peak's time."""
-    t_full = np.arange(1, round(window_s / 2 / DT_S)) * DT_S
+def _burst(plant: Plant, target: float, window_s: float, u_caps: Arr) -> tuple[Arr, Arr]:
+    """Per cap, the burst (s) whose coast peaks nearest ``target``, and the peak's time."""
+    bursts = np.arange(1, round(window_s / 2 / DT_S)) * DT_S
+    m, caps = bursts.size, u_caps.size
+    t_full, u_burst = np.tile(bursts, caps), np.repeat(u_caps, m)
     n = t_full.size
     b = _beam(plant, n)
     decay_half = np.full(n, math.exp(-0.5 * DT_S / max(plant.motor_tau_s, 1e-9)))
@@ -93,20 +93,32 @@ def _burst(plant: Plant, target: float, window_s: float, u_burst: float) -> tupl
         theta, omega, u_m = beam.step(b, theta, omega, u_m, u, decay_half, DT_S, np.sin)
         higher = theta > peak
         peak, peak_t = np.where(higher, theta, peak), np.where(higher, t + DT_S, peak_t)
-    i = int(np.argmin(np.abs(peak - target)))
-    return float(t_full[i]), float(peak_t[i])
+        if k % 50 == 0 and np.all((t > t_full) & (omega < 0.0)):
+            break  # every coast is past its peak
+    i = np.argmin(np.abs(peak - target).reshape(caps, m), axis=1) + np.arange(caps) * m
+    return t_full[i], peak_t[i]
 
 
 def _search(
     plant: Plant,
     target: float,
     window_s: float,
-    u_burst: float,
-    full: tuple[float, float],
-    coast: tuple[float, float],
-) -> Limit:
-    f, c = np.meshgrid(np.linspace(*full, GRID), np.linspace(*coast, GRID))
-    t_full, t_coast = f.ravel(), c.ravel()
+    u_caps: Arr,
+    full: Arr,
+    coast: Arr,
+) -> tuple[Arr, Arr, Arr]:
+    """Per cap (a row of ``full`` and ``coast``: each its range), the bang–coast–hold
+    on a GRID × GRID grid that settles soonest: (settling, burst, coast) per cap."""
+    grids = [
+        np.meshgrid(
+            np.linspace(float(full[c, 0]), float(full[c, 1]), GRID),
+            np.linspace(float(coast[c, 0]), float(coast[c, 1]), GRID),
+        )
+        for c in range(u_caps.size)
+    ]
+    t_full = np.concatenate([f.ravel() for f, _ in grids])
+    t_coast = np.concatenate([c.ravel() for _, c in grids])
+    u_burst = np.repeat(u_caps, GRID * GRID)
     n = t_full.size
     b = _beam(plant, n)
     hold = float(beam.throttle_for(plant.curve_k, plant.hover_gain * math.sin(target), math.sqrt))
@@ -125,5 +137,6 @@ def _search(
         # a holding controller then takes over (the PID must then hold, not land)
         stayed = inside & (t + DT_S - inside_since >= STAY_S)
         settled = np.where(stayed, np.minimum(settled, inside_since), settled)
-    i = int(np.argmin(settled))
-    return Limit(float(settled[i]), float(t_full[i]), float(t_coast[i]))
+    per = GRID * GRID
+    i = np.argmin(settled.reshape(u_caps.size, per), axis=1) + np.arange(u_caps.size) * per
+    return settled[i], t_full[i], t_coast[i]
