@@ -2,8 +2,8 @@
 
 Plain command, not a test:
 
-    python bench/population_chain.py --stands 20                 # the committed run
-    python bench/population_chain.py --first 5 --stands 2 --restarts 4 --maxiter 20
+    python bench/population_chain.py --stands 20 --restarts 4 --maxiter 20   # the committed run
+    python bench/population_chain.py --stands 20             # rigd tune's own budget (8 × 30)
 
 For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
 new stand, as the daemon's runner flies it against the simulated rig:
@@ -338,8 +338,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--stands", type=int, default=20)
-    ap.add_argument("--restarts", type=int, default=8)
-    ap.add_argument("--maxiter", type=int, default=60)
+    from rigd.tune.search import MAXITER, RESTARTS
+
+    ap.add_argument("--restarts", type=int, default=RESTARTS)  # rigd tune's own budget
+    ap.add_argument("--maxiter", type=int, default=MAXITER)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "population_chain.json")
     args = ap.parse_args()
     results = []
