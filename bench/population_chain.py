@@ -38,7 +38,7 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from rigd.cli.experiment import build_parser, gentle, plan  # noqa: E402
+from rigd.cli.experiment import build_parser, flown  # noqa: E402
 from rigd.cli.tune import loop_of, plant_of, scenario_of  # noqa: E402
 from rigd.config import RigConfig, load  # noqa: E402
 from rigd.config.write import update_config  # noqa: E402
@@ -61,13 +61,7 @@ def experiment(toml: Path, kind: str, log: Path, extra: list[str] | None = None)
     """One `rigd experiment KIND` on the simulated clock, logged to ``log``, as the
     CLI makes it (its gentle gains too)."""
     args = build_parser().parse_args([kind, *(extra or [])])
-    control, exp, duration = plan(args)
-    cfg = load(toml)
-    if args.gains == "gentle":
-        control = {**gentle(kind, cfg.model), **control}
-    cfg = cfg.model_validate(
-        {**cfg.model_dump(), "control": {**cfg.control.model_dump(), **control}}
-    )
+    cfg, exp, duration = flown(args, load(toml))
     meta = run_metadata(cfg, "virtual", WALL0, duration, kind)
     sink = McapSink(log, meta, WALL0, block_when_full=True)
     memory = MemorySink()

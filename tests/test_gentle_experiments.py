@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from rigd.cli.experiment import GENTLE_MIN_RAD_S, build_parser, gentle, gentle_rad_s, plan
+from rigd.cli.experiment import GENTLE_MIN_RAD_S, build_parser, flown, gentle, gentle_rad_s
 from rigd.config import ModelConfig, RigConfig
 from rigd.core.sink import MemorySink
 from rigd.sim import population
@@ -45,13 +45,7 @@ def _staircase(gains: str, seed: int = NEW_STAND, **safety: float) -> tuple[list
             "safety": {**stand.safety.model_dump(), **safety},
         }
     )
-    args = build_parser().parse_args(["staircase", "--gains", gains])
-    control, _, duration = plan(args)
-    if args.gains == "gentle":
-        control = {**gentle("staircase", cfg.model), **control}
-    cfg = cfg.model_validate(
-        {**cfg.model_dump(), "control": {**cfg.control.model_dump(), **control}}
-    )
+    cfg, _, duration = flown(build_parser().parse_args(["staircase", "--gains", gains]), cfg)
     sink = MemorySink()
     rig = VirtualRig(cfg, duration, sink=sink)
     peak = 0.0

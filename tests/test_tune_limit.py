@@ -10,28 +10,21 @@ import numpy as np
 
 from rigd.cli.tune import plant_of
 from rigd.config import RigConfig
-from rigd.core import beam
+from rigd.tune.batch import per_inertia, step_plant
 from rigd.tune.limit import DT_S, STAY_S, time_optimal
 
 
 def _fly(plant, burst: float, full_s: float, coast_s: float, hold: float, window_s: float = 1.5):  # type: ignore[no-untyped-def]
-    b = beam.Beam.of_torques(
-        plant.j_kgm2,
-        plant.mgl_nm,
-        plant.thrust_nm,
-        plant.k_v,
-        plant.k_a,
-        plant.motor_tau_s,
-        plant.curve_k,
-    )
-    decay_half = math.exp(-0.5 * DT_S / plant.motor_tau_s)
-    th = om = um = 0.0
+    """The step flown again, one beam stepped a millisecond at a time."""
+    b = per_inertia(plant.columns(1))
+    decay_half = np.full(1, math.exp(-0.5 * DT_S / plant.motor_tau_s))
+    th, om, um = np.zeros(1), np.zeros(1), np.zeros(1)
     out = []
     for k in range(round(window_s / DT_S)):
         t = k * DT_S
-        u = burst if t < full_s else 0.0 if t < full_s + coast_s else hold
-        th, om, um = beam.step(b, th, om, um, u, decay_half, DT_S, math.sin)
-        out.append(th)
+        u = np.full(1, burst if t < full_s else 0.0 if t < full_s + coast_s else hold)
+        th, om, um = step_plant(b, th, om, um, u, decay_half, DT_S)
+        out.append(float(th[0]))
     return np.array(out)
 
 

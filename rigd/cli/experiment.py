@@ -29,7 +29,7 @@ from typing import Any
 
 from rigd.cli.run import _run, load_config
 from rigd.cli.run import build_parser as run_parser
-from rigd.config import ModelConfig
+from rigd.config import ModelConfig, RigConfig
 from rigd.core.experiments import Experiment, FreeSwing, StepFromRest
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
@@ -87,11 +87,12 @@ def gentle(kind: str, model: ModelConfig | None) -> dict[str, Any]:
     if kind not in ("staircase", "steps") or model is None or model.j_kgm2 is None:
         return {}
     per_torque = model.j_kgm2 / (model.f_max_n * model.l_t_m)
-    kp = per_torque * gentle_rad_s(model) ** 2
+    omega = gentle_rad_s(model)
+    kp = per_torque * omega**2
     out: dict[str, Any] = {
         "kp": round(kp, 5),
-        "ki": round(kp * 1.0, 5),
-        "kd": round(2.0 * GENTLE_ZETA * per_torque * gentle_rad_s(model), 5),
+        "ki": round(kp, 5),  # the integrator's zero at 1 rad/s
+        "kd": round(2.0 * GENTLE_ZETA * per_torque * omega, 5),
         "i_band_deg": 180.0,
         "mode": "pid",
     }
@@ -123,22 +124,30 @@ def plan(args: argparse.Namespace) -> tuple[dict[str, Any], Experiment | None, f
     return {"profile": profile}, None, len(angles) * args.dwell_s + 8.0
 
 
+def flown(
+    args: argparse.Namespace, cfg: RigConfig
+) -> tuple[RigConfig, Experiment | None, float | None]:
+    """``cfg`` as the experiment of ``args`` flies it (its plan's control, and the
+    gentle gains where they apply), its experiment and its duration."""
+    control, experiment, duration = plan(args)
+    if args.gains == "gentle":
+        control = {**gentle(args.kind, cfg.model), **control}
+    cfg = cfg.model_validate(
+        {**cfg.model_dump(), "control": {**cfg.control.model_dump(), **control}}
+    )
+    return cfg, experiment, duration
+
+
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     stream = configure(args.log_format)
-    control, experiment, duration = plan(args)
-    if args.duration is None:
-        args.duration = duration
     try:
-        cfg = load_config(args)
-        if args.gains == "gentle":
-            control = {**gentle(args.kind, cfg.model), **control}
-        cfg = cfg.model_validate(
-            {**cfg.model_dump(), "control": {**cfg.control.model_dump(), **control}}
-        )
+        cfg, experiment, duration = flown(args, load_config(args))
     except (ConfigError, ValueError) as exc:
         print(f"rigd experiment: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE
+    if args.duration is None:
+        args.duration = duration
     try:
         return asyncio.run(_run(cfg, args, experiment))
     finally:

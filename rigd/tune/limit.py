@@ -17,6 +17,7 @@ import numpy as np
 
 from rigd.core import beam
 from rigd.core.beam import Arr
+from rigd.tune.batch import per_inertia
 from rigd.tune.tuner import Plant
 
 DT_S = 0.001
@@ -62,19 +63,7 @@ def time_optimal(plant: Plant, target_deg: float = 90.0, window_s: float = 2.0) 
 
 
 def _beam(plant: Plant, n: int) -> beam.Beam[Arr]:
-    def col(x: float) -> Arr:
-        return np.full(n, x)
-
-    p = plant
-    return beam.Beam.of_torques(
-        col(p.j_kgm2),
-        col(p.mgl_nm),
-        col(p.thrust_nm),
-        col(p.k_v),
-        col(p.k_a),
-        col(p.motor_tau_s),
-        p.curve_column(n),
-    )
+    return per_inertia(plant.columns(n))
 
 
 def _burst(plant: Plant, target: float, window_s: float, u_caps: Arr) -> tuple[Arr, Arr]:

@@ -81,6 +81,11 @@ class Plant:
     def curve_k(self) -> float | None:
         return self.thrust_k or None
 
+    def columns(self, n: int) -> BeamModel:
+        """``n`` loops of this beam, as the batch takes them."""
+        cols = {name: np.full(n, getattr(self, name)) for name in PERTURBED}
+        return BeamModel(**cols, thrust_k=self.curve_column(n))
+
     def curve_column(self, n: int) -> Arr | None:
         """The thrust curve's k for ``n`` loops (None: linear, no arithmetic)."""
         return None if self.curve_k is None else np.full(n, self.thrust_k)
@@ -202,8 +207,7 @@ def _nominal(gains: dict[str, float], plant: Plant, n: int) -> tuple[Gains, Beam
         math.radians(gains["i_band_deg"]),
     )
     g = Gains(*(np.full(n, v) for v in values))
-    cols = {name: np.full(n, getattr(plant, name)) for name in PERTURBED}
-    return g, BeamModel(**cols, thrust_k=plant.curve_column(n))
+    return g, plant.columns(n)
 
 
 def step_metrics(
