@@ -2,8 +2,14 @@
 
 Plain command, not a test:
 
-    python bench/population_chain.py --stands 20 --restarts 4 --maxiter 20   # the committed run
     python bench/population_chain.py --stands 20             # rigd tune's own budget (8 × 30)
+    python bench/population_chain.py --stands 20 --restarts 4 --maxiter 20   # a quicker one
+
+In two halves on two cores, joined afterwards (the committed run):
+
+    python bench/population_chain.py --first 0 --stands 10 --seeds-on 0 1 2 --out a.json
+    python bench/population_chain.py --first 10 --stands 10 --seeds-on 10 11 --out b.json
+    python bench/population_chain.py --merge a.json b.json
 
 For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
 new stand, as the daemon's runner flies it against the simulated rig:
@@ -165,10 +171,12 @@ EXPERIMENTS = (
 )
 
 
-def tune_stand(toml: Path, restarts: int, maxiter: int, seed: int) -> dict[str, Any]:
+def tune_stand(
+    toml: Path, restarts: int, maxiter: int, seed: int, write: bool = True
+) -> dict[str, Any]:
     from rigd.cli.tune import _write
     from rigd.tune.search import tune
-    from rigd.tune.tuner import step_metrics
+    from rigd.tune.tuner import models_range, step_metrics
 
     cfg = load(toml)
     plant, loop = plant_of(cfg, False, str(toml)), loop_of(cfg)
@@ -177,20 +185,27 @@ def tune_stand(toml: Path, restarts: int, maxiter: int, seed: int) -> dict[str, 
     result = tune(plant, loop, sc, seed=seed, restarts=restarts, maxiter=maxiter)
     wall = time.perf_counter() - t0
     predicted = step_metrics(result.gains, plant, loop)
-    _write(toml, result.gains, plant.hover_gain, sc)
+    if write:
+        _write(toml, result.gains, plant.hover_gain, sc)
     return {
         "wall_s": round(wall, 1),
         "gains": result.gains,
         "confirmed": result.confirmed,
         "predicted": {k: predicted[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")},
         "predicted_range": predicted["noise"],
+        "models_range": models_range(result.gains, plant, loop),
     }
 
 
-def fly_step(toml: Path) -> dict[str, Any]:
+def fly_step(toml: Path, device: str | None = None) -> dict[str, Any]:
     """`rigd experiment step-from-rest` (0→90°) with the config's gains, measured on
-    the simulator's true angle."""
+    the simulator's true angle; on the stand's own device, or on ``device``
+    ("ideal": the same beam, its attitude the truth plus noise)."""
     cfg = load(toml)
+    if device is not None:
+        data = cfg.model_dump()
+        data["sim"]["device"] = device
+        cfg = RigConfig.model_validate(data)
     exp = StepFromRest(90.0, hold_s=4.0, max_wait_s=60.0)
     sink = MemorySink()
     rig = VirtualRig(cfg, None, sink=sink, experiment=exp)
@@ -242,18 +257,34 @@ def judge(r: dict[str, Any]) -> dict[str, Any]:
         within[key] = abs(err) <= tol
         covered[key] = abs(value - true) <= 2.0 * sigma
     out["within_tolerance"], out["covered_2sigma"] = within, covered
-    flown = (r.get("step") or {}).get("flown")
     pred = (r.get("tune") or {}).get("predicted_range")
-    if flown and pred and flown["settling_time_s"] is not None:
-        lo, hi = pred["overshoot_pct"]
-        out["overshoot_in_range"] = lo - 0.5 <= flown["overshoot_pct"] <= hi + 0.5
-        lo, hi = pred["settling_time_s"]
-        out["settling_in_range"] = lo - 0.05 <= flown["settling_time_s"] <= hi + 0.05
-        out["overshoot_le_2pct"] = flown["overshoot_pct"] <= 2.0
-        out["settling_ratio_to_limit"] = flown["settling_time_s"] / r["limit"]["settling_s"]
-        out["settling_le_2x_limit"] = out["settling_ratio_to_limit"] <= 2.0
-    else:
-        out["step_flown"] = False
+    models = (r.get("tune") or {}).get("models_range") or {}
+    for key, suffix in (("step", ""), ("step_ideal", "_ideal")):
+        flown = (r.get(key) or {}).get("flown")
+        out.update({k + suffix: v for k, v in _judge_step(flown, pred, r["limit"]).items()})
+        over = models.get("overshoot_pct")
+        if flown and over:  # within what a model ±20 % flies
+            out["overshoot_in_models" + suffix] = flown["overshoot_pct"] <= over[1] + 0.5
+    settled = [p["settling_time_s"] for p in r.get("tune_seeds", {}).values()]
+    if len(settled) > 1 and None not in settled:
+        out["seeds_spread"] = max(settled) / min(settled) - 1.0
+        out["seeds_agree_5pct"] = out["seeds_spread"] <= 0.05
+    return out
+
+
+def _judge_step(
+    flown: dict[str, Any] | None, pred: dict[str, Any] | None, limit: dict[str, float]
+) -> dict[str, Any]:
+    """A flown step against the predicted range, 2 % overshoot and 2× the limit."""
+    if not flown or not pred or flown["settling_time_s"] is None:
+        return {"step_flown": False}
+    lo, hi = pred["overshoot_pct"]
+    out = {"overshoot_in_range": lo - 0.5 <= flown["overshoot_pct"] <= hi + 0.5}
+    lo, hi = pred["settling_time_s"]
+    out["settling_in_range"] = lo - 0.05 <= flown["settling_time_s"] <= hi + 0.05
+    out["overshoot_le_2pct"] = flown["overshoot_pct"] <= 2.0
+    out["settling_ratio_to_limit"] = flown["settling_time_s"] / limit["settling_s"]
+    out["settling_le_2x_limit"] = out["settling_ratio_to_limit"] <= 2.0
     return out
 
 
@@ -269,7 +300,7 @@ def truth_of(stand: population.Stand) -> dict[str, float]:
     }
 
 
-def chain(seed: int, restarts: int, maxiter: int) -> dict[str, Any]:
+def chain(seed: int, restarts: int, maxiter: int, seeds: int = 1) -> dict[str, Any]:
     stand = population.draw(seed)
     cfg = stand.apply(RigConfig())
     p = cfg.sim.plant
@@ -300,7 +331,11 @@ def chain(seed: int, restarts: int, maxiter: int) -> dict[str, Any]:
             for k, v in found.items()
         }
         out["tune"] = tune_stand(toml, restarts, maxiter, seed=1)
+        for other in range(2, 1 + seeds):  # the same tune from other seeds
+            again = tune_stand(toml, restarts, maxiter, seed=other, write=False)
+            out.setdefault("tune_seeds", {1: out["tune"]["predicted"]})[other] = again["predicted"]
         out["step"] = fly_step(toml)
+        out["step_ideal"] = fly_step(toml, "ideal")
     return out
 
 
@@ -308,9 +343,12 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     """How many stands meet each criterion, the coverage over every identified
     parameter, and the worst stand (the one failing most) with its draw."""
     judged = [r["judged"] for r in results]
-    flags = ("experiments_safe", "overshoot_le_2pct", "settling_le_2x_limit")
-    flags += ("overshoot_in_range", "settling_in_range")
-    counts = {f: sum(bool(j.get(f)) for j in judged) for f in flags}
+    flags: tuple[str, ...] = ("experiments_safe", "overshoot_le_2pct", "settling_le_2x_limit")
+    flags += ("overshoot_in_range", "settling_in_range", "overshoot_in_models")
+    ideal = tuple(f + "_ideal" for f in flags[1:])  # the chain without the sensor path
+    counts: dict[str, Any] = {f: sum(bool(j.get(f)) for j in judged) for f in flags + ideal}
+    seeded = [j["seeds_agree_5pct"] for j in judged if "seeds_agree_5pct" in j]
+    counts["seeds_agree_5pct"] = f"{sum(seeded)}/{len(seeded)}"
     cover = [ok for j in judged for ok in j["covered_2sigma"].values()]
     within = [ok for j in judged for ok in j["within_tolerance"].values()]
 
@@ -336,27 +374,43 @@ def main() -> None:
 
     ap.add_argument("--restarts", type=int, default=RESTARTS)  # rigd tune's own budget
     ap.add_argument("--maxiter", type=int, default=MAXITER)
+    ap.add_argument(
+        "--seeds-on", type=int, nargs="*", default=[0, 1, 2, 3, 4],
+        help="the stands also tuned from seeds 2 and 3",
+    )  # fmt: skip
     ap.add_argument("--out", type=Path, default=HERE / "results" / "population_chain.json")
+    ap.add_argument(
+        "--merge", type=Path, nargs="+", help="only join these runs' results into --out"
+    )
     args = ap.parse_args()
+    if args.merge:
+        parts = [json.loads(f.read_text()) for f in args.merge]
+        results = sorted((r for d in parts for r in d["stands"]), key=lambda r: r["seed"])
+        write(args.out, results, parts[0]["budget"])
+        return
     results = []
     for seed in range(args.first, args.first + args.stands):
         t0 = time.perf_counter()
-        r = chain(seed, args.restarts, args.maxiter)
+        r = chain(seed, args.restarts, args.maxiter, 3 if seed in args.seeds_on else 1)
         r["wall_s"] = round(time.perf_counter() - t0, 1)
         r["judged"] = judge(r)
         results.append(r)
         print(
             json.dumps({k: r.get(k) for k in ("seed", "experiments", "step", "wall_s")}), flush=True
         )
+    write(args.out, results, {"restarts": args.restarts, "maxiter": args.maxiter})
+
+
+def write(out: Path, results: list[dict[str, Any]], budget: dict[str, int]) -> None:
     doc = {
         "machine": platform.platform(),
-        "budget": {"restarts": args.restarts, "maxiter": args.maxiter},
+        "budget": budget,
         "tolerance": TOLERANCE,
         "summary": summary(results),
         "stands": results,
     }
-    args.out.write_text(json.dumps(doc, indent=1, default=str))
-    print(f"wrote {args.out}")
+    out.write_text(json.dumps(doc, indent=1, default=str))
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -56,6 +56,58 @@ def test_lost_frames_are_coasted_not_taken_for_late_ones() -> None:
     assert view.ppm == pytest.approx(200.0, abs=5.0)
 
 
+def soft_device_frames(n: int, seed: int = 1) -> list[tuple[int, int, int]]:
+    """(arrival, MCU µs, seq) of a soft-timed 200 Hz device (rigd.sim.timing): sampled
+    late by |N(0, 0.8 ms)|, a collector's 5 ms pause every 2 s (the frames due in it
+    sampled when it ends), over USB-CDC, its clock +200 ppm. Its timestamps are the
+    samples', so a late frame then an on-time one are under a period apart."""
+    from rigd.config import TimingConfig
+    from rigd.sim.timing import SoftLoop, UsbDelivery
+
+    cfg = TimingConfig(sample_jitter_us=800.0, pause_every_s=2.0, pause_ms=5.0, transport="usb")
+    soft = SoftLoop(cfg, np.random.default_rng(seed))
+    usb = UsbDelivery(cfg, np.random.default_rng(seed + 1))
+    out = []
+    for k in range(n):
+        sampled_ns = soft.sample_ns(k * PERIOD_NS)
+        arrival = usb.arrival_ns(round(sampled_ns / (1 + 200e-6)))
+        out.append((arrival, sampled_ns // 1000 % (1 << 32), k % 256))
+    return out
+
+
+def test_a_soft_timed_device_stays_locked_through_its_pauses() -> None:
+    """Five minutes of the soft-timed device: counted by the frames' sequence numbers
+    and a schedule that its late timestamps do not drag, the lock never restarts
+    once locked, coasts over nothing, and reads the clock's +200 ppm. (Counted from
+    each frame's timestamp, a late frame and the on-time one after it looked like a
+    repeat: 213 restarts in 10 minutes, locked 90 % of the time.)"""
+    lock = FrameLock(PERIOD_NS)
+    frames = soft_device_frames(60_000)
+    unlocked_after_lock = 0
+    for k, (arrival, t_us, seq) in enumerate(frames):
+        lock.feed(arrival, t_us, seq)
+        unlocked_after_lock += k > 2 * LOCK_AFTER and not lock.locked
+    view = lock.view()
+    assert unlocked_after_lock == 0 and view.locked and view.coasted == 0
+    assert view.ppm == pytest.approx(200.0, abs=20.0)
+
+
+def test_a_repeated_or_foreign_sequence_restarts_the_lock() -> None:
+    """A frame with the last one's sequence number (a repeat), or one whose MCU time
+    is far from the schedule its sequence says (a rebooted device), is no frame of
+    the locked run: the lock starts again."""
+    frames = device_frames(200, 0.0, 50_000)
+    for bad in ("repeat", "reboot"):
+        lock = FrameLock(PERIOD_NS)
+        for k, (arrival, t_us) in enumerate(frames[:-1]):
+            lock.feed(arrival, t_us, k % 256)
+        assert lock.locked
+        arrival, t_us = frames[-1]
+        seq = (len(frames) - 2) % 256 if bad == "repeat" else (len(frames) - 1) % 256
+        lock.feed(arrival, t_us + (0 if bad == "repeat" else 7_000_000), seq)
+        assert not lock.locked, bad
+
+
 def test_a_stall_does_not_move_the_lock_and_a_long_one_unlocks_it() -> None:
     """Five frames 30 ms late (the host stalled, then read them in a burst) leave the
     prediction where it was; frames that stop for ten periods unlock it; it locks

@@ -9,11 +9,13 @@ tuned step is flown and measured on the simulator's true angle.
 
 This asserts what the chain holds on every stand today: the experiments end
 without FAULT and within 10° of their highest setpoint, J, F_max and the thrust
-curve are found (J within 2 %, F_max within 5 %, k within 0.05), the tuned step
-flies without FAULT and overshoots less than 10 %, and the stand's limit is a
-real step. The issue's further goals (the motor lag within 20 %, overshoot
-≤ 2 %, settling in the predicted range, uncertainties that cover) are the
-bench's to measure: they do not hold yet
+curve are found (J within 2 %, F_max within 5 %, k within 0.05), the stand's
+limit is a real step, and the tuned step flies without FAULT: on the stand's
+ideal-device twin (the same beam, its attitude the truth plus noise) with
+≤ 2 % overshoot and inside the predicted range, and through the stand's own
+IMU with less than 10 %. The issue's further goals (the motor lag within 20 %,
+≤ 2 % through the IMU, settling within 2× the limit, uncertainties that cover)
+are the bench's to measure: they do not hold yet
 (docs/stands.md, "The chain on the population")."""
 
 from __future__ import annotations
@@ -52,6 +54,12 @@ def test_the_chain_on_a_drawn_stand(seed: int) -> None:
     judged = bench.judge(r)
     within = judged["within_tolerance"]
     assert within["j_kgm2"] and within["f_max_n"] and within["thrust_k"], r["identified"]
-    step = r["step"]
+    step, twin = r["step"], r["step_ideal"]
     assert step["faults"] == [] and step["flown"]["overshoot_pct"] < 10.0, step
+    assert twin["faults"] == [] and twin["flown"]["overshoot_pct"] <= 2.0, twin
+    predicted = r["tune"]["predicted_range"]
+    assert judged["overshoot_in_range_ideal"] and judged["settling_in_range_ideal"], (
+        twin,
+        predicted,
+    )
     assert 0.1 < r["limit"]["settling_s"] < math.inf

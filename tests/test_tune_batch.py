@@ -163,18 +163,22 @@ def test_tune_needs_a_complete_model(tmp_path, capsys) -> None:  # type: ignore[
 def test_full_tune_meets_the_seed_targets() -> None:
     """`rigd tune`'s whole search (default settings, about 100 s on 2 cores) on the
     seed's beam with a 30 ms motor lag, 200 Hz ORIENT8: the chosen gains' predicted
-    0→90° step overshoots ≤ 2 % and settles within 2 % in ≤ 0.6 s, and a second
-    restart confirms the best; the seed's own gains do not come close (≈ 12 %, ≈ 2 s)."""
+    0→90° step overshoots ≤ 2 % and settles within 2 % in ≤ 0.65 s, with every model
+    ±20 % overshooting ≤ 6 % on the scenario's steps, and a second restart confirms
+    the best; the seed's own gains do not come close (≈ 12 %, ≈ 2 s). (0.65 s, not
+    0.6: the bound on the ±20 % models costs the seed's beam 0.545 → 0.60 s.)"""
     from rigd.cli.tune import loop_of, plant_of
     from rigd.tune.search import tune
-    from rigd.tune.tuner import PARAMS, step_metrics
+    from rigd.tune.tuner import PARAMS, models_range, step_metrics
 
     cfg = RigConfig()
     plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
     result = tune(plant, loop, jobs=1)  # xdist uses the cores; see test_tune_search
     after = step_metrics(result.gains, plant, loop)
     before = step_metrics({p: float(getattr(cfg.control, p)) for p in PARAMS}, plant, loop)
-    assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.6, after
+    assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.65, after
+    models = models_range(result.gains, plant, loop)
+    assert models["overshoot_pct"] is not None and models["overshoot_pct"][1] <= 6.0, models
     assert result.confirmed, result.report()
     assert before["overshoot_pct"] > 10.0 and before["settling_time_s"] > 1.5
 

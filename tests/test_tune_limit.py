@@ -47,4 +47,4 @@ def test_the_limit_settles_as_it_says_and_nothing_simpler_is_faster() -> None:
         assert np.any(np.abs(off[k0 : k0 + round(STAY_S / DT_S)] - target) > 0.02 * target)
     weak = time_optimal(replace(plant, thrust_nm=plant.thrust_nm / 3))
     assert weak.settling_s >= lim.settling_s
-    assert 0.2 < lim.settling_s < 0.5  # the seed's beam: the pid mode's tune settles in 0.54 s
+    assert 0.2 < lim.settling_s < 0.5  # the seed's beam: the pid mode's tune settles in 0.60 s

@@ -42,19 +42,23 @@ def test_the_same_seed_gives_the_same_gains_however_many_jobs() -> None:
     assert {r.seed for r in one.restarts} == {7000, 7001}
 
 
-@pytest.mark.long(73)
+@pytest.mark.long(110)
 def test_seeds_agree_with_a_reduced_budget() -> None:
-    """Three seeds, each with two restarts instead of eight (about 25 s each, in one
-    process): the tuned gains' predicted 0→90° settling spreads by at most 5 %, with
-    the overshoot bound held. Today's search before issue 14 (differential evolution
-    over the raw gains, stepped penalties, 60 generations) gave 0.565, 0.34 and
-    0.705 s on seeds 1–3 of this model, the second on gains that failed the
-    robustness check (its cost 60, a penalty)."""
+    """Three seeds, each with two restarts of 45 generations instead of eight of 30
+    (about 35 s each, in one process): the tuned gains' predicted 0→90° settling
+    spreads by at most 5 %, with the overshoot bound held. Since the tune bounds the
+    overshoot on the ±20 % models, two restarts of 30 generations end 5.2 % apart
+    (0.58, 0.60, 0.61 s), four of 20 are a lottery (0.60–0.85 s); two of 45 give
+    0.60–0.62 s, and rigd tune's own eight of 30 0.595–0.60 s. Today's search before
+    issue 14 (differential evolution over the raw gains, stepped penalties, 60
+    generations) gave 0.565, 0.34 and 0.705 s on seeds 1–3 of this model, the
+    second on gains that failed the robustness check (its cost 60, a penalty)."""
     settling, overshoot = [], []
     # jobs=1 in these searches: xdist runs a test on each core already, and the
     # grouping of restarts changes only the speed (the test above).
     for seed in (1, 2, 3):
-        m = step_metrics(tune(PLANT, LOOP, seed=seed, restarts=2, jobs=1).gains, PLANT, LOOP)
+        found = tune(PLANT, LOOP, seed=seed, restarts=2, maxiter=45, jobs=1)
+        m = step_metrics(found.gains, PLANT, LOOP)
         settling.append(m["settling_time_s"])
         overshoot.append(m["overshoot_pct"])
     assert max(settling) <= 1.05 * min(settling), settling

@@ -19,7 +19,15 @@ from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
 from rigd.tune.batch import LoopSpec
 from rigd.tune.search import MAXITER, RESTARTS, TuneResult, tune
-from rigd.tune.tuner import MAX_OVERSHOOT_PCT, PARAMS, Plant, Scenario, step_metrics
+from rigd.tune.tuner import (
+    MAX_OVERSHOOT_PCT,
+    PARAMS,
+    ROBUST_OVERSHOOT_PCT_PID,
+    Plant,
+    Scenario,
+    models_range,
+    step_metrics,
+)
 
 # The trajectory mode's scenario: the goals' steps, 0→90° and a large step down
 TRAJECTORY_TARGETS_DEG = (90.0, 30.0, 120.0)
@@ -48,6 +56,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=MAX_OVERSHOOT_PCT,
         help="overshoot bound on the nominal model (lower it for margin against model error)",
+    )
+    p.add_argument(
+        "--robust-overshoot-pct",
+        type=float,
+        help="overshoot bound on every model ±20 %% "
+        f"(default {ROBUST_OVERSHOOT_PCT_PID:g} in the pid mode, {ROBUST_OVERSHOOT_PCT:g} "
+        "in the trajectory mode)",
     )
     p.add_argument("--plot", type=Path, metavar="PNG", help="predicted steps, current vs tuned")
     p.add_argument("--write", action="store_true", help="write the gains into --config")
@@ -108,7 +123,7 @@ def main(argv: Sequence[str]) -> int:
         print(f"rigd tune: {exc}", file=sys.stderr)
         return EXIT_USAGE
     loop = loop_of(cfg)
-    sc = scenario_of(cfg, args.max_overshoot_pct)
+    sc = scenario_of(cfg, args.max_overshoot_pct, args.robust_overshoot_pct)
     section = cfg.control if sc.trajectory is None else cfg.control.trajectory
     current = {p: float(getattr(section, p)) for p in sc.params}
     result: TuneResult | None = None
@@ -193,15 +208,20 @@ def _limit_line(plant: Plant, target_deg: float, settling_s: float | None) -> st
     )
 
 
-def scenario_of(cfg: RigConfig, max_overshoot_pct: float) -> Scenario:
+def scenario_of(
+    cfg: RigConfig, max_overshoot_pct: float, robust_overshoot_pct: float | None = None
+) -> Scenario:
     if cfg.control.mode == "trajectory":
         return Scenario(
             targets_deg=TRAJECTORY_TARGETS_DEG,
             max_overshoot_pct=max_overshoot_pct,
             trajectory=cfg.control.trajectory,
-            robust_overshoot_pct=ROBUST_OVERSHOOT_PCT,
+            robust_overshoot_pct=robust_overshoot_pct or ROBUST_OVERSHOOT_PCT,
         )
-    return Scenario(max_overshoot_pct=max_overshoot_pct)
+    return Scenario(
+        max_overshoot_pct=max_overshoot_pct,
+        robust_overshoot_pct=robust_overshoot_pct or ROBUST_OVERSHOOT_PCT_PID,
+    )
 
 
 def _search(args: argparse.Namespace, plant: Plant, loop: LoopSpec, sc: Scenario) -> TuneResult:
@@ -254,9 +274,13 @@ def _print_table(
         print(f"{label:>22}{_fmt(before[key]):>12}{_fmt(after[key]):>12}{spread}")
     print(
         f"(predicted 0→{target_deg:.0f}° step from rest on the nominal model: the expected "
-        "step, then its range over 16 runs through the sensor's noise; the tuned gains also "
-        "settle with every model parameter ±20 %)"
+        "step, then its range over 16 runs through the sensor's noise)"
     )
+    models = models_range(chosen, plant, loop, target_deg, sc.trajectory)
+    over, settle = models["overshoot_pct"], models["settling_time_s"]
+    over_s = "—" if over is None else f"{over[0]:.2f}–{over[1]:.2f} %"
+    settle_s = "some never settle" if settle is None else f"{settle[0]:.3f}–{settle[1]:.3f} s"
+    print(f"with each model parameter ×0.8 or ×1.2: overshoot {over_s}, settling {settle_s}")
 
 
 def _fmt(x: Any) -> str:

@@ -9,9 +9,10 @@ arrival times into the device's period and the expected time of its next frame.
 
 Each frame gives the error ``e = arrival − expected``; the expected time moves on
 by ``b·e + period`` and the period by ``c·e``, with ``ω = 2π·B·T``, ``b = √2·ω``,
-``c = ω²`` (critically damped, bandwidth B). The MCU's own timestamp says how many
-periods a frame is after the last one, so a lost frame is coasted over, not
-mistaken for a late one. Frames far off the prediction (a host stall, a burst)
+``c = ω²`` (critically damped, bandwidth B). The frame's sequence number (else its
+MCU time) says how many periods it is after the last one, so a lost frame is
+coasted over, not mistaken for a late one, and a frame a soft-timed device sampled
+late is not mistaken for a repeat. Frames far off the prediction (a host stall, a burst)
 do not move it; a run of them, or no frame for a while, unlocks it, and the loop
 falls back to the nominal rate until it locks again.
 
@@ -35,6 +36,7 @@ UNLOCK_AFTER = 20  # consecutive frames off the prediction that unlock it
 MARGIN_WINDOW = 400  # residuals the margin is taken from (2 s at 200 Hz)
 ANCHOR_AFTER = 300  # frames into the lock when the rate's anchor is taken
 PPM_AFTER = 200  # periods after the lock before its rate is reported from the anchor
+MAX_LATE_US = 500_000  # the latest a frame is sampled after its schedule (a long pause)
 
 
 class LockView(NamedTuple):
@@ -67,7 +69,14 @@ class FrameLock:
         # by tens of ppm with 100 µs of jitter, harmless over a period, noisy as a number.
         self._periods = 0  # device periods since the last restart
         self._anchor: tuple[float, int] | None = None  # (expected arrival, periods) at lock
-        self._last_us = 0
+        # The MCU time the last frame was due at: its schedule, not its timestamp. A
+        # soft-timed loop samples late, by up to a collector's pause, and never early;
+        # counted from the last timestamp, a late frame then an on-time one looked
+        # like a repeat (0 periods) and restarted the lock: 213 times in 10 minutes
+        # of a 200 Hz device sampled late by |N(0, 0.8 ms)| with a 5 ms pause every
+        # 2 s, locked 90 % of the time. The schedule is the timestamps' lower envelope.
+        self._due_us = 0.0
+        self._last_seq: int | None = None
         self._good = 0  # consecutive frames within the tolerance
         self._off = 0  # consecutive frames off the prediction
         self._residuals: deque[float] = deque(maxlen=MARGIN_WINDOW)
@@ -78,17 +87,17 @@ class FrameLock:
     def locked(self) -> bool:
         return self._next is not None and self._good >= LOCK_AFTER
 
-    def feed(self, arrival_ns: int, t_us: int) -> None:
-        """One valid orientation frame: its arrival on the host, its MCU time."""
+    def feed(self, arrival_ns: int, t_us: int, seq: int | None = None) -> None:
+        """One valid orientation frame: its arrival on the host, its MCU time, and
+        its sequence number (the device's per-type counter; None: count by time)."""
         if self._next is None:
-            self._restart(arrival_ns, t_us)
+            self._restart(arrival_ns, t_us, seq)
             return
-        nominal_us = self.nominal_ns / 1000
-        periods = round(((t_us - self._last_us) % _U32) / nominal_us)
+        periods = self._periods_since(t_us, seq)
         if periods < 1 or periods > MAX_COAST_PERIODS:  # a repeat, or a gap too long
-            self._restart(arrival_ns, t_us)
+            self._restart(arrival_ns, t_us, seq)
             return
-        self._last_us = t_us
+        self._last_seq = seq
         self._next += (periods - 1) * self._period  # coast over the lost ones
         self.coasted += periods - 1
         self._periods += periods
@@ -107,9 +116,27 @@ class FrameLock:
             self._anchor = (self._next, self._periods)
         self._note_residual(err)
 
-    def _restart(self, arrival_ns: int, t_us: int) -> None:
+    def _periods_since(self, t_us: int, seq: int | None) -> int:
+        """How many of the device's periods the frame is after the last: by its
+        sequence number where there is one, else by its time; the schedule (the MCU
+        time the frame was due at) moves on by as many. 0 or too many: restart."""
+        nominal_us = self.nominal_ns / 1000
+        if seq is None or self._last_seq is None:
+            periods = round(((t_us - self._due_us) % _U32) / nominal_us)
+        else:
+            periods = (seq - self._last_seq) % 256
+        self._due_us = (self._due_us + periods * nominal_us) % _U32
+        late_us = (t_us - self._due_us + _U32 // 2) % _U32 - _U32 // 2
+        if abs(late_us) > MAX_LATE_US:  # not this run's device (a reboot, garbage)
+            return 0
+        if late_us < 0:  # sooner than the schedule: the schedule was late-biased
+            self._due_us = float(t_us)
+        return periods
+
+    def _restart(self, arrival_ns: int, t_us: int, seq: int | None = None) -> None:
         self._next = arrival_ns + self._period
-        self._last_us = t_us
+        self._due_us = float(t_us)
+        self._last_seq = seq
         self._good = self._off = self._periods = 0
         self._anchor = None
         self._residuals.clear()
@@ -154,7 +181,7 @@ class FrameLock:
         return LockView(
             locked=self.locked,
             next_ns=0 if nxt is None else round(nxt),
-            next_us=(self._last_us + self.nominal_ns // 1000) % _U32,
+            next_us=round(self._due_us + self.nominal_ns / 1000) % _U32,
             period_ns=self._period,
             margin_ns=self._margin_ns,
             ppm=self._ppm(),

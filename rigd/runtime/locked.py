@@ -8,9 +8,11 @@ the arrivals: their 99th percentile, at least ``loop.lock_margin_us``). The
 cycle runs the moment the slot's frame (by the MCU's timestamp, or a newer one)
 is in within the slot, or at the slot's end, its deadline, without it. A
 deadline stays a deadline: a lost frame is coasted, and the cycle runs anyway;
-a late one is taken by the next slot's cycle, and a slot whose frame a late
-cycle (the host's lateness) already took still has its cycle at its deadline.
-One cycle per slot, whatever wakes it: the loop's rate is the device's.
+a late one (in after its slot's deadline, the device's lateness) is answered at
+once by a cycle of its own, outside the slots, so that the next slot stays its
+own frame's; and a slot whose frame a late cycle (the host's lateness) already
+took still has its cycle at its deadline. One cycle per slot, whatever wakes
+it, and one per late frame: the loop's rate is the device's.
 
 So the loop's rate is the device's, whatever its crystal (no phase walking
 through the period, no saw-tooth in the frames' age), a frame is answered as
@@ -45,6 +47,7 @@ class _Slots:
         self.period_ns = runner.period_ns
         self.open_ns = self.deadline_ns = first_deadline_ns
         self.frame_us: int | None = None  # None: any frame (not locked)
+        self.consumed_us: int | None = None  # the newest frame a cycle has had
 
     def wants(self, t_us: int | None) -> bool:
         """Is a frame sent at ``t_us`` this slot's, or newer (half a period's slack)?"""
@@ -54,9 +57,20 @@ class _Slots:
             or _at_or_after(t_us, self.frame_us, self.period_ns)
         )
 
+    def late(self, t_us: int | None) -> bool:
+        """Is a frame sent at ``t_us``, too old for this slot, still newer than any a
+        cycle has had? Then its own slot's deadline passed without it (a late frame)."""
+        return (
+            t_us is not None
+            and self.consumed_us is not None
+            and t_us != self.consumed_us
+            and _at_or_after(t_us, self.consumed_us, 0)
+        )
+
     def plan(self, now_ns: int, consumed_us: int | None) -> None:
         """The slot after a cycle that ran at ``now_ns`` and was handed the frames
         up to the one sent at ``consumed_us`` (None: none yet)."""
+        self.consumed_us = consumed_us
         lock = self.runner.cycle.snapshot.lock
         if not lock.locked:  # the nominal grid, as the fixed-rate loop
             self.frame_us = None
@@ -137,6 +151,21 @@ async def locked(
         except Exception as exc:
             end.stop(exc)
 
+    def run_late() -> None:
+        """A late frame, answered at once: its slot's cycle ran at its deadline
+        without it, and the next slot is for the next frame, which keeps its own
+        cycle. (Left for the next slot, a late frame waited up to a period, or was
+        passed over for the next one: against a soft-timed device over USB, the
+        frame-synchronised loop's p99 frame age was 45 µs, the locked one's 4.3 ms.)"""
+        try:
+            now = clock.now_ns()
+            slots.consumed_us = link.newest_frame_us
+            cycler.run(link.last_arrival_ns, now, 0)
+            if runner.finished:
+                end.stop()
+        except Exception as exc:
+            end.stop(exc)
+
     def slot_frame_in() -> bool:
         return link.frames_ready > 0 and slots.wants(link.newest_frame_us)
 
@@ -149,8 +178,12 @@ async def locked(
             pacer.call_at(clock.origin_ns + slots.deadline_ns, on_timer)
 
     def frame_ready() -> None:
-        if end.done or not slots.wants(link.newest_frame_us):
-            return  # an old frame, late: the slot's cycle takes it, on its frame or deadline
+        if end.done:
+            return
+        if not slots.wants(link.newest_frame_us):
+            if slots.late(link.newest_frame_us):
+                run_late()
+            return  # an old frame: the slot's cycle takes it, on its frame or deadline
         if clock.now_ns() >= slots.open_ns:
             run(by_frame=True)
         else:  # early (a burst): its slot opens soon

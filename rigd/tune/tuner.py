@@ -60,6 +60,14 @@ FLOOR_STEP, CAPTURE_STEP_HZ = 0.005, 0.5
 I_SEED = 0.0
 PERTURBED = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
 MAX_OVERSHOOT_PCT = 2.0
+# ...and on every model ±20 % (PERTURBED). Bounded on the nominal model alone, the
+# search sits where the nominal step just touches its 2 %, a knife's edge: on drawn
+# stands whose motor lag `identify` read 14–29 % short, gains predicted at 1.5–1.8 %
+# overshot 10–14 % on the stand's true model (bench/population_chain.py, stands 12
+# and 14). Bounded at 2 % or 4 % there, the search fell into the slow-ramp basin
+# (the seed's beam: settling 0.91–0.92 s from 0.545 s); at 6 % it keeps the fast one
+# (0.60 s, overshoot 0.35 %) and the true models overshoot 0.8–1.2 %.
+ROBUST_OVERSHOOT_PCT_PID = 6.0
 
 
 @dataclass(frozen=True)
@@ -98,7 +106,7 @@ class Scenario:
     max_overshoot_pct: float = MAX_OVERSHOOT_PCT  # on the nominal model
     trajectory: TrajectoryConfig | None = None  # tune the trajectory mode's PID on it
     # overshoot bound on every model variant (None: only the nominal one's is bound)
-    robust_overshoot_pct: float | None = None
+    robust_overshoot_pct: float | None = ROBUST_OVERSHOOT_PCT_PID
 
     @property
     def params(self) -> tuple[str, ...]:
@@ -250,6 +258,27 @@ def step_metrics(
     }
     m["trace"] = (trace.t, trace.theta[:, 0], trace.u[:, 0])
     return m
+
+
+def models_range(
+    gains: dict[str, float],
+    plant: Plant,
+    loop: LoopSpec,
+    target_deg: float = 90.0,
+    trajectory: TrajectoryConfig | None = None,
+) -> dict[str, tuple[float, float] | None]:
+    """The expected step on every model with one parameter ×0.8 or ×1.2 (the search's
+    variants): each metric's range over them, None where one of them never settles.
+    What a model off by as much as `identify` can be off costs the step."""
+    runs = [
+        step_metrics(gains, replace(plant, **{name: getattr(plant, name) * f}), loop,
+                     target_deg, draws=1, trajectory=trajectory)
+        for name in PERTURBED
+        for f in (0.8, 1.2)
+    ]  # fmt: skip
+    keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
+    values = {key: [r[key] for r in runs] for key in keys}
+    return {k: None if None in v else (min(v), max(v)) for k, v in values.items()}
 
 
 def _metrics(t: Arr, theta: Arr, target_deg: float) -> dict[str, Any]:

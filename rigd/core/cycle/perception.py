@@ -67,7 +67,7 @@ class Perception:
                     if frame.frame_type is not self._seen_type:
                         self._new_frame_type(frame, arrival_ns, cycle_index, events)
                     if self.tracker.feed(frame, arrival_ns):
-                        self.lock.feed(arrival_ns, frame.t_us)
+                        self.lock.feed(arrival_ns, frame.t_us, frame.seq)
                         yield arrival_ns
                 elif isinstance(frame, Status):
                     self.device_status, self.device_status_ns = frame, arrival_ns
