@@ -5,11 +5,15 @@ Plain command, not a test:
     python bench/population_chain.py --stands 20             # rigd tune's own budget (8 × 30)
     python bench/population_chain.py --stands 20 --restarts 4 --maxiter 20   # a quicker one
 
-In two halves on two cores, joined afterwards (the committed run):
+In two halves on two cores, joined afterwards (the committed run, with
+--restarts 4 --maxiter 20 on both; the first five stands also tuned from seeds 2, 3):
 
-    python bench/population_chain.py --first 0 --stands 10 --seeds-on 0 1 2 --out a.json
-    python bench/population_chain.py --first 10 --stands 10 --seeds-on 10 11 --out b.json
+    python bench/population_chain.py --first 0 --stands 10 --out a.json
+    python bench/population_chain.py --first 10 --stands 10 --seeds-on --out b.json
     python bench/population_chain.py --merge a.json b.json
+
+bench/results/population_chain_seeds.json is stands 0–4 at rigd tune's own budget,
+each from three seeds (--first 0 --stands 3 --seeds-on 0 1 2, and 3, 4).
 
 For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
 new stand, as the daemon's runner flies it against the simulated rig:
