@@ -189,13 +189,15 @@ def tune_stand(
     result = tune(plant, loop, sc, seed=seed, restarts=restarts, maxiter=maxiter)
     wall = time.perf_counter() - t0
     predicted = step_metrics(result.gains, plant, loop)
-    if write:
-        _write(toml, result.gains, plant.hover_gain, sc)
+    expected = {k: predicted[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")}
+    if not write:  # another seed's search: only its prediction is compared
+        return {"wall_s": round(wall, 1), "predicted": expected}
+    _write(toml, result.gains, plant.hover_gain, sc)
     return {
         "wall_s": round(wall, 1),
         "gains": result.gains,
         "confirmed": result.confirmed,
-        "predicted": {k: predicted[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")},
+        "predicted": expected,
         "predicted_range": predicted["noise"],
         "models_range": models_range(result.gains, plant, loop),
     }

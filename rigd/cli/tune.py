@@ -23,6 +23,7 @@ from rigd.tune.tuner import (
     MAX_OVERSHOOT_PCT,
     PARAMS,
     ROBUST_OVERSHOOT_PCT_PID,
+    ROBUST_OVERSHOOT_PCT_TRAJECTORY,
     Plant,
     Scenario,
     models_range,
@@ -31,15 +32,6 @@ from rigd.tune.tuner import (
 
 # The trajectory mode's scenario: the goals' steps, 0→90° and a large step down
 TRAJECTORY_TARGETS_DEG = (90.0, 30.0, 120.0)
-# ...and its overshoot on every model ±20 %, on each of the three steps. Without
-# reverse thrust a beam 20 % heavier than its model (or 20 % lighter in gravity)
-# coasts past whatever the reference planned unless the pilot's floor keeps room to
-# brake harder, and that room is paid for in the nominal step: bounding every step
-# at 3 % (issue 18's goal for 0→90°) made the search raise the floor to 0.045 and
-# slowed the nominal 0→90° to 0.46 s and 90→30° to 0.73 s, the restarts 127–1489 %
-# apart. At 8 % it finds floor 0.035: nominal 0.37 s and 0.33 s, and with ±20 % the
-# 0→90° step stays within 1.7 % and 0.6 s, the restarts within 1 % of each other.
-ROBUST_OVERSHOOT_PCT = 8.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,7 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--robust-overshoot-pct",
         type=float,
         help="overshoot bound on every model ±20 %% "
-        f"(default {ROBUST_OVERSHOOT_PCT_PID:g} in the pid mode, {ROBUST_OVERSHOOT_PCT:g} "
+        f"(default {ROBUST_OVERSHOOT_PCT_PID:g} in the pid mode, "
+        f"{ROBUST_OVERSHOOT_PCT_TRAJECTORY:g} "
         "in the trajectory mode)",
     )
     p.add_argument("--plot", type=Path, metavar="PNG", help="predicted steps, current vs tuned")
@@ -216,11 +209,15 @@ def scenario_of(
             targets_deg=TRAJECTORY_TARGETS_DEG,
             max_overshoot_pct=max_overshoot_pct,
             trajectory=cfg.control.trajectory,
-            robust_overshoot_pct=robust_overshoot_pct or ROBUST_OVERSHOOT_PCT,
+            robust_overshoot_pct=ROBUST_OVERSHOOT_PCT_TRAJECTORY
+            if robust_overshoot_pct is None
+            else robust_overshoot_pct,
         )
     return Scenario(
         max_overshoot_pct=max_overshoot_pct,
-        robust_overshoot_pct=robust_overshoot_pct or ROBUST_OVERSHOOT_PCT_PID,
+        robust_overshoot_pct=ROBUST_OVERSHOOT_PCT_PID
+        if robust_overshoot_pct is None
+        else robust_overshoot_pct,
     )
 
 

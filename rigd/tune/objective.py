@@ -38,10 +38,7 @@ def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
     """The nominal model 1 + NOISY_RUNS times (the first with an exact sensor, the
     others each with its own sensor noise), then each parameter ×0.8 and ×1.2:
     (model arrays for n candidates, variants)."""
-    variants = [plant] * (1 + NOISY_RUNS)
-    for name in PERTURBED:
-        for f in (0.8, 1.2):
-            variants.append(replace(plant, **{name: getattr(plant, name) * f}))
+    variants = [plant] * (1 + NOISY_RUNS) + plant.variants()
     v = len(variants)
     cols = {name: np.repeat([getattr(p, name) for p in variants], n) for name in PERTURBED}
     # The curve is not perturbed: the cycle maps thrust through the model's curve, and

@@ -59,8 +59,9 @@ FLOOR_STEP, CAPTURE_STEP_HZ = 0.005, 0.5
 # of that seed is a disturbance the integrator must remove. Typical: a few % throttle.
 I_SEED = 0.0
 PERTURBED = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
+PERTURBATION = (0.8, 1.2)  # each of PERTURBED, one at a time: the search's other models
 MAX_OVERSHOOT_PCT = 2.0
-# ...and on every model ±20 % (PERTURBED). Bounded on the nominal model alone, the
+# ...and on every model ±20 % (PERTURBED, PERTURBATION). Bounded on the nominal model alone, the
 # search sits where the nominal step just touches its 2 %, a knife's edge: on drawn
 # stands whose motor lag `identify` read 14–29 % short, gains predicted at 1.5–1.8 %
 # overshot 10–14 % on the stand's true model (bench/population_chain.py, stands 12
@@ -68,6 +69,14 @@ MAX_OVERSHOOT_PCT = 2.0
 # (the seed's beam: settling 0.91–0.92 s from 0.545 s); at 6 % it keeps the fast one
 # (0.60 s, overshoot 0.35 %) and the true models overshoot 0.8–1.2 %.
 ROBUST_OVERSHOOT_PCT_PID = 6.0
+# The trajectory mode's: without reverse thrust a beam 20 % heavier than its model (or
+# 20 % lighter in gravity) coasts past whatever the reference planned unless the
+# pilot's floor keeps room to brake harder, and that room is paid for in the nominal
+# step: bounding every step at 3 % (issue 18's goal for 0→90°) made the search raise
+# the floor to 0.045 and slowed the nominal 0→90° to 0.46 s and 90→30° to 0.73 s, the
+# restarts 127–1489 % apart. At 8 % it finds floor 0.035: nominal 0.37 s and 0.33 s,
+# and with ±20 % the 0→90° step stays within 1.7 % and 0.6 s, the restarts within 1 %.
+ROBUST_OVERSHOOT_PCT_TRAJECTORY = 8.0
 
 
 @dataclass(frozen=True)
@@ -93,6 +102,14 @@ class Plant:
         """``n`` loops of this beam, as the batch takes them."""
         cols = {name: np.full(n, getattr(self, name)) for name in PERTURBED}
         return BeamModel(**cols, thrust_k=self.curve_column(n))
+
+    def variants(self) -> list[Plant]:
+        """This beam with one of PERTURBED scaled by each of PERTURBATION, in turn."""
+        return [
+            replace(self, **{name: getattr(self, name) * f})
+            for name in PERTURBED
+            for f in PERTURBATION
+        ]
 
     def curve_column(self, n: int) -> Arr | None:
         """The thrust curve's k for ``n`` loops (None: linear, no arithmetic)."""
@@ -271,11 +288,9 @@ def models_range(
     variants): each metric's range over them, None where one of them never settles.
     What a model off by as much as `identify` can be off costs the step."""
     runs = [
-        step_metrics(gains, replace(plant, **{name: getattr(plant, name) * f}), loop,
-                     target_deg, draws=1, trajectory=trajectory)
-        for name in PERTURBED
-        for f in (0.8, 1.2)
-    ]  # fmt: skip
+        step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory)
+        for model in plant.variants()
+    ]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
     values = {key: [r[key] for r in runs] for key in keys}
     return {k: None if None in v else (min(v), max(v)) for k, v in values.items()}
