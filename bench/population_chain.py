@@ -188,7 +188,8 @@ def tune_stand(
     t0 = time.perf_counter()
     result = tune(plant, loop, sc, seed=seed, restarts=restarts, maxiter=maxiter)
     wall = time.perf_counter() - t0
-    predicted = step_metrics(result.gains, plant, loop)
+    trajectory = sc.trajectory.model_copy(update=result.gains) if sc.trajectory else None
+    predicted = step_metrics(result.gains, plant, loop, trajectory=trajectory)
     expected = {k: predicted[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")}
     if not write:  # another seed's search: only its prediction is compared
         return {"wall_s": round(wall, 1), "predicted": expected}
@@ -199,7 +200,7 @@ def tune_stand(
         "confirmed": result.confirmed,
         "predicted": expected,
         "predicted_range": predicted["noise"],
-        "models_range": models_range(result.gains, plant, loop),
+        "models_range": models_range(result.gains, plant, loop, trajectory=trajectory),
     }
 
 
@@ -232,12 +233,12 @@ def fly_step(toml: Path, device: str | None = None) -> dict[str, Any]:
     }
 
 
-def limit_of(stand: population.Stand) -> dict[str, float]:
-    """The stand's own limit: the time-optimal 0→90° on its true beam."""
+def limit_of(cfg: RigConfig) -> dict[str, float]:
+    """The stand's own limit: the time-optimal 0→90° on its true beam ([sim.plant])."""
     from rigd.cli.tune import plant_of
     from rigd.tune.limit import time_optimal
 
-    lim = time_optimal(plant_of(stand.apply(RigConfig()), True, "sim"))
+    lim = time_optimal(plant_of(cfg, True, "sim"))
     return {"settling_s": lim.settling_s, "burst_s": lim.full_s, "coast_s": lim.coast_s}
 
 
@@ -294,8 +295,8 @@ def _judge_step(
     return out
 
 
-def truth_of(stand: population.Stand) -> dict[str, float]:
-    p = stand.apply(RigConfig()).sim.plant
+def truth_of(cfg: RigConfig) -> dict[str, float]:
+    p = cfg.sim.plant
     return {
         "j_kgm2": p.j_kgm2,
         "k_v": p.k_v,
@@ -307,14 +308,35 @@ def truth_of(stand: population.Stand) -> dict[str, float]:
 
 
 def chain(seed: int, restarts: int, maxiter: int, seeds: int = 1) -> dict[str, Any]:
+    """The chain on drawn stand ``seed``."""
     stand = population.draw(seed)
-    cfg = stand.apply(RigConfig())
+    out: dict[str, Any] = {"seed": seed, "drawn": stand.drawn}
+    return chain_on(stand.toml(), restarts, maxiter, seeds, out)
+
+
+def chain_on(
+    stand_toml: str,
+    restarts: int,
+    maxiter: int,
+    seeds: int = 1,
+    out: dict[str, Any] | None = None,
+    modes: tuple[str, ...] = ("pid",),
+    flights: tuple[Any, Any] | None = None,
+    twin: bool = True,
+) -> dict[str, Any]:
+    """The chain on the stand of ``stand_toml`` (its [serial] and [sim]): the
+    experiments and identify once, then per mode of ``modes`` the tune (seed 1;
+    ``seeds`` seeds in all, the pid mode) and its step, through the stand's device
+    and (``twin``) on its ideal-device twin. The pid mode's results are at the top
+    level, another mode's under its name. ``flights``: (experiment, fly_step), how
+    the experiments and the step are flown (default: on the simulated clock)."""
+    fly_experiment, fly = flights or (experiment, fly_step)
+    cfg = RigConfig.model_validate(_toml_data(stand_toml))
     p = cfg.sim.plant
-    out: dict[str, Any] = {"seed": seed, "drawn": stand.drawn, "truth": truth_of(stand)}
-    out["limit"] = limit_of(stand)
+    out = {**(out or {}), "truth": truth_of(cfg), "limit": limit_of(cfg)}
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
-        toml.write_text(stand.toml())
+        toml.write_text(stand_toml)
         known = {
             "mass_kg": p.mass_kg,
             "l_m_m": p.l_m_m,
@@ -326,7 +348,7 @@ def chain(seed: int, restarts: int, maxiter: int, seeds: int = 1) -> dict[str, A
         out["experiments"] = {}
         for kind, extra, identify in EXPERIMENTS:
             log = Path(tmp) / f"{kind}.mcap"
-            out["experiments"][kind] = experiment(toml, kind, log, extra)
+            out["experiments"][kind] = fly_experiment(toml, kind, log, extra)
             try:
                 identify(toml, log, found)
             except (ValueError, RuntimeError) as exc:
@@ -336,13 +358,25 @@ def chain(seed: int, restarts: int, maxiter: int, seeds: int = 1) -> dict[str, A
             k: v if not isinstance(v, tuple) else {"value": v[0], "sigma": v[1]}
             for k, v in found.items()
         }
-        out["tune"] = tune_stand(toml, restarts, maxiter, seed=1)
-        for other in range(2, 1 + seeds):  # the same tune from other seeds
-            again = tune_stand(toml, restarts, maxiter, seed=other, write=False)
-            out.setdefault("tune_seeds", {1: out["tune"]["predicted"]})[other] = again["predicted"]
-        out["step"] = fly_step(toml)
-        out["step_ideal"] = fly_step(toml, "ideal")
+        for mode in modes:
+            update_config(toml, {"control": {"mode": mode}}, "bench")
+            into = out if mode == "pid" else out.setdefault(mode, {})
+            into["tune"] = tune_stand(toml, restarts, maxiter, seed=1)
+            for other in range(2, 1 + (seeds if mode == "pid" else 1)):  # other seeds
+                again = tune_stand(toml, restarts, maxiter, seed=other, write=False)
+                into.setdefault("tune_seeds", {1: into["tune"]["predicted"]})[other] = again[
+                    "predicted"
+                ]
+            into["step"] = fly(toml)
+            if twin:
+                into["step_ideal"] = fly(toml, "ideal")
     return out
+
+
+def _toml_data(text: str) -> dict[str, Any]:
+    import tomllib
+
+    return tomllib.loads(text)
 
 
 def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -372,14 +406,41 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def judged(run: Any, arg: Any, judge_of: Any = None) -> dict[str, Any]:
+    """``run(arg)``'s chain, with its wall time and its judgement (``judge_of``,
+    default :func:`judge`), and a line of it printed."""
+    t0 = time.perf_counter()
+    r: dict[str, Any] = run(arg)
+    r["wall_s"] = round(time.perf_counter() - t0, 1)
+    r["judged"] = (judge_of or judge)(r)
+    brief = {k: r.get(k) for k in ("seed", "thrust_k", "experiments", "step", "wall_s")}
+    print(json.dumps(brief, default=str), flush=True)
+    return r
+
+
+def write_doc(
+    out: Path, args: argparse.Namespace, stands: list[dict[str, Any]], **more: Any
+) -> None:
+    """A bench's results: the machine, the tune's budget, ``more``, the stands."""
+    budget = {"restarts": args.restarts, "maxiter": args.maxiter}
+    doc = {"machine": platform.platform(), "budget": budget, **more, "stands": stands}
+    out.write_text(json.dumps(doc, indent=1, default=str))
+    print(f"wrote {out}")
+
+
+def add_budget(ap: argparse.ArgumentParser) -> None:
+    """--restarts and --maxiter, at rigd tune's own budget by default."""
+    from rigd.tune.search import MAXITER, RESTARTS
+
+    ap.add_argument("--restarts", type=int, default=RESTARTS)
+    ap.add_argument("--maxiter", type=int, default=MAXITER)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--stands", type=int, default=20)
-    from rigd.tune.search import MAXITER, RESTARTS
-
-    ap.add_argument("--restarts", type=int, default=RESTARTS)  # rigd tune's own budget
-    ap.add_argument("--maxiter", type=int, default=MAXITER)
+    add_budget(ap)
     ap.add_argument(
         "--seeds-on", type=int, nargs="*", default=[0, 1, 2, 3, 4],
         help="the stands also tuned from seeds 2 and 3",
@@ -394,16 +455,11 @@ def main() -> None:
         results = sorted((r for d in parts for r in d["stands"]), key=lambda r: r["seed"])
         write(args.out, results, parts[0]["budget"])
         return
-    results = []
-    for seed in range(args.first, args.first + args.stands):
-        t0 = time.perf_counter()
-        r = chain(seed, args.restarts, args.maxiter, 3 if seed in args.seeds_on else 1)
-        r["wall_s"] = round(time.perf_counter() - t0, 1)
-        r["judged"] = judge(r)
-        results.append(r)
-        print(
-            json.dumps({k: r.get(k) for k in ("seed", "experiments", "step", "wall_s")}), flush=True
-        )
+
+    def one(seed: int) -> dict[str, Any]:
+        return chain(seed, args.restarts, args.maxiter, 3 if seed in args.seeds_on else 1)
+
+    results = [judged(one, seed) for seed in range(args.first, args.first + args.stands)]
     write(args.out, results, {"restarts": args.restarts, "maxiter": args.maxiter})
 
 

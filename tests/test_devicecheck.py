@@ -30,7 +30,8 @@ def check(*sim_flags: str) -> tuple[int, list[dict[str, Any]]]:
 
 
 def failed(results: list[dict[str, Any]]) -> list[str]:
-    return [r["name"] for r in results if not r["passed"]]
+    """The checks the device failed (a failed warning is not one)."""
+    return [r["name"] for r in results if not r["passed"] and not r["warning"]]
 
 
 @pytest.mark.realtime
@@ -182,3 +183,60 @@ def test_a_clock_that_stands_still_in_the_hosts_stalls_is_read_between_its_stops
     assert abs(drift - 700) < 5
     one_line = (1 / (1 + floor_slope(mcu_s, host_s - mcu_s)) - 1) * 1e6
     assert abs(one_line - 700) > 1000
+
+
+def _frames(mcu_us: list[int]) -> Any:
+    from rigd.core.protocol import FrameType, Orientation
+    from rigd.devicecheck.session import Recording
+
+    rec = Recording()
+    eye = (16384, 0, 0, 0, 16384, 0, 0, 0, 16384)
+    rec.frames = [
+        (t / 1e6 + 0.0003, Orientation(k % 256, t % (1 << 32), eye, FrameType.ORIENT16))
+        for k, t in enumerate(mcu_us)
+    ]
+    return rec
+
+
+def test_a_soft_timed_devices_jitter_is_a_warning_with_its_cost_and_a_long_gap_fails() -> None:
+    """A MicroPython-like loop (sampled late by |N(0, 0.8 ms)|, a 5 ms pause every 2
+    s) at 200 Hz: its p99 jitter (≈ 2 ms) is past a quarter period, which costs
+    the locked loop's margin, not safety: a warning, and the device passes. Its
+    frames 150 ms apart (past safety.stale_ms) would fault the daemon: a failure."""
+    import numpy as np
+
+    from rigd.devicecheck.checks import frame_timing
+
+    rng = np.random.default_rng(3)
+    due = np.arange(2000) * 5000
+    late = np.abs(rng.normal(0, 800, due.size))
+    late[::400] += 5000
+    soft = frame_timing(_frames([int(t) for t in due + late]))
+    by_name = {c.name: c for c in soft}
+    jitter = by_name["frame jitter (MCU clock, p99)"]
+    assert not jitter.passed and jitter.warning and jitter.ok, jitter
+    assert "locked loop" in jitter.figure
+    assert all(c.ok for c in soft), soft
+
+    gap = due.copy()
+    gap[1000:] += 150_000
+    stalled = {c.name: c for c in frame_timing(_frames([int(t) for t in gap]))}
+    longest = stalled["longest gap between frames (MCU clock)"]
+    assert not longest.ok and longest.figure == "155.0 ms", longest
+
+
+@pytest.mark.realtime
+def test_a_soft_timed_usb_device_passes_with_a_jitter_warning(tmp_path: Any) -> None:
+    """`rigd sim` with a MicroPython-like loop's timing (sampled late by |N(0, 0.8
+    ms)|, a 5 ms pause every 2 s) over USB-CDC: rigd flies it (the locked loop
+    against it: docs/performance.md), so the check passes, its frame jitter a
+    warning with the figure; it used to fail the device on that jitter."""
+    toml = tmp_path / "soft.toml"
+    toml.write_text(
+        "[sim.timing]\nsample_jitter_us = 800.0\npause_every_s = 2.0\npause_ms = 5.0\n"
+        'transport = "usb"\n'
+    )
+    code, results = check("--config", str(toml))
+    assert failed(results) == [] and code == 0, results
+    (jitter,) = [r for r in results if r["name"] == "frame jitter (MCU clock, p99)"]
+    assert not jitter["passed"] and jitter["warning"], jitter

@@ -56,16 +56,19 @@ def main(argv: Sequence[str]) -> int:
         print(json.dumps([r.as_dict() for r in results], indent=2))
     else:
         _table(results)
-    return 0 if all(r.passed for r in results) else EXIT_FAILED
+    return 0 if all(r.ok for r in results) else EXIT_FAILED
 
 
 def _table(results: list[Check]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"rigd device-check: {sum(r.passed for r in results)}/{len(results)} pass")
+    warned = sum(not r.passed and r.warning for r in results)
+    title = f"rigd device-check: {sum(r.passed for r in results)}/{len(results)} pass"
+    table = Table(title=title + (f", {warned} warning" if warned else ""))
     for col in ("check", "figure", "limit", "result"):
         table.add_column(col)
     for r in results:
-        table.add_row(r.name, r.figure, r.limit, "pass" if r.passed else "[bold red]FAIL[/]")
+        verdict = "pass" if r.passed else "[yellow]warning[/]" if r.warning else "[bold red]FAIL[/]"
+        table.add_row(r.name, r.figure, r.limit, verdict)
     Console().print(table)

@@ -252,7 +252,6 @@ def _intact(buf: bytearray, start: int, end: int) -> bool:
 
 
 _CRC: Final = struct.Struct("<H")
-_T_US: Final = struct.Struct("<I")  # an orientation body's first field
 _ORIENTATION_SIZES: Final = {int(t): frame_size(t) for t in (FrameType.ORIENT8, FrameType.ORIENT16)}
 
 
@@ -262,12 +261,12 @@ class FrameSpotter:
     decoder does: a wake-up on a frame the decoder then drops would run a cycle
     with no new frame in it, early in its slot (with 1 % of the bytes corrupted, a
     quarter of the frames). What a good frame is worth is still the decoder's call.
-    ``newest_us`` is the MCU time of the newest frame counted: the locked loop runs
-    a cycle on the frame its slot is for, not on an old one that came late."""
+    ``newest_seq`` is the sequence number of the newest frame counted: the locked
+    loop runs a cycle on the frame its slot is for, not on an old one that came late."""
 
     def __init__(self) -> None:
         self._buf = bytearray()
-        self.newest_us: int | None = None
+        self.newest_seq: int | None = None
 
     def feed(self, data: bytes) -> int:
         buf = self._buf
@@ -283,7 +282,7 @@ class FrameSpotter:
                 i = buf.find(SYNC, i + 1)  # corrupt: resynchronise, as the decoder does
             else:
                 found += 1
-                (self.newest_us,) = _T_US.unpack_from(buf, i + HEADER_LEN)
+                self.newest_seq = buf[i + 3]
                 i = buf.find(SYNC, i + size)
         # Keep what may still become a frame: from its start, or a last byte that may
         # be the first half of a sync.

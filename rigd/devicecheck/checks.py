@@ -17,8 +17,9 @@ from rigd.devicecheck.session import Recording
 MIN_FRAME_HZ = 50.0
 DRIFT_CHECK = "MCU clock drift against the host"  # the check's name, as reported
 # of the frame period, p99, on the MCU's own clock. rigd dates every frame by its
-# own t_us, so jitter costs it only uneven sample spacing; a board's timer-driven
-# loop gives microseconds, a loop that a quarter period does not hold is late.
+# own t_us, so jitter costs it only uneven sample spacing and the locked loop's
+# margin (a warning, not a failure); a board's timer-driven loop gives
+# microseconds, a soft-timed one (MicroPython's) milliseconds.
 MAX_JITTER_SHARE = 0.25
 MAX_DRIFT_PPM = 500.0  # a crystal is within ±50; an RC oscillator is not
 MIN_STATUS_HZ = 10.0
@@ -30,14 +31,24 @@ TRANSPORT_S = 0.005  # USB-CDC and the host's scheduling, on top of the device's
 # What rigd itself accepts as a rotation (safety.rotation_tol's default): the
 # contract is what the daemon will fly on.
 ROTATION_TOL = SafetyConfig().rotation_tol
+STALE_MS = SafetyConfig().stale_ms  # frames further apart fault the daemon, by default
 
 
 @dataclass(frozen=True)
 class Check:
+    """One check's result. A ``warning`` check is of what costs latency, not
+    safety: failing it, the device still passes, and its figure says the cost."""
+
     name: str
     figure: str
     limit: str
     passed: bool
+    warning: bool = False
+
+    @property
+    def ok(self) -> bool:
+        """Does the device pass on this check (a failed warning does)?"""
+        return self.passed or self.warning
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -54,6 +65,7 @@ def frame_timing(rec: Recording) -> list[Check]:
     period_us = float(np.median(d))
     rate = 1e6 / period_us if period_us > 0 else 0.0
     jitter = float(np.percentile(np.abs(d - period_us), 99))
+    longest_ms = float(d.max()) / 1000
     return [
         Check(
             "orientation frame rate",
@@ -63,9 +75,22 @@ def frame_timing(rec: Recording) -> list[Check]:
         ),
         Check(
             "frame jitter (MCU clock, p99)",
-            f"{jitter:.0f} µs",
-            f"≤ {MAX_JITTER_SHARE * period_us:.0f} µs (25 % of the period)",
+            f"{jitter:.0f} µs"
+            + (
+                ""
+                if jitter <= MAX_JITTER_SHARE * period_us
+                else f": the locked loop's slots stay open about {jitter:.0f} µs"
+                " past a frame's expected arrival (a lost frame's command that late)"
+            ),
+            f"≤ {MAX_JITTER_SHARE * period_us:.0f} µs (25 % of the period), else a warning",
             jitter <= MAX_JITTER_SHARE * period_us,
+            warning=True,
+        ),
+        Check(
+            "longest gap between frames (MCU clock)",
+            f"{longest_ms:.1f} ms",
+            f"< {STALE_MS:.0f} ms (rigd's stale-frame fault, safety.stale_ms)",
+            longest_ms < STALE_MS,
         ),
         clock_drift(host, mcu_us * 1e-6),
     ]

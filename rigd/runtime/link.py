@@ -81,9 +81,9 @@ class SerialLink:
             self.rx_event.set()
 
     @property
-    def newest_frame_us(self) -> int | None:
-        """The MCU time of the newest orientation frame in (the spotter's)."""
-        return self._spotter.newest_us
+    def newest_frame_seq(self) -> int | None:
+        """The sequence number of the newest orientation frame in (the spotter's)."""
+        return self._spotter.newest_seq
 
     def on_lost(self, exc: Exception | None) -> None:
         self.up = False

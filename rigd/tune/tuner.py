@@ -243,12 +243,15 @@ def step_metrics(
     duration_s: float = 4.0,
     draws: int = 16,
     trajectory: TrajectoryConfig | None = None,
+    believed: Plant | None = None,
 ) -> dict[str, Any]:
     """The predicted 0→target step of one gain set on the nominal model: the metrics
     of the expected step (exact sensor, the noise's mean effect on the throttle: what
     the search optimised), and under ``"noise"`` the range of each over ``draws``
     runs through the sensor's noise and quantisation, as the daemon sees it. With
-    ``trajectory``, the gains are the trajectory mode's, flying its reference."""
+    ``trajectory``, the gains are the trajectory mode's, flying its reference, planned
+    on ``believed`` (the [model] the daemon has; default ``plant``) as the daemon
+    plans it, whatever the beam it flies on."""
     n = 1 + draws
     g, model = _nominal(gains, plant, n)
     ramp = gains.get("setpoint_rate_deg_s", 0.0)
@@ -263,7 +266,7 @@ def step_metrics(
         duration_s,
         i_term0=I_SEED,
         exact=np.arange(n) == 0,
-        reference=None if pilot is None else reference_of(plant, loop, sc, [pilot], n),
+        reference=None if pilot is None else reference_of(believed or plant, loop, sc, [pilot], n),
     )
     runs = [_metrics(trace.t, trace.theta[:, k], target_deg) for k in range(n)]
     m = runs[0]
@@ -286,9 +289,11 @@ def models_range(
 ) -> dict[str, tuple[float, float] | None]:
     """The expected step on every model with one parameter ×0.8 or ×1.2 (the search's
     variants): each metric's range over them, None where one of them never settles.
-    What a model off by as much as `identify` can be off costs the step."""
+    What a model off by as much as `identify` can be off costs the step. The
+    trajectory mode's reference is the nominal model's on every one, as the
+    search's objective has it: the daemon plans it on [model], not on the beam."""
     runs = [
-        step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory)
+        step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory, believed=plant)
         for model in plant.variants()
     ]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
