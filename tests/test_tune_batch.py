@@ -183,6 +183,33 @@ def test_full_tune_meets_the_seed_targets() -> None:
     assert before["overshoot_pct"] > 10.0 and before["settling_time_s"] > 1.5
 
 
+def test_the_models_range_flies_the_nominal_models_reference_on_each_model() -> None:
+    """`rigd tune`'s range "with each model parameter ×0.8 or ×1.2", the trajectory
+    mode (config/sim-trajectory.toml's gains): each model flies the reference the
+    daemon plans on [model], not one planned on the model itself, over the whole
+    step (4 s). Planned on each model, the worst overshoot read 0.49 %; it is
+    1.57 %: the range understated what a wrong [model] costs the trajectory mode."""
+    from rigd.cli.tune import loop_of, plant_of
+    from rigd.tune.tuner import PARAMS_TRAJECTORY, models_range, step_metrics
+
+    cfg = load(ROOT / "config" / "sim-trajectory.toml")
+    plant, loop, traj = plant_of(cfg, False, "model"), loop_of(cfg), cfg.control.trajectory
+    gains = {name: float(getattr(traj, name)) for name in PARAMS_TRAJECTORY}
+    models = models_range(gains, plant, loop, 90.0, traj)
+
+    def worst(nominal: bool) -> float:
+        believed = plant if nominal else None  # None: the reference planned on each model
+        runs = [
+            step_metrics(gains, v, loop, 90.0, draws=1, trajectory=traj, believed=believed)
+            for v in plant.variants()
+        ]
+        return max(r["overshoot_pct"] for r in runs)
+
+    assert models["overshoot_pct"] is not None
+    assert models["overshoot_pct"][1] == pytest.approx(worst(nominal=True), abs=1e-9)
+    assert models["overshoot_pct"][1] > worst(nominal=False) + 0.5
+
+
 def test_batch_predicts_the_daemons_trajectory_step() -> None:
     """The trajectory mode, its default pilot and gains, 0→90° from rest
     (`rigd experiment step-from-rest` on the simulated rig, the seed's beam as
