@@ -331,12 +331,12 @@ def chain_on(
     level, another mode's under its name. ``flights``: (experiment, fly_step), how
     the experiments and the step are flown (default: on the simulated clock)."""
     fly_experiment, fly = flights or (experiment, fly_step)
-    cfg = RigConfig.model_validate(_toml_data(stand_toml))
-    p = cfg.sim.plant
-    out = {**(out or {}), "truth": truth_of(cfg), "limit": limit_of(cfg)}
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
         toml.write_text(stand_toml)
+        cfg = load(toml)
+        p = cfg.sim.plant
+        out = {**(out or {}), "truth": truth_of(cfg), "limit": limit_of(cfg)}
         known = {
             "mass_kg": p.mass_kg,
             "l_m_m": p.l_m_m,
@@ -371,12 +371,6 @@ def chain_on(
             if twin:
                 into["step_ideal"] = fly(toml, "ideal")
     return out
-
-
-def _toml_data(text: str) -> dict[str, Any]:
-    import tomllib
-
-    return tomllib.loads(text)
 
 
 def summary(results: list[dict[str, Any]]) -> dict[str, Any]:

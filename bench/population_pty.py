@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,30 +30,20 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from population_chain import add_budget, chain_on, judged, write_doc  # noqa: E402
-from ptykit import device, sim  # noqa: E402
+from ptykit import device, rigd, sim  # noqa: E402
 
-from logcheck import only_log, read_log  # noqa: E402
+from logcheck import only_log, read_log, read_trace  # noqa: E402
 from rigd.replay.steps import StepTracker  # noqa: E402
 from rigd.sim import population  # noqa: E402
 
 
 def _daemon(toml: Path, port: str, log_dir: Path, kind: str, extra: list[str]) -> dict[str, Any]:
-    """`rigd experiment KIND` against the device on ``port``, logged in ``log_dir``."""
-    r = subprocess.run(
-        [sys.executable, "-m", "rigd", "experiment", kind, "--config", str(toml), "--port", port,
-         "--log-dir", str(log_dir), "--log-format", "json", *extra],
-        capture_output=True, text=True, cwd=ROOT, timeout=600,
-    )  # fmt: skip
+    """`rigd experiment KIND` against the device on ``port``, logged in ``log_dir``
+    (not pinned to one CPU, as the tests pin it: a builder's daemon is not)."""
+    args = ["experiment", kind, "--config", str(toml), "--port", port, "--log-dir", str(log_dir)]
+    r = rigd(*args, *extra, timeout=600, preexec=lambda: None)
     log = read_log(only_log(log_dir))
-    faults = [e["code"] for e in log.faults()]
-    return {"exit": r.returncode, "faults": faults, "log": log}
-
-
-def _trace(path: Path) -> list[tuple[float, float]]:
-    """`rigd sim --trace`: (MCU µs, true angle in degrees) per frame."""
-    return [
-        (float(a), float(b)) for a, b in (line.split() for line in path.read_text().splitlines())
-    ]
+    return {"exit": r.returncode, "faults": [e["code"] for e in log.faults()], "log": log}
 
 
 def experiment(toml: Path, kind: str, log: Path, extra: list[str] | None = None) -> dict[str, Any]:
@@ -65,7 +54,7 @@ def experiment(toml: Path, kind: str, log: Path, extra: list[str] | None = None)
     with device(sim("--config", str(toml), "--trace", str(trace))) as dev:
         run = _daemon(toml, dev.port, log_dir, kind, extra or [])
     only_log(log_dir).rename(log)
-    peak = max((deg for _, deg in _trace(trace)), default=math.nan)
+    peak = max((deg for _, deg in read_trace(trace)), default=math.nan)
     return {"faults": run["faults"], "exit": run["exit"], "true_peak_deg": round(peak, 2)}
 
 
@@ -86,7 +75,7 @@ def fly_step(toml: Path, device_kind: str | None = None) -> dict[str, Any]:
     t_step = stepped[0]["t"]
     frame_us = next(c["frame_us"] for c in log.cycles if c["t"] >= t_step)
     end_us = [c["frame_us"] for c in log.cycles if c["state"] == "RUN"][-1]  # then it lands
-    true = [(t_us, deg) for t_us, deg in _trace(trace) if frame_us <= t_us <= end_us]
+    true = [(t_us, deg) for t_us, deg in read_trace(trace) if frame_us <= t_us <= end_us]
     tracker = StepTracker(true[0][0] / 1e6, math.radians(true[0][1]), math.pi / 2)
     for t_us, deg in true:
         tracker.add(t_us / 1e6, math.radians(deg))

@@ -37,13 +37,19 @@ class RunLog:
         run = [c for c in self.cycles if c["state"] == "RUN"]
         held = [c for c in run if c["t"] - run[0]["t"] >= after_s]
         lo, hi = held[0]["frame_us"], held[-1]["frame_us"]
-        true = [tuple(map(float, line.split())) for line in trace.read_text().splitlines()]
+        true = read_trace(trace)
         inside = [deg for t_us, deg in true if lo <= t_us <= hi]
         assert len(inside) > 0.9 * (hi - lo) / 1e6 * frame_rate_hz
         return max(abs(deg - target_deg) for deg in inside)
 
     def faults(self) -> list[dict[str, Any]]:
         return [e for e in self.events if e["kind"] == "fault"]
+
+
+def read_trace(path: Path) -> list[tuple[float, float]]:
+    """`rigd sim --trace`: (MCU µs, true angle in degrees) at each frame."""
+    rows = (line.split() for line in path.read_text().splitlines())
+    return [(float(t_us), float(deg)) for t_us, deg in rows]
 
 
 def read_log(path: Path) -> RunLog:

@@ -121,7 +121,15 @@ def test_a_clock_too_irregular_to_lock_is_said_once_and_so_is_the_lock_after_it(
     from rigd.runtime.locked import LockWatch
 
     def view(locked: bool) -> LockView:
-        return LockView(locked, 0, 0, None, 5e6, 200_000, 0.0, 0)
+        return LockView(
+            locked=locked,
+            next_ns=0,
+            next_seq=None,
+            period_ns=5e6,
+            margin_ns=200_000,
+            ppm=0.0,
+            coasted=0,
+        )
 
     period = 5_000_000
     start = LockWatch()

@@ -44,7 +44,6 @@ class LockView(NamedTuple):
 
     locked: bool
     next_ns: int  # the next frame's expected arrival (0 before any frame)
-    next_us: int  # its MCU time (on the device's schedule)
     next_seq: int | None  # its sequence number (None: the frames carry none)
     period_ns: float  # the device's frame period on the host's clock
     margin_ns: int  # how long after the expected arrival the deadline is
@@ -182,7 +181,6 @@ class FrameLock:
         return LockView(
             locked=self.locked,
             next_ns=0 if nxt is None else round(nxt),
-            next_us=round(self._due_us + self.nominal_ns / 1000) % _U32,
             next_seq=None if self._last_seq is None else (self._last_seq + 1) % 256,
             period_ns=self._period,
             margin_ns=self._margin_ns,

@@ -65,6 +65,7 @@ def frame_timing(rec: Recording) -> list[Check]:
     period_us = float(np.median(d))
     rate = 1e6 / period_us if period_us > 0 else 0.0
     jitter = float(np.percentile(np.abs(d - period_us), 99))
+    steady = jitter <= MAX_JITTER_SHARE * period_us
     longest_ms = float(d.max()) / 1000
     return [
         Check(
@@ -78,12 +79,12 @@ def frame_timing(rec: Recording) -> list[Check]:
             f"{jitter:.0f} µs"
             + (
                 ""
-                if jitter <= MAX_JITTER_SHARE * period_us
+                if steady
                 else f": the locked loop's slots stay open about {jitter:.0f} µs"
                 " past a frame's expected arrival (a lost frame's command that late)"
             ),
             f"≤ {MAX_JITTER_SHARE * period_us:.0f} µs (25 % of the period), else a warning",
-            jitter <= MAX_JITTER_SHARE * period_us,
+            steady,
             warning=True,
         ),
         Check(

@@ -85,7 +85,6 @@ class _Slots:
         self.open_ns = self.deadline_ns = first_deadline_ns
         self.frame_seq: int | None = None  # None: any frame (not locked)
         self.consumed_seq: int | None = None  # the newest frame a cycle has had
-        self.fresh = False  # did the last planned cycle have a new frame?
         # The device's frame interval (a running mean over the cycles that had new
         # frames, by how many), and the last such cycle's (time, frame)
         self.frame_interval_ns = float(self.period_ns)
@@ -105,18 +104,17 @@ class _Slots:
             and _at_or_after(seq, self.consumed_seq)
         )
 
-    def plan(self, now_ns: int, consumed_seq: int | None) -> None:
+    def plan(self, now_ns: int, consumed_seq: int | None) -> bool:
         """The slot after a cycle that ran at ``now_ns`` and was handed the frames
-        up to ``consumed_seq`` (None: none yet)."""
+        up to ``consumed_seq`` (None: none yet). Did that cycle have a new frame?"""
         fresh = consumed_seq is not None and consumed_seq != self.consumed_seq
-        self.fresh = fresh
-        self.consumed_seq = consumed_seq
-        if consumed_seq is not None and fresh:
+        if fresh and consumed_seq is not None:  # (the second for the type checker)
             self._note_interval(now_ns, consumed_seq)
+        self.consumed_seq = consumed_seq
         lock = self.runner.cycle.snapshot.lock
         if not lock.locked or lock.next_seq is None:
             self._unlocked(now_ns, fresh)
-            return
+            return fresh
         period = lock.period_ns
         expected = float(lock.next_ns)  # the next frame not yet used, if it came in time
         frame_seq = lock.next_seq
@@ -129,7 +127,7 @@ class _Slots:
             if deadline_ns > now_ns:
                 self.frame_seq = frame_seq  # a newer frame in first runs it
                 self.open_ns = self.deadline_ns = deadline_ns
-                return
+                return fresh
         while expected + lock.margin_ns <= now_ns:  # lost or late: the one after
             expected += period
             frame_seq += 1
@@ -145,6 +143,7 @@ class _Slots:
         self.frame_seq = frame_seq % _SEQ
         self.open_ns = round(expected - period / 2)
         self.deadline_ns = round(expected) + lock.margin_ns
+        return fresh
 
     def _note_interval(self, now_ns: int, seq: int) -> None:
         last, self._last_fresh = self._last_fresh, (now_ns, seq)
@@ -227,8 +226,8 @@ async def locked(
             deadline = slots.deadline_ns
             # For the observer a frame's arrival is its deadline: lateness is the wake-up.
             cycler.run(link.last_arrival_ns if by_frame else deadline, now, max(0, now - deadline))
-            slots.plan(now, link.newest_frame_seq)  # every complete frame went to that cycle
-            _say(watch.note(now, runner.cycle.snapshot.lock, slots.fresh))
+            fresh = slots.plan(now, link.newest_frame_seq)  # every complete frame went to it
+            _say(watch.note(now, runner.cycle.snapshot.lock, fresh))
             if runner.finished:
                 end.stop()
             else:
