@@ -69,7 +69,7 @@ def device_runs(flags: tuple[str, ...], clock_ppm: float, repeats: int) -> dict[
     figures: list[str] = []  # what each failed check read, to tell why
     for _ in range(repeats):
         results, took_s = check(flags)
-        bad = [r["name"] for r in results if not r["passed"] and not r.get("warning")]
+        bad = [r["name"] for r in results if not r["ok"]]
         passed += not bad
         failures.update(bad)
         figures += [f"{r['name']}: {r['figure']}" for r in results if not r["passed"]]

@@ -164,6 +164,8 @@ def identify_steps(toml: Path, log: Path, found: dict[str, Any]) -> None:
     lag = motorlag.identify(plant, windows)
     found["motor_tau_s"] = (lag["motor_tau_s"], lag["motor_tau_sigma"])
     found["steps_kept"], found["steps_left_out"] = lag["steps"], skipped
+    parts = ("motor_tau_up_s", "motor_tau_down_s", "direction_spread_s", "link_s")
+    found["motor_tau_parts"] = {k: lag[k] for k in parts if k in lag}
     update_config(toml, {"model": {"motor_tau_s": lag["motor_tau_s"]}}, "bench")
 
 
@@ -307,6 +309,27 @@ def truth_of(cfg: RigConfig) -> dict[str, float]:
     }
 
 
+def identify_stand(toml: Path, out: dict[str, Any], fly_experiment: Any = experiment) -> bool:
+    """The experiments, each followed by its identify, in ``toml``'s directory; their
+    faults and what was found into ``out`` ("identified", or "identify_error").
+    Whether every identify succeeded."""
+    found: dict[str, Any] = {}
+    out["experiments"] = {}
+    for kind, extra, identify in EXPERIMENTS:
+        log = toml.parent / f"{kind}.mcap"
+        out["experiments"][kind] = fly_experiment(toml, kind, log, extra)
+        try:
+            identify(toml, log, found)
+        except (ValueError, RuntimeError) as exc:
+            out["identify_error"] = f"{kind}: {exc}"
+            return False
+    out["identified"] = {
+        k: v if not isinstance(v, tuple) else {"value": v[0], "sigma": v[1]}
+        for k, v in found.items()
+    }
+    return True
+
+
 def chain(seed: int, restarts: int, maxiter: int, seeds: int = 1) -> dict[str, Any]:
     """The chain on drawn stand ``seed``."""
     stand = population.draw(seed)
@@ -344,20 +367,8 @@ def chain_on(
             "f_max_n": round(p.f_max_n * DATASHEET_ERROR, 3),
         }
         update_config(toml, {"model": known}, "a scale, a tape measure, a datasheet")
-        found: dict[str, Any] = {}
-        out["experiments"] = {}
-        for kind, extra, identify in EXPERIMENTS:
-            log = Path(tmp) / f"{kind}.mcap"
-            out["experiments"][kind] = fly_experiment(toml, kind, log, extra)
-            try:
-                identify(toml, log, found)
-            except (ValueError, RuntimeError) as exc:
-                out["identify_error"] = f"{kind}: {exc}"
-                return out
-        out["identified"] = {
-            k: v if not isinstance(v, tuple) else {"value": v[0], "sigma": v[1]}
-            for k, v in found.items()
-        }
+        if not identify_stand(toml, out, fly_experiment):
+            return out
         for mode in modes:
             update_config(toml, {"control": {"mode": mode}}, "bench")
             into = out if mode == "pid" else out.setdefault(mode, {})

@@ -31,7 +31,7 @@ def check(*sim_flags: str) -> tuple[int, list[dict[str, Any]]]:
 
 def failed(results: list[dict[str, Any]]) -> list[str]:
     """The checks the device failed (a failed warning is not one)."""
-    return [r["name"] for r in results if not r["passed"] and not r["warning"]]
+    return [r["name"] for r in results if not r["ok"]]
 
 
 @pytest.mark.realtime

@@ -82,8 +82,10 @@ def test_sigstop_cuts_the_motor_and_only_a_throttle_0_rearm_restarts_it(tmp_path
     itself). Then a host on the same pty: a throttle with ARM is ignored, the
     re-arm handshake at throttle 0 is honoured, and only then the motor runs."""
     logs = tmp_path / "logs"
+    # 30 s, though the fault ends the run within seconds: on a busy host the RUN line
+    # reached the test after an 8 s run had landed, and the SIGSTOP found no daemon
     with device(SIM) as dev:
-        args = ["--port", dev.port, "--config", str(config(tmp_path)), "--duration", "8",
+        args = ["--port", dev.port, "--config", str(config(tmp_path)), "--duration", "30",
                 "--log-dir", str(logs), "--log-format", "json"]  # fmt: skip
         with Daemon(args) as daemon:
             daemon.wait_for(state_is("RUN"))

@@ -137,6 +137,66 @@ def test_steps_identify_the_motor_lag(tmp_path: Path, tau_s: float) -> None:
     assert math.degrees(res["rms_rad"]) < 0.5 and res["r2"] > 0.999
 
 
+def _steps_on(
+    tmp_path: Path, sim: dict[str, object], stand: int | None = None
+) -> tuple[dict[str, object], float]:
+    """`rigd identify`'s motor lag from steps on the seed's beam (or drawn ``stand``),
+    the beam known exactly, with ``sim`` over its [sim]; and the true lag."""
+    from rigd.cli.experiment import build_parser, plan
+    from rigd.identify import motorlag
+    from rigd.sim import population
+
+    args = build_parser().parse_args(["steps", "--angles-deg", "30,60,90,120", "--dwell-s", "2.5"])
+    control, _, duration = plan(args)
+    cfg = RigConfig.model_validate({"control": control})
+    if stand is not None:
+        cfg = population.draw(stand).apply(cfg)
+    data = cfg.model_dump()
+    data["sim"] = {**data["sim"], **sim}
+    cfg = RigConfig.model_validate(data)
+    path = tmp_path / "steps.mcap"
+    meta = run_metadata(cfg, "virtual", WALL0, duration, "steps")
+    run_virtual(cfg, duration, None, McapSink(path, meta, WALL0, block_when_full=True))
+    p = cfg.sim.plant
+    plant = motorlag.beam(
+        p.j_kgm2,
+        p.mass_kg * p.g_m_s2 * p.l_m_m,
+        p.f_max_n * p.l_t_m,
+        p.k_v,
+        p.k_a,
+        p.thrust_k or None,
+    )
+    return motorlag.identify(plant, motorlag.step_windows(path)[0]), p.motor_tau_s
+
+
+@pytest.mark.long(20)
+def test_the_motor_lag_over_usb_is_timed_by_the_mcu_and_owns_up_to_the_link(
+    tmp_path: Path,
+) -> None:
+    """Drawn stand 14 (USB-CDC, the host's latency 0.23 ms ± 50 %) on its ideal
+    device: the frames are timed by the MCU's clock, not by their arrival, and the
+    commands' unseen way to the device is in the error. The truth is within 2σ
+    (timed by arrival, with the fit's error alone: 21.5 ± 0.18 ms for 20.5, 5σ
+    off); the link's spread is measured."""
+    res, true_tau = _steps_on(tmp_path, {"device": "ideal"}, stand=14)
+    assert 0.1e-3 < res["link_s"] < 3e-3, res["link_s"]
+    assert abs(res["motor_tau_s"] - true_tau) <= 2.0 * res["motor_tau_sigma"], res
+    assert res["direction_spread_s"] < 0.05 * true_tau, res  # up and down agree
+
+
+@pytest.mark.long(18)
+def test_steps_up_and_down_through_an_imu_beside_the_motor_disagree_and_the_error_says_so(
+    tmp_path: Path,
+) -> None:
+    """The seed's IMU beside the motor reads the beam's own acceleration: the steps
+    up and the steps down give lags further apart than their errors, and the
+    reported error includes that spread."""
+    res, _ = _steps_on(tmp_path, {"device": "imu"})
+    gap = abs(res["motor_tau_up_s"] - res["motor_tau_down_s"])
+    assert res["direction_spread_s"] > 0.0 and gap > 3e-3, res
+    assert res["motor_tau_sigma"] >= res["direction_spread_s"], res
+
+
 RIG_TOML = """\
 # my stand
 [serial]

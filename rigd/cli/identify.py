@@ -157,6 +157,13 @@ def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
         f"RMS {math.degrees(res['rms_rad']):.3f}°, R² {res['r2']:.5f}"
         + (f" (left out: {left_out})" if left_out else "")
     ]
+    if res["direction_spread_s"] > 0.0:
+        lines.append(
+            f"  steps up alone: {res['motor_tau_up_s'] * 1e3:.1f} ms, down alone: "
+            f"{res['motor_tau_down_s'] * 1e3:.1f} ms. They disagree beyond their errors, so "
+            "the angle has something the model leaves out (an IMU far from the bearing "
+            "reads the beam's own acceleration); the ± includes it"
+        )
     if args.plot is not None:
         motorlag.plot(plant, windows, res, args.plot)
     tau = round(res["motor_tau_s"], 4)

@@ -51,7 +51,8 @@ class Check:
         return self.passed or self.warning
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The fields, and ``ok``: a script reads the verdict, not its rule."""
+        return {**asdict(self), "ok": self.ok}
 
 
 def frame_timing(rec: Recording) -> list[Check]:

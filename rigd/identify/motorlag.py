@@ -7,6 +7,14 @@ step's first ``window_s`` is simulated from its measured start (angle, rate,
 and the motor at the throttle held before the step) on the logged commands,
 and τ is the least-squares fit over all steps at once. The step windows are
 simulated side by side, one column each, with the tuner's vectorised RK4.
+
+The model has one τ for steps up and steps down, so τ is fitted to each
+direction alone too. Where they disagree by more than their errors, something
+the model leaves out is in the angle, the same in every step of a direction,
+which no fit's standard error owns up to: on drawn stands it was the
+accelerometer at its radius, read through the device's fusion (up 42, down 19 ms
+for a true 28). The reported error then includes the two estimates' spread (the
+standard error of their mean, as a random-effects pooling does), and says so.
 """
 
 from __future__ import annotations
@@ -49,9 +57,11 @@ def beam(
 class StepWindow:
     t_cmd: Arr  # command times, s from the step
     u_cmd: Arr  # throttle commanded from each time on
-    t_meas: Arr  # frame times (arrival), s from the step
+    t_meas: Arr  # frame times (sampled, on the host's clock), s from the step
     theta: Arr  # measured angle, rad
     u_before: float  # the throttle held just before the step (the motor's start)
+    up: bool = True  # a step to a higher setpoint
+    link_spread_s: float = 0.0  # how much the frames' way to the host varied (p1–p99)
 
 
 def _unusable(cycles: list[dict[str, Any]], start: int, inside: int, window_s: float) -> str:
@@ -72,8 +82,38 @@ def _unusable(cycles: list[dict[str, Any]], start: int, inside: int, window_s: f
     return ""
 
 
+def _frame_clock(cycles: list[dict[str, Any]]) -> float:
+    """Give each cycle with a frame ``t_frame``: when its frame was sampled, on the
+    host's clock, from the MCU's time stamp. The host's arrival times carry the
+    link's wait (a USB-CDC frame, the host's latency: 0.1–1.3 ms), which a fit
+    takes for motor lag; the MCU's clock mapped onto the earliest arrivals (a line
+    through them: the two clocks' offset and drift) does not. Returns how much the
+    wait varied, p1 to p99: the commands' way to the device is not in the log,
+    and it is about as long."""
+    have = [c for c in cycles if c["theta"] is not None]
+    if len(have) < 10:
+        for c in have:
+            c["t_frame"] = c["t"] - c["frame_age"]
+        return 0.0
+    arrival = np.array([c["t"] - c["frame_age"] for c in have])
+    mcu_us = np.array([c["frame_us"] for c in have], dtype=np.float64)
+    wraps = np.cumsum(np.r_[0.0, np.diff(mcu_us) < -(2.0**31)])  # a uint32 µs counter
+    mcu_s = (mcu_us + wraps * 2.0**32) * 1e-6
+    drift, offset = np.polyfit(mcu_s - mcu_s[0], arrival, 1)
+    wait = arrival - (offset + drift * (mcu_s - mcu_s[0]))
+    earliest, latest = np.quantile(wait, [0.01, 0.99])
+    for c, t in zip(have, arrival - (wait - earliest), strict=True):
+        c["t_frame"] = float(t)
+    return float(latest - earliest)
+
+
 def _segment(
-    cycles: list[dict[str, Any]], start: int, stop: int, window_s: float
+    cycles: list[dict[str, Any]],
+    start: int,
+    stop: int,
+    window_s: float,
+    up: bool,
+    link_spread: float,
 ) -> StepWindow | str:
     t0 = cycles[start]["t"]
     inside = [c for c in cycles[start:stop] if c["t"] - t0 <= window_s and c["state"] == "RUN"]
@@ -83,7 +123,7 @@ def _segment(
     frames: dict[int, tuple[float, float]] = {}
     for c in cycles[start - 8 : start + len(inside)]:
         if c["theta"] is not None:
-            frames.setdefault(c["frame_seq"], (c["t"] - c["frame_age"] - t0, c["theta"]))
+            frames.setdefault(c["frame_seq"], (c["t_frame"] - t0, c["theta"]))
     ordered = np.array(sorted(frames.values()), dtype=np.float64).reshape(-1, 2)
     return StepWindow(
         np.array([c["t"] - t0 for c in inside]),
@@ -91,6 +131,8 @@ def _segment(
         ordered[:, 0],
         ordered[:, 1],
         float(np.mean([c["u"] for c in cycles[start - HOLD_CYCLES : start]])),
+        up,
+        link_spread,
     )
 
 
@@ -100,7 +142,7 @@ def step_windows(
     """The first ``window_s`` after each setpoint step of at least ``min_deg`` in
     RUN, and how many steps were left out, by reason."""
     cycles: list[dict[str, Any]] = []
-    starts: list[int] = []
+    starts: list[tuple[int, bool]] = []  # (cycle, upwards)
     for topic, _, data in McapScan(as_run(path).parts, ["/rigd/cycle", "/rigd/event"]):
         msg = orjson.loads(data)
         if topic == "/rigd/cycle":
@@ -108,12 +150,14 @@ def step_windows(
         elif msg.get("kind") == "setpoint" and abs(msg["target"] - msg["from"]) >= math.radians(
             min_deg
         ):
-            starts.append(msg["cycle"])  # every cycle is logged, from cycle 0
-    bounds = [*starts[1:], len(cycles)]
+            # every cycle is logged, from cycle 0
+            starts.append((msg["cycle"], msg["target"] > msg["from"]))
+    link_spread = _frame_clock(cycles)
+    bounds = [*(c for c, _ in starts[1:]), len(cycles)]
     windows: list[StepWindow] = []
     skipped: dict[str, int] = {}
-    for a, b in zip(starts, bounds, strict=True):
-        w = _segment(cycles, a, b, window_s)
+    for (a, up), b in zip(starts, bounds, strict=True):
+        w = _segment(cycles, a, b, window_s, up, link_spread)
         if isinstance(w, str):
             skipped[w] = skipped.get(w, 0) + 1
         else:
@@ -152,8 +196,8 @@ def simulate(plant: BeamModel, windows: list[StepWindow], tau_s: float, y0: Arr)
     return [np.interp(w.t_meas, grid, out[:, k]) for k, w in enumerate(windows)]
 
 
-def identify(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
-    """τ by least squares over every window (each window's start angle and rate
+def _fit(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
+    """τ by least squares over ``windows`` (each window's start angle and rate
     fitted with it: a frame is too coarse to give them), its standard error and
     the fit quality."""
     frames = [w.t_meas >= 0 for w in windows]
@@ -186,6 +230,31 @@ def identify(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
         "samples": int(used.size),
         "y0": fit.x[1:].reshape(-1, 2),
     }
+
+
+def identify(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
+    """τ over every window (:func:`_fit`), and over the steps up and the steps down
+    alone. ``motor_tau_sigma`` includes the directions' disagreement beyond their
+    own errors (``direction_spread_s``, 0 when they agree or one is missing) and
+    the link's unseen half (``link_s``, :func:`_frame_clock`)."""
+    res = _fit(plant, windows)
+    ups = [w for w in windows if w.up]
+    downs = [w for w in windows if not w.up]
+    res["direction_spread_s"] = 0.0
+    if ups and downs:
+        up, down = _fit(plant, ups), _fit(plant, downs)
+        res["motor_tau_up_s"], res["motor_tau_down_s"] = up["motor_tau_s"], down["motor_tau_s"]
+        gap = up["motor_tau_s"] - down["motor_tau_s"]
+        # the between-directions variance beyond what their own errors explain
+        # (DerSimonian–Laird's, for two estimates), as the mean's standard error
+        excess = gap**2 - up["motor_tau_sigma"] ** 2 - down["motor_tau_sigma"] ** 2
+        res["direction_spread_s"] = 0.5 * math.sqrt(max(0.0, excess))
+        res["motor_tau_sigma"] = math.hypot(res["motor_tau_sigma"], res["direction_spread_s"])
+    # the commands' way to the device, which the log does not show, is in τ: as
+    # uncertain as the frames' way varied (half of it, one σ)
+    res["link_s"] = max(w.link_spread_s for w in windows)
+    res["motor_tau_sigma"] = math.hypot(res["motor_tau_sigma"], 0.5 * res["link_s"])
+    return res
 
 
 def plot(plant: BeamModel, windows: list[StepWindow], res: dict[str, Any], out: Any) -> None:

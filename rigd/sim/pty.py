@@ -124,5 +124,15 @@ class PtyRig:
             asked = max(0, min(MAX_WAIT_NS, wake - t_dev))
             ready, _, _ = select.select(watch, [], [], asked / 1e9)
             if lifeline_fd is not None and lifeline_fd in ready and not os.read(lifeline_fd, 64):
+                self._drain(t_dev)
                 break
         self.close()
+
+    def _drain(self, now_ns: int) -> None:
+        """The host's bytes already written, and those still in the USB transfer,
+        reach the device before it reports: whoever closed the lifeline did so after
+        writing them, and one select can see both ready at once."""
+        self._read(now_ns)
+        while self._to_device:
+            t, data = self._to_device.popleft()
+            self.device.receive(data, max(t, now_ns))
