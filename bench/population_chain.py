@@ -289,8 +289,10 @@ def _judge_step(
         return {"step_flown": False}
     lo, hi = pred["overshoot_pct"]
     out = {"overshoot_in_range": lo - 0.5 <= flown["overshoot_pct"] <= hi + 0.5}
-    lo, hi = pred["settling_time_s"]
-    out["settling_in_range"] = lo - 0.05 <= flown["settling_time_s"] <= hi + 0.05
+    settled = pred.get("settling_time_s")  # absent where a noise draw did not settle
+    out["settling_in_range"] = settled is not None and (
+        settled[0] - 0.05 <= flown["settling_time_s"] <= settled[1] + 0.05
+    )
     out["overshoot_le_2pct"] = flown["overshoot_pct"] <= 2.0
     out["settling_ratio_to_limit"] = flown["settling_time_s"] / limit["settling_s"]
     out["settling_le_2x_limit"] = out["settling_ratio_to_limit"] <= 2.0

@@ -45,7 +45,10 @@ def _bench() -> ModuleType:
 @pytest.mark.parametrize("seed", SUITE_STANDS)
 def test_the_chain_on_a_drawn_stand(seed: int) -> None:
     bench = _bench()
-    r = bench.chain(seed, restarts=2, maxiter=8)
+    # three restarts: with two, stand 2's search (its motor lag read 55.3 ms, not
+    # 55.6) ended on gains predicted at 3.4 % overshoot, 3.56 s; three find 1.44 %,
+    # 1.25 s (the bench's 4 × 20 flies all three twins within 2 %)
+    r = bench.chain(seed, restarts=3, maxiter=8)
     assert "identify_error" not in r, r.get("identify_error")
     for kind, flight in r["experiments"].items():
         assert flight["faults"] == [], (kind, flight)
