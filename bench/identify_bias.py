@@ -34,10 +34,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-from population_chain import DATASHEET_ERROR, identify_stand, truth_of  # noqa: E402
+from population_chain import identify_stand, new_stand, truth_of  # noqa: E402
 
 from rigd.config import load  # noqa: E402
-from rigd.config.write import update_config  # noqa: E402
 from rigd.identify import motorlag  # noqa: E402
 from rigd.sim import population  # noqa: E402
 
@@ -47,15 +46,12 @@ PARAMS = ("j_kgm2", "f_max_n", "thrust_k", "motor_tau_s")
 def per_step_tau(toml: Path) -> dict[str, list[float]]:
     """The motor lag of each step of the steps log fitted alone, by direction."""
     m = load(toml).model
-    assert m is not None and m.j_kgm2 is not None and m.k_v is not None and m.k_a is not None
-    plant = motorlag.beam(
-        m.j_kgm2, m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m, m.k_v, m.k_a, m.curve_k
-    )
+    assert m is not None
+    plant = motorlag.known_beam(m)
     windows, _ = motorlag.step_windows(toml.parent / "steps.mcap")
     out: dict[str, list[float]] = {"up": [], "down": []}
     for w in windows:
-        way = "up" if w.theta[-1] > w.theta[0] else "down"
-        out[way].append(round(motorlag.identify(plant, [w])["motor_tau_s"], 5))
+        out["up" if w.up else "down"].append(round(motorlag.identify(plant, [w])["motor_tau_s"], 5))
     return out
 
 
@@ -66,12 +62,7 @@ def on_device(seed: int, device: str | None) -> dict[str, Any]:
     stand = population.Stand(stand.seed, stand.serial, sim, stand.drawn)
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
-        toml.write_text(stand.toml())
-        p = load(toml).sim.plant
-        known = {"mass_kg": p.mass_kg, "l_m_m": p.l_m_m, "l_t_m": p.l_t_m}
-        known["f_max_n"] = round(p.f_max_n * DATASHEET_ERROR, 3)
-        update_config(toml, {"model": known}, "a scale, a tape measure, a datasheet")
-        out: dict[str, Any] = {"truth": truth_of(load(toml))}
+        out: dict[str, Any] = {"truth": truth_of(new_stand(toml, stand.toml()))}
         if identify_stand(toml, out):
             out["tau_per_step"] = per_step_tau(toml)
     out["faults"] = sum(len(e["faults"]) for e in out["experiments"].values())

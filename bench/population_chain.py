@@ -156,10 +156,8 @@ def identify_steps(toml: Path, log: Path, found: dict[str, Any]) -> None:
     from rigd.identify import motorlag
 
     m = load(toml).model
-    assert m is not None and m.j_kgm2 is not None and m.k_v is not None and m.k_a is not None
-    plant = motorlag.beam(
-        m.j_kgm2, m.mass_kg * m.g_m_s2 * m.l_m_m, m.f_max_n * m.l_t_m, m.k_v, m.k_a, m.curve_k
-    )
+    assert m is not None
+    plant = motorlag.known_beam(m)
     windows, skipped = motorlag.step_windows(log)
     lag = motorlag.identify(plant, windows)
     found["motor_tau_s"] = (lag["motor_tau_s"], lag["motor_tau_sigma"])
@@ -311,6 +309,23 @@ def truth_of(cfg: RigConfig) -> dict[str, float]:
     }
 
 
+def new_stand(toml: Path, stand_toml: str) -> RigConfig:
+    """Write the stand's rig.toml at ``toml`` with the [model] a builder starts from
+    (a scale's mass, a tape measure's lengths, a datasheet's F_max, 30 % low); the
+    stand's config, read before that [model]."""
+    toml.write_text(stand_toml)
+    cfg = load(toml)
+    p = cfg.sim.plant
+    known = {
+        "mass_kg": p.mass_kg,
+        "l_m_m": p.l_m_m,
+        "l_t_m": p.l_t_m,
+        "f_max_n": round(p.f_max_n * DATASHEET_ERROR, 3),
+    }
+    update_config(toml, {"model": known}, "a scale, a tape measure, a datasheet")
+    return cfg
+
+
 def identify_stand(toml: Path, out: dict[str, Any], fly_experiment: Any = experiment) -> bool:
     """The experiments, each followed by its identify, in ``toml``'s directory; their
     faults and what was found into ``out`` ("identified", or "identify_error").
@@ -358,17 +373,8 @@ def chain_on(
     fly_experiment, fly = flights or (experiment, fly_step)
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
-        toml.write_text(stand_toml)
-        cfg = load(toml)
-        p = cfg.sim.plant
+        cfg = new_stand(toml, stand_toml)
         out = {**(out or {}), "truth": truth_of(cfg), "limit": limit_of(cfg)}
-        known = {
-            "mass_kg": p.mass_kg,
-            "l_m_m": p.l_m_m,
-            "l_t_m": p.l_t_m,
-            "f_max_n": round(p.f_max_n * DATASHEET_ERROR, 3),
-        }
-        update_config(toml, {"model": known}, "a scale, a tape measure, a datasheet")
         if not identify_stand(toml, out, fly_experiment):
             return out
         for mode in modes:

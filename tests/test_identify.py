@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rigd.cli import main
-from rigd.config import RigConfig
+from rigd.config import ModelConfig, RigConfig
 from rigd.core.experiments import FreeSwing
 from rigd.identify.freeswing import identify
 from rigd.identify.fromlog import free_swing
@@ -126,10 +126,7 @@ def test_steps_identify_the_motor_lag(tmp_path: Path, tau_s: float) -> None:
     within 10 % of the simulator's, and the model follows the frames to ~noise."""
     from rigd.identify import motorlag
 
-    p = RigConfig().sim.plant
-    plant = motorlag.beam(
-        p.j_kgm2, p.mass_kg * p.g_m_s2 * p.l_m_m, p.f_max_n * p.l_t_m, p.k_v, p.k_a
-    )
+    plant = motorlag.known_beam(ModelConfig.of_plant(RigConfig().sim.plant))
     windows, skipped = motorlag.step_windows(steps_log(tmp_path / "steps.mcap", tau_s))
     res = motorlag.identify(plant, windows)
     assert res["steps"] >= 6 and skipped == {"not in RUN": 1}  # the landing
@@ -157,16 +154,8 @@ def _steps_on(
     path = tmp_path / "steps.mcap"
     meta = run_metadata(cfg, "virtual", WALL0, duration, "steps")
     run_virtual(cfg, duration, None, McapSink(path, meta, WALL0, block_when_full=True))
-    p = cfg.sim.plant
-    plant = motorlag.beam(
-        p.j_kgm2,
-        p.mass_kg * p.g_m_s2 * p.l_m_m,
-        p.f_max_n * p.l_t_m,
-        p.k_v,
-        p.k_a,
-        p.thrust_k or None,
-    )
-    return motorlag.identify(plant, motorlag.step_windows(path)[0]), p.motor_tau_s
+    plant = motorlag.known_beam(ModelConfig.of_plant(cfg.sim.plant))
+    return motorlag.identify(plant, motorlag.step_windows(path)[0]), cfg.sim.plant.motor_tau_s
 
 
 @pytest.mark.long(20)

@@ -140,14 +140,7 @@ def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
     if model is None or model.j_kgm2 is None or model.k_v is None or model.k_a is None:
         where = str(args.config or args.write or "command line")
         raise ConfigError(where, "model", "steps need j_kgm2, k_v, k_a (a free swing first)")
-    plant = motorlag.beam(
-        model.j_kgm2,
-        model.mass_kg * model.g_m_s2 * model.l_m_m,
-        model.f_max_n * model.l_t_m,
-        model.k_v,
-        model.k_a,
-        model.curve_k,
-    )
+    plant = motorlag.known_beam(model)
     windows, skipped = motorlag.step_windows(args.run)
     res = motorlag.identify(plant, windows)
     left_out = ", ".join(f"{n} {why}" for why, n in skipped.items())

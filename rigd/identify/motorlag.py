@@ -27,6 +27,7 @@ import numpy as np
 import orjson
 from scipy.optimize import least_squares
 
+from rigd.config import ModelConfig
 from rigd.identify._errors import inflation
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
@@ -51,6 +52,15 @@ def beam(
     )
     k = None if thrust_k is None else np.array([thrust_k])
     return BeamModel(j, mgl, thrust, kv, ka, tau, k)
+
+
+def known_beam(model: ModelConfig) -> BeamModel:
+    """[model]'s beam, as the fit takes it; a free swing must have given its J,
+    k_v and k_a (ValueError, naming them, if not)."""
+    if model.j_kgm2 is None or model.k_v is None or model.k_a is None:
+        raise ValueError("steps need j_kgm2, k_v, k_a (a free swing first)")
+    mgl_nm, thrust_nm = model.mass_kg * model.g_m_s2 * model.l_m_m, model.f_max_n * model.l_t_m
+    return beam(model.j_kgm2, mgl_nm, thrust_nm, model.k_v, model.k_a, model.curve_k)
 
 
 @dataclass
