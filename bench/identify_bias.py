@@ -51,7 +51,8 @@ def per_step_tau(toml: Path) -> dict[str, list[float]]:
     windows, _ = motorlag.step_windows(toml.parent / "steps.mcap")
     out: dict[str, list[float]] = {"up": [], "down": []}
     for w in windows:
-        out["up" if w.up else "down"].append(round(motorlag.identify(plant, [w])["motor_tau_s"], 5))
+        tau = motorlag.identify(plant, [w], m.sensor_lag_s)["motor_tau_s"]
+        out["up" if w.up else "down"].append(round(tau, 5))
     return out
 
 

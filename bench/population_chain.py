@@ -18,12 +18,14 @@ each from three seeds (--first 0 --stands 3 --seeds-on 0 1 2, and 3, 4).
 For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
 new stand, as the daemon's runner flies it against the simulated rig:
 
-1. [model] knows what a scale and a tape measure give (mass, l_m, l_T) and a
-   datasheet's F_max, 30 % off;
+1. [model] knows what a scale and a tape measure give (mass, l_m, l_T), a
+   datasheet's F_max, 30 % off, and, for an IMU device, the datasheet's delay
+   of its DLPF setting (sensor_lag_s);
 2. `rigd experiment free-swing`, `identify` (J, k_v, k_a);
 3. `rigd experiment staircase`, `identify` (F_max, the thrust curve);
 4. `rigd experiment steps`, `identify` (the motor lag);
-5. `rigd tune` (the pid mode) and its predicted 0→90° step with its range;
+5. `rigd tune` (the pid mode) and its predicted 0→90° step with its range (and
+   the range for the ideal-device twin: the same model without the sensor lag);
 6. `rigd experiment step-from-rest` with the tuned gains, judged on the
    simulator's true angle, the way a scope on the beam would.
 
@@ -42,6 +44,7 @@ import platform
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +64,11 @@ from rigd.sim.virtual import VirtualRig  # noqa: E402
 
 WALL0 = 1_765_500_000 * 10**9
 DATASHEET_ERROR = 0.7  # the builder's F_max guess, of the truth
+# The MPU6050's DLPF settings and their gyro delay (register map, DLPF_CFG 2, 3, 4:
+# 98, 42/44 and 20 Hz): what a builder writes as [model] sensor_lag_s for the
+# setting their firmware uses. The simulated sensor's filter is one first-order
+# lag, 1/(2π·f): 1.6, 3.6 and 8.0 ms, so the model is off by what a datasheet's is.
+DLPF_DELAY_S = {98.0: 0.0028, 44.0: 0.0048, 20.0: 0.0083}
 
 
 def _faults(events: list[dict[str, Any]]) -> list[str]:
@@ -143,7 +151,7 @@ def identify_staircase(toml: Path, log: Path, found: dict[str, Any]) -> None:
 
     m = load(toml).model
     assert m is not None
-    st = staircase.identify(staircase.plateaus(log))
+    st = staircase.identify(staircase.plateaus(log), staircase.angle_sigma_rad(log))
     f_max = m.mass_kg * m.g_m_s2 * m.l_m_m / (st["hover_share"] * m.l_t_m)
     found["f_max_n"] = (f_max, f_max * st["hover_share_sigma"] / st["hover_share"])
     found["thrust_k"] = (st["curve_k"], st["curve_k_sigma"])
@@ -159,7 +167,7 @@ def identify_steps(toml: Path, log: Path, found: dict[str, Any]) -> None:
     assert m is not None
     plant = motorlag.known_beam(m)
     windows, skipped = motorlag.step_windows(log)
-    lag = motorlag.identify(plant, windows)
+    lag = motorlag.identify(plant, windows, m.sensor_lag_s)
     found["motor_tau_s"] = (lag["motor_tau_s"], lag["motor_tau_sigma"])
     found["steps_kept"], found["steps_left_out"] = lag["steps"], skipped
     parts = ("motor_tau_up_s", "motor_tau_down_s", "direction_spread_s", "link_s")
@@ -194,12 +202,19 @@ def tune_stand(
     if not write:  # another seed's search: only its prediction is compared
         return {"wall_s": round(wall, 1), "predicted": expected}
     _write(toml, result.gains, plant.hover_gain, sc)
+    # the ideal-device twin has no sensor lag: its prediction is the same model's
+    # and gains' without it
+    twin_range = predicted["noise"]
+    if loop.sensor_lag_s:
+        twin = replace(loop, sensor_lag_s=0.0)
+        twin_range = step_metrics(result.gains, plant, twin, trajectory=trajectory)["noise"]
     return {
         "wall_s": round(wall, 1),
         "gains": result.gains,
         "confirmed": result.confirmed,
         "predicted": expected,
         "predicted_range": predicted["noise"],
+        "predicted_range_ideal": twin_range,
         "models_range": models_range(result.gains, plant, loop, trajectory=trajectory),
     }
 
@@ -264,10 +279,11 @@ def judge(r: dict[str, Any]) -> dict[str, Any]:
         within[key] = abs(err) <= tol
         covered[key] = abs(value - true) <= 2.0 * sigma
     out["within_tolerance"], out["covered_2sigma"] = within, covered
-    pred = (r.get("tune") or {}).get("predicted_range")
-    models = (r.get("tune") or {}).get("models_range") or {}
+    tuned = r.get("tune") or {}
+    models = tuned.get("models_range") or {}
     for key, suffix in (("step", ""), ("step_ideal", "_ideal")):
         flown = (r.get(key) or {}).get("flown")
+        pred = tuned.get("predicted_range" + suffix, tuned.get("predicted_range"))
         out.update({k + suffix: v for k, v in _judge_step(flown, pred, r["limit"]).items()})
         over = models.get("overshoot_pct")
         if flown and over:  # within what a model ±20 % flies
@@ -311,8 +327,8 @@ def truth_of(cfg: RigConfig) -> dict[str, float]:
 
 def new_stand(toml: Path, stand_toml: str) -> RigConfig:
     """Write the stand's rig.toml at ``toml`` with the [model] a builder starts from
-    (a scale's mass, a tape measure's lengths, a datasheet's F_max, 30 % low); the
-    stand's config, read before that [model]."""
+    (a scale's mass, a tape measure's lengths, a datasheet's F_max, 30 % low, an
+    IMU's DLPF delay); the stand's config, read before that [model]."""
     toml.write_text(stand_toml)
     cfg = load(toml)
     p = cfg.sim.plant
@@ -322,6 +338,8 @@ def new_stand(toml: Path, stand_toml: str) -> RigConfig:
         "l_t_m": p.l_t_m,
         "f_max_n": round(p.f_max_n * DATASHEET_ERROR, 3),
     }
+    if cfg.sim.device == "imu":
+        known["sensor_lag_s"] = DLPF_DELAY_S[cfg.sim.imu.dlpf_hz]
     update_config(toml, {"model": known}, "a scale, a tape measure, a datasheet")
     return cfg
 

@@ -2,7 +2,8 @@
 (config/sim-tuned.toml, config/sim-trajectory.toml), flown 0→90° from rest on
 the simulated clock through devices from ideal to the seed's own.
 
-Plain command, not a test: `python bench/sensor_pose.py` (about five minutes).
+Plain command, not a test: `python bench/sensor_pose.py` (about five minutes);
+`python bench/sensor_pose.py --parts` (about eight) takes the 0.24 m sensor apart.
 Devices: "ideal" (the true attitude plus white noise), and `device = "imu"`
 (an MPU6050 at a pose on the beam, through the device's 6-axis fusion,
 [sim.imu]'s defaults: ±4 g, ±500 °/s, 44 Hz DLPF, Mahony kp 1.0, the
@@ -13,10 +14,17 @@ from five seeds of the simulator's noise. Each step is judged on the
 simulator's true angle, against the trajectory mode's
 goals (settling ≤ 0.45 s, overshoot ≤ 1 %) and the pid mode's (≤ 2 %). Writes
 bench/results/sensor_pose.json.
+
+With ``--parts``, what each part of the path costs: the sensor at 0.24 m with
+one thing changed at a time (full-scale ranges wide enough for the stand, the
+DLPF wide open, no vibration, no gyro bias, no noise, the gyro alone, the
+accelerometer never gated, the sensor on the bearing), and with all of them
+changed at once, the direct transport. Writes bench/results/sensor_pose_parts.json.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import platform
 import statistics
@@ -41,6 +49,33 @@ DEVICES: dict[str, dict[str, dict[str, Any]]] = {  # name: the config's sections
 }
 
 
+ALL_OFF = {
+    "radius_m": 0.0,
+    "accel_range_g": 16,
+    "gyro_range_dps": 2000,
+    "dlpf_hz": 260.0,
+    "vibration_g": 0.0,
+    "vibration_dps": 0.0,
+    "gyro_bias_dps": 0.0,
+    "gyro_bias_walk_dps_rts": 0.0,
+    "gyro_noise_dps_rthz": 0.0,
+    "accel_noise_ug_rthz": 0.0,
+}
+PARTS: dict[str, dict[str, Any]] = {  # the 0.24 m sensor's [sim.imu], one thing changed
+    "imu 0.24 m": {},
+    "ranges ±16 g, ±2000 °/s": {"accel_range_g": 16, "gyro_range_dps": 2000},
+    "DLPF 260 Hz": {"dlpf_hz": 260.0},
+    "no vibration": {"vibration_g": 0.0, "vibration_dps": 0.0},
+    "no gyro bias": {"gyro_bias_dps": 0.0, "gyro_bias_walk_dps_rts": 0.0},
+    "no noise": {"gyro_noise_dps_rthz": 0.0, "accel_noise_ug_rthz": 0.0},
+    "gyro alone (kp 0)": {"fusion_kp": 0.0},
+    "accelerometer never gated": {"accel_gate_g": 0.0},
+    "on the bearing (0 m)": {"radius_m": 0.0},
+    "all of these but the gate": ALL_OFF,
+}
+for _name, _imu in PARTS.items():
+    DEVICES[_name] = {"sim": {"device": "imu"}, "sim.imu": {"radius_m": 0.24, **_imu}}
+
 SEEDS = (1, 2, 3, 4, 5)  # the simulator's noise draws: each configuration flown five times
 
 
@@ -63,12 +98,17 @@ def _spread(flights: list[dict[str, Any]], key: str) -> dict[str, float | None]:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--parts", action="store_true", help="the 0.24 m sensor taken apart")
+    parts = ap.parse_args().parts
+    devices = list(PARTS) if parts else ["ideal", "imu 0.05 m", "imu 0.24 m"]
+    timings = (False,) if parts else (False, True)
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
         for mode in CONFIGS:
-            for device in DEVICES:
-                for timing in (False, True):
+            for device in devices:
+                for timing in timings:
                     flights = []
                     for seed in SEEDS:
                         _config(toml, mode, device, timing, seed)
@@ -76,6 +116,7 @@ def main() -> None:
                     row = {
                         "mode": mode,
                         "device": device,
+                        "imu": DEVICES[device].get("sim.imu", {}),
                         "timing": timing,
                         "faults": [f for x in flights for f in x["faults"]],
                         "settling_time_s": _spread(flights, "settling_time_s"),
@@ -93,7 +134,7 @@ def main() -> None:
         },
         "steps": rows,
     }
-    out = HERE / "results" / "sensor_pose.json"
+    out = HERE / "results" / ("sensor_pose_parts.json" if parts else "sensor_pose.json")
     out.write_text(json.dumps(doc, indent=1))
     print(f"wrote {out}")
 

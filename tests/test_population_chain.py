@@ -12,7 +12,8 @@ without FAULT and within 10° of their highest setpoint, J, F_max and the thrust
 curve are found (J within 2 %, F_max within 5 %, k within 0.05), the stand's
 limit is a real step, and the tuned step flies without FAULT: on the stand's
 ideal-device twin (the same beam, its attitude the truth plus noise) with
-≤ 2 % overshoot and inside the predicted range, and through the stand's own
+≤ 2 % overshoot and inside the range predicted for it (the model without the
+IMU's sensor lag), and through the stand's own
 IMU with less than 10 %. The issue's further goals (the motor lag within 20 %,
 ≤ 2 % through the IMU, settling within 2× the limit, uncertainties that cover)
 are the bench's to measure: they do not hold yet
@@ -60,7 +61,7 @@ def test_the_chain_on_a_drawn_stand(seed: int) -> None:
     step, twin = r["step"], r["step_ideal"]
     assert step["faults"] == [] and step["flown"]["overshoot_pct"] < 10.0, step
     assert twin["faults"] == [] and twin["flown"]["overshoot_pct"] <= 2.0, twin
-    predicted = r["tune"]["predicted_range"]
+    predicted = r["tune"]["predicted_range_ideal"]  # without the IMU's [model] sensor_lag_s
     assert judged["overshoot_in_range_ideal"] and judged["settling_in_range_ideal"], (
         twin,
         predicted,

@@ -41,6 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="rig.toml whose [model] gives what is known")
     p.add_argument("--mass-kg", type=float, help="beam + motor + sensor mass (scale)")
     p.add_argument("--l-m-m", type=float, help="axis to centre of mass (balance point)")
+    p.add_argument(
+        "--angle-sigma-deg",
+        type=float,
+        default=None,
+        help="staircase: the attitude's error at rest, before the frame's resolution (default 0.1)",
+    )
     p.add_argument("--plot", type=Path, metavar="PNG", help="the data against the model")
     p.add_argument("--write", type=Path, metavar="TOML", help="put the result into this rig.toml")
     return p
@@ -107,7 +113,10 @@ def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
     from rigd.identify import staircase
 
     points = staircase.plateaus(args.run)
-    res = staircase.identify(points)
+    given = args.angle_sigma_deg
+    attitude_deg = staircase.ATTITUDE_SIGMA_DEG if given is None else abs(given)
+    angle_sigma = staircase.angle_sigma_rad(args.run, attitude_deg)
+    res = staircase.identify(points, angle_sigma)
     k = res["hover_gain"]
     share, curve_k = res["hover_share"], res["thrust_k"]
     lines = [
@@ -119,6 +128,8 @@ def _staircase(args: argparse.Namespace, model: ModelConfig | None) -> Found:
         + ("" if res["curve_significant"] else " (within 2σ of 0: taken as linear)")
         + f"; u = f⁻¹(K·sin θ): K = {share:.5f} ± {res['hover_share_sigma']:.1e},"
         f" RMS {res['curve_rms']:.5f}",
+        f"  the ± include each plateau's angle off by {math.degrees(angle_sigma):.2f}°"
+        " (the device's attitude at rest and its frame's resolution: --angle-sigma-deg)",
     ]
     if args.plot is not None:
         staircase.plot(points, res, args.plot)
@@ -142,13 +153,14 @@ def _steps(args: argparse.Namespace, model: ModelConfig | None) -> Found:
         raise ConfigError(where, "model", "steps need j_kgm2, k_v, k_a (a free swing first)")
     plant = motorlag.known_beam(model)
     windows, skipped = motorlag.step_windows(args.run)
-    res = motorlag.identify(plant, windows)
+    res = motorlag.identify(plant, windows, model.sensor_lag_s)
     left_out = ", ".join(f"{n} {why}" for why, n in skipped.items())
     lines = [
         f"steps: {res['steps']} steps, {res['samples']} frames, motor lag "
         f"τ = {res['motor_tau_s'] * 1e3:.1f} ± {res['motor_tau_sigma'] * 1e3:.1f} ms; "
         f"RMS {math.degrees(res['rms_rad']):.3f}°, R² {res['r2']:.5f}"
         + (f" (left out: {left_out})" if left_out else "")
+        + (f"; sensor lag {model.sensor_lag_s * 1e3:.1f} ms" if model.sensor_lag_s else "")
     ]
     if res["direction_spread_s"] > 0.0:
         lines.append(

@@ -102,6 +102,7 @@ def loop_of(cfg: RigConfig) -> LoopSpec:
         # answers at once too, but runs as a fixed one until it has locked (and
         # after a loss of lock): the tune takes that worse end.
         delay_frames=0 if cfg.loop.mode == "frame" else 1,
+        sensor_lag_s=0.0 if cfg.model is None else cfg.model.sensor_lag_s,
     )
 
 
@@ -255,7 +256,8 @@ def _print_table(
 ) -> None:
     print(
         f"model: hover gain {plant.hover_gain:.4f}, motor lag {plant.motor_tau_s * 1e3:.0f} ms,"
-        f" {loop.rate_hz:.0f} Hz loop, {loop.frame_rate_hz:.0f} Hz frames"
+        + (f" sensor lag {loop.sensor_lag_s * 1e3:.1f} ms," if loop.sensor_lag_s else "")
+        + f" {loop.rate_hz:.0f} Hz loop, {loop.frame_rate_hz:.0f} Hz frames"
     )
     mode = "pid" if sc.trajectory is None else "trajectory"
     print(f"{mode + ' mode':>22}{'current':>12}{'tuned':>12}   tuned, over noise draws")

@@ -219,6 +219,11 @@ class ModelConfig(_Section):
     # The propeller's thrust curve, as [sim.plant]'s (rigd.core.beam); the cycle
     # commands thrust and maps it through the curve's inverse, as PX4 does.
     thrust_k: float = Field(0.0, ge=0.0, lt=1.0, description="thrust = F_max·((1 − k)·u + k·u²)")
+    # How far the device's attitude lags the beam, as one first-order lag: its
+    # sensor's low-pass (an MPU6050's DLPF, whose datasheet gives the delay of
+    # each setting: 44 Hz 4.8 ms, 20 Hz 8.3 ms). A step's data cannot tell it from
+    # the motor's lag, so identify and the tune take it as known.
+    sensor_lag_s: float = Field(0.0, ge=0.0, le=0.1, description="the attitude's lag (DLPF)")
 
     @property
     def curve_k(self) -> float | None:

@@ -18,6 +18,7 @@ would need small steps if it were averaged.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
@@ -91,6 +92,19 @@ def accel(beam: Beam[X], theta: X, omega: X, u_m: X, sin: Callable[[X], X]) -> X
     """θ̈ at (θ, θ̇) with the motor at ``u_m``."""
     drag = omega * (beam.k_v + beam.k_a * abs(omega))
     return beam.thrust * thrust_of(beam, u_m) - beam.gravity * sin(theta) - drag
+
+
+def lagged(seen: X, before: X, after: X, decay: float, c: float) -> X:
+    """A first-order lag's output after one step of its input from ``before`` to
+    ``after`` (exact for an input linear over the step): the attitude a sensor
+    with that lag reports. ``decay`` is e^(−dt/τ) and ``c`` τ·(1 − decay)/dt."""
+    return decay * seen + (1.0 - c) * after + (c - decay) * before
+
+
+def lag_terms(tau_s: float, dt_s: float) -> tuple[float, float]:
+    """(decay, c) of :func:`lagged` for a lag ``tau_s`` stepped by ``dt_s``."""
+    decay = math.exp(-dt_s / tau_s)
+    return decay, tau_s * (1.0 - decay) / dt_s
 
 
 def step(

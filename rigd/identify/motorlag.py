@@ -28,6 +28,7 @@ import orjson
 from scipy.optimize import least_squares
 
 from rigd.config import ModelConfig
+from rigd.core.beam import lag_terms, lagged
 from rigd.identify._errors import inflation
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
@@ -184,9 +185,12 @@ def _start(w: StepWindow) -> tuple[float, float]:
     return float(icpt), float(slope)
 
 
-def simulate(plant: BeamModel, windows: list[StepWindow], tau_s: float, y0: Arr) -> list[Arr]:
-    """θ at each window's frame times from its start ``y0[k] = (θ, θ̇)``, every
-    window one column of one integration."""
+def simulate(
+    plant: BeamModel, windows: list[StepWindow], tau_s: float, y0: Arr, sensor_lag_s: float = 0.0
+) -> list[Arr]:
+    """θ as the device reports it (``sensor_lag_s`` behind the beam) at each
+    window's frame times, from its start ``y0[k] = (θ, θ̇)``, every window one
+    column of one integration."""
     n = len(windows)
     t_end = max(float(w.t_meas[-1]) for w in windows)
     steps = math.ceil(t_end / H_S) + 1
@@ -200,13 +204,18 @@ def simulate(plant: BeamModel, windows: list[StepWindow], tau_s: float, y0: Arr)
     out = np.empty((steps, n))
     decay_half = np.full(n, math.exp(-0.5 * H_S / max(tau_s, 1e-6)))
     accel = per_inertia(plant)
+    lag = lag_terms(sensor_lag_s, H_S) if sensor_lag_s > 0 else None
+    seen = theta - omega * sensor_lag_s  # a lag's output behind a steady ramp
     for k in range(steps):
-        out[k] = theta
+        out[k] = theta if lag is None else seen
+        before = theta
         theta, omega, u_m = step_plant(accel, theta, omega, u_m, u_cmd[k], decay_half, H_S)
+        if lag is not None:
+            seen = lagged(seen, before, theta, *lag)
     return [np.interp(w.t_meas, grid, out[:, k]) for k, w in enumerate(windows)]
 
 
-def _fit(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
+def _fit(plant: BeamModel, windows: list[StepWindow], sensor_lag_s: float) -> dict[str, Any]:
     """τ by least squares over ``windows`` (each window's start angle and rate
     fitted with it: a frame is too coarse to give them), its standard error and
     the fit quality."""
@@ -215,7 +224,7 @@ def _fit(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
     y0 = np.array([_start(w) for w in windows])
 
     def residual(x: Arr) -> Arr:
-        sim = simulate(plant, windows, float(x[0]), x[1:].reshape(-1, 2))
+        sim = simulate(plant, windows, float(x[0]), x[1:].reshape(-1, 2), sensor_lag_s)
         return np.concatenate(
             [(s - w.theta)[m] for s, w, m in zip(sim, windows, frames, strict=True)]
         )
@@ -242,17 +251,21 @@ def _fit(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
     }
 
 
-def identify(plant: BeamModel, windows: list[StepWindow]) -> dict[str, Any]:
-    """τ over every window (:func:`_fit`), and over the steps up and the steps down
-    alone. ``motor_tau_sigma`` includes the directions' disagreement beyond their
+def identify(
+    plant: BeamModel, windows: list[StepWindow], sensor_lag_s: float = 0.0
+) -> dict[str, Any]:
+    """τ over every window (:func:`_fit`), the device's attitude ``sensor_lag_s``
+    behind the beam, and over the steps up and the steps down alone.
+    ``motor_tau_sigma`` includes the directions' disagreement beyond their
     own errors (``direction_spread_s``, 0 when they agree or one is missing) and
     the link's unseen half (``link_s``, :func:`_frame_clock`)."""
-    res = _fit(plant, windows)
+    res = _fit(plant, windows, sensor_lag_s)
+    res["sensor_lag_s"] = sensor_lag_s
     ups = [w for w in windows if w.up]
     downs = [w for w in windows if not w.up]
     res["direction_spread_s"] = 0.0
     if ups and downs:
-        up, down = _fit(plant, ups), _fit(plant, downs)
+        up, down = _fit(plant, ups, sensor_lag_s), _fit(plant, downs, sensor_lag_s)
         res["motor_tau_up_s"], res["motor_tau_down_s"] = up["motor_tau_s"], down["motor_tau_s"]
         gap = up["motor_tau_s"] - down["motor_tau_s"]
         # the between-directions variance beyond what their own errors explain
@@ -274,7 +287,7 @@ def plot(plant: BeamModel, windows: list[StepWindow], res: dict[str, Any], out: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sim = simulate(plant, windows, res["motor_tau_s"], res["y0"])
+    sim = simulate(plant, windows, res["motor_tau_s"], res["y0"], res["sensor_lag_s"])
     fig, ax = plt.subplots(figsize=(10, 5), layout="constrained")
     for k, (w, s) in enumerate(zip(windows, sim, strict=True)):
         ax.plot(w.t_meas, np.degrees(w.theta), ".", ms=2, color=f"C{k % 10}")

@@ -65,6 +65,9 @@ class LoopSpec:
     # interpolation, it chose gains that the daemon flew with 1.2–7.9 % overshoot
     # for 1.9 % predicted).
     delay_frames: int = 1
+    # the device's attitude lags the beam by its sensor's low-pass ([model]
+    # sensor_lag_s): the frames carry the lagged angle
+    sensor_lag_s: float = 0.0
     setpoint_rate_rad_s: float = np.radians(120.0)
     # RK4 steps of the plant per loop period. One is enough: with the motor's lag
     # exact at each stage, one step a period stays within 1e-4° of 50 a period over

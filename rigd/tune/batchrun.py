@@ -20,7 +20,7 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from rigd.core.beam import Beam, throttle_for
+from rigd.core.beam import Beam, lag_terms, lagged, throttle_for
 from rigd.tune.batch import (
     Arr,
     BeamModel,
@@ -50,6 +50,7 @@ class _LoopState:
     sp: Arr
     window: Arr  # (w + delay, N): the angle each of the last periods saw, oldest first
     latest: Arr  # the latest frame's angle
+    sensed: Arr  # the angle the device's sensor reports (the beam's, lagged)
 
 
 class BatchRun:
@@ -90,12 +91,14 @@ class BatchRun:
             np.full(n, theta0),
             np.full((w + loop.delay_frames, *n), theta0),
             np.full(n, theta0),
+            np.full(n, theta0),
         )
         rate = loop.setpoint_rate_rad_s if setpoint_rate is None else setpoint_rate
         self.ramp = np.broadcast_to(rate, n) * self.dt_loop
         self.gains = _per_loop(gains, n)
         self.plant = _per_loop(per_inertia(model), n)
         dt = self.dt_loop / loop.substeps
+        self.lag = lag_terms(loop.sensor_lag_s, dt) if loop.sensor_lag_s > 0 else None
         self.decay_half = np.broadcast_to(
             np.exp(-0.5 * dt / np.maximum(model.motor_tau_s, 1e-9)), n
         )
@@ -199,14 +202,18 @@ class BatchRun:
         s, loop = self.s, self.loop
         dt = self.dt_loop / loop.substeps
         for _ in range(loop.substeps):
+            before = s.theta
             s.theta, s.omega, s.u_m = step_plant(
                 self.plant, s.theta, s.omega, s.u_m, u, self.decay_half, dt
             )
+            if self.lag is not None:
+                s.sensed = lagged(s.sensed, before, s.theta, *self.lag)
         self.frame_clock += loop.frame_rate_hz / loop.rate_hz
         if self.frame_clock >= 1.0 - 1e-9:  # a new frame this period (the newest of any)
             self.frame_clock -= int(self.frame_clock + 1e-9)
             exact = self.exact if self.has_exact else None
-            s.latest = sense(s.theta, loop, self.rng, self.noise_block, exact)
+            true = s.theta if self.lag is None else s.sensed
+            s.latest = sense(true, loop, self.rng, self.noise_block, exact)
         s.window[:-1] = s.window[1:]  # the oldest period out (numpy copies the overlap)
         s.window[-1] = s.latest
 
