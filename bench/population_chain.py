@@ -228,6 +228,11 @@ def fly_step(toml: Path, device: str | None = None) -> dict[str, Any]:
         data = cfg.model_dump()
         data["sim"]["device"] = device
         cfg = RigConfig.model_validate(data)
+    return fly_config(cfg)
+
+
+def fly_config(cfg: RigConfig) -> dict[str, Any]:
+    """:func:`fly_step` of a config already loaded."""
     exp = StepFromRest(90.0, hold_s=4.0, max_wait_s=60.0)
     sink = MemorySink()
     rig = VirtualRig(cfg, None, sink=sink, experiment=exp)

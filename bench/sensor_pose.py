@@ -49,18 +49,6 @@ DEVICES: dict[str, dict[str, dict[str, Any]]] = {  # name: the config's sections
 }
 
 
-ALL_OFF = {
-    "radius_m": 0.0,
-    "accel_range_g": 16,
-    "gyro_range_dps": 2000,
-    "dlpf_hz": 260.0,
-    "vibration_g": 0.0,
-    "vibration_dps": 0.0,
-    "gyro_bias_dps": 0.0,
-    "gyro_bias_walk_dps_rts": 0.0,
-    "gyro_noise_dps_rthz": 0.0,
-    "accel_noise_ug_rthz": 0.0,
-}
 PARTS: dict[str, dict[str, Any]] = {  # the 0.24 m sensor's [sim.imu], one thing changed
     "imu 0.24 m": {},
     "ranges ±16 g, ±2000 °/s": {"accel_range_g": 16, "gyro_range_dps": 2000},
@@ -71,7 +59,13 @@ PARTS: dict[str, dict[str, Any]] = {  # the 0.24 m sensor's [sim.imu], one thing
     "gyro alone (kp 0)": {"fusion_kp": 0.0},
     "accelerometer never gated": {"accel_gate_g": 0.0},
     "on the bearing (0 m)": {"radius_m": 0.0},
-    "all of these but the gate": ALL_OFF,
+}
+# every change at once but the fusion's own two (its gain, its gate)
+PARTS["all of these but the gate"] = {
+    k: v
+    for name, imu in PARTS.items()
+    if name not in ("gyro alone (kp 0)", "accelerometer never gated")
+    for k, v in imu.items()
 }
 for _name, _imu in PARTS.items():
     DEVICES[_name] = {"sim": {"device": "imu"}, "sim.imu": {"radius_m": 0.24, **_imu}}

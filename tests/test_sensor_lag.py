@@ -11,13 +11,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_population_chain import _bench
 
 from rigd.config import ModelConfig, RigConfig, load
 from rigd.core.beam import throttle_for
-from rigd.core.experiments import StepFromRest
-from rigd.core.sink import MemorySink
 from rigd.recording.mcapfile import McapSink, run_metadata
-from rigd.replay.steps import StepTracker
 from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9
@@ -64,7 +62,8 @@ def test_a_known_sensor_lag_is_not_taken_for_the_motors(tmp_path: Path) -> None:
 
 def _flown_true_and_predicted(lag_s: float) -> tuple[float, float, float]:
     """config/sim-tuned.toml's 0→90° from rest (frame-synchronised, ORIENT16) through
-    the filter-only IMU: the overshoot on the simulator's true angle, and the tune's
+    the filter-only IMU, flown as bench/population_chain.py flies a tuned step:
+    the overshoot on the simulator's true angle, and the tune's
     prediction with [model] sensor_lag_s = ``lag_s`` and with none."""
     from rigd.cli.tune import loop_of, plant_of
     from rigd.tune.tuner import PARAMS, step_metrics
@@ -76,33 +75,14 @@ def _flown_true_and_predicted(lag_s: float) -> tuple[float, float, float]:
     plant = RigConfig.model_validate(data).sim.plant
     data["model"] = {**ModelConfig.of_plant(plant).model_dump(), "sensor_lag_s": lag_s}
     cfg = RigConfig.model_validate(data)
-    exp = StepFromRest(90.0, hold_s=2.0, max_wait_s=40.0)
-    true_theta: list[float] = []
-    sink = MemorySink()
-    run_virtual(
-        cfg,
-        None,
-        None,
-        sink,
-        experiment=exp,
-        each_cycle=lambda d: true_theta.append(d.plant.s.theta),
-    )
-    assert exp.stepped_at is not None
-    flown = [
-        (c["t"], th)
-        for c, th in zip(sink.cycles, true_theta, strict=False)
-        if c["t"] >= exp.stepped_at and c["state"] == "RUN"
-    ]
-    tracker = StepTracker(flown[0][0], flown[0][1], math.pi / 2)
-    for t, th in flown:
-        tracker.add(t, th)
+    flown = _bench().fly_config(cfg)["flown"]  # measured on the true angle
     gains = {p: float(getattr(cfg.control, p)) for p in PARAMS}
     loop = loop_of(cfg)
     assert loop.sensor_lag_s == lag_s
     aware = step_metrics(gains, plant_of(cfg, False, "model"), loop)["overshoot_pct"]
     unaware_loop = dataclasses.replace(loop, sensor_lag_s=0.0)
     unaware = step_metrics(gains, plant_of(cfg, False, "model"), unaware_loop)["overshoot_pct"]
-    return tracker.metrics()["overshoot_pct"], aware, unaware
+    return flown["overshoot_pct"], aware, unaware
 
 
 def test_the_tunes_batch_flies_the_sensors_lag() -> None:
