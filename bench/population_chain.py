@@ -14,6 +14,10 @@ In two halves on two cores, joined afterwards (the committed run, with
 
 bench/results/population_chain_seeds.json is stands 0–4 at rigd tune's own budget,
 each from three seeds (--first 0 --stands 3 --seeds-on 0 1 2, and 3, 4).
+`--modes pid trajectory` tunes and flies the trajectory mode too (its results
+under "trajectory", judged on the same criteria); `--imu radius_m=0` moves every
+IMU onto the bearing (bench/results/population_chain_bearing.json: both, in the
+same halves, without the other seeds).
 
 For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
 new stand, as the daemon's runner flies it against the simulated rig:
@@ -293,6 +297,13 @@ def judge(r: dict[str, Any]) -> dict[str, Any]:
         over = models.get("overshoot_pct")
         if flown and over:  # within what a model ±20 % flies
             out["overshoot_in_models" + suffix] = flown["overshoot_pct"] <= over[1] + 0.5
+    mode = r.get("trajectory")  # the trajectory mode's tune and step, where flown
+    if mode and mode.get("tune"):
+        for key, suffix in (("step", "_trajectory"), ("step_ideal", "_trajectory_ideal")):
+            flown = (mode.get(key) or {}).get("flown")
+            pred = mode["tune"].get("predicted_range" + suffix.replace("_trajectory", ""))
+            judged_step = _judge_step(flown, pred, r["limit"])
+            out.update({k + suffix: v for k, v in judged_step.items()})
     settled = [p["settling_time_s"] for p in r.get("tune_seeds", {}).values()]
     if len(settled) > 1 and None not in settled:
         out["seeds_spread"] = max(settled) / min(settled) - 1.0
@@ -370,11 +381,19 @@ def identify_stand(toml: Path, out: dict[str, Any], fly_experiment: Any = experi
     return True
 
 
-def chain(seed: int, restarts: int, maxiter: int, seeds: int = 1) -> dict[str, Any]:
-    """The chain on drawn stand ``seed``."""
+def chain(
+    seed: int,
+    restarts: int,
+    maxiter: int,
+    seeds: int = 1,
+    imu: dict[str, float] | None = None,
+    modes: tuple[str, ...] = ("pid",),
+) -> dict[str, Any]:
+    """The chain on drawn stand ``seed`` in ``modes``; ``imu``: [sim.imu] keys
+    changed from its draw (an IMU device's; a bench's "what if")."""
     stand = population.draw(seed)
     out: dict[str, Any] = {"seed": seed, "drawn": stand.drawn}
-    return chain_on(stand.toml(), restarts, maxiter, seeds, out)
+    return chain_on(stand.toml(), restarts, maxiter, seeds, out, modes, imu=imu)
 
 
 def chain_on(
@@ -386,6 +405,7 @@ def chain_on(
     modes: tuple[str, ...] = ("pid",),
     flights: tuple[Any, Any] | None = None,
     twin: bool = True,
+    imu: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """The chain on the stand of ``stand_toml`` (its [serial] and [sim]): the
     experiments and identify once, then per mode of ``modes`` the tune (seed 1;
@@ -397,6 +417,8 @@ def chain_on(
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
         cfg = new_stand(toml, stand_toml)
+        if imu and cfg.sim.device == "imu":
+            update_config(toml, {"sim": {"imu": imu}}, "bench")
         out = {**(out or {}), "truth": truth_of(cfg), "limit": limit_of(cfg)}
         if not identify_stand(toml, out, fly_experiment):
             return out
@@ -422,7 +444,10 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     flags: tuple[str, ...] = ("experiments_safe", "overshoot_le_2pct", "settling_le_2x_limit")
     flags += ("overshoot_in_range", "settling_in_range", "overshoot_in_models")
     ideal = tuple(f + "_ideal" for f in flags[1:])  # the chain without the sensor path
-    counts: dict[str, Any] = {f: sum(bool(j.get(f)) for j in judged) for f in flags + ideal}
+    flown = flags + ideal
+    if any("settling_le_2x_limit_trajectory" in j for j in judged):  # --modes … trajectory
+        flown += tuple(f + m for m in ("_trajectory", "_trajectory_ideal") for f in flags[1:5])
+    counts: dict[str, Any] = {f: sum(bool(j.get(f)) for j in judged) for f in flown}
     seeded = [j["seeds_agree_5pct"] for j in judged if "seeds_agree_5pct" in j]
     counts["seeds_agree_5pct"] = f"{sum(seeded)}/{len(seeded)}"
     cover = [ok for j in judged for ok in j["covered_2sigma"].values()]
@@ -481,6 +506,14 @@ def main() -> None:
         "--seeds-on", type=int, nargs="*", default=[0, 1, 2, 3, 4],
         help="the stands also tuned from seeds 2 and 3",
     )  # fmt: skip
+    ap.add_argument(
+        "--imu", nargs="*", default=[], metavar="KEY=VALUE",
+        help="change every IMU device's [sim.imu] KEY (e.g. radius_m=0: on the bearing)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--modes", nargs="+", default=["pid"], choices=["pid", "trajectory"],
+        help="the control modes tuned and flown (the pid mode's results at the top level)",
+    )  # fmt: skip
     ap.add_argument("--out", type=Path, default=HERE / "results" / "population_chain.json")
     ap.add_argument(
         "--merge", type=Path, nargs="+", help="only join these runs' results into --out"
@@ -489,20 +522,26 @@ def main() -> None:
     if args.merge:
         parts = [json.loads(f.read_text()) for f in args.merge]
         results = sorted((r for d in parts for r in d["stands"]), key=lambda r: r["seed"])
-        write(args.out, results, parts[0]["budget"])
+        write(args.out, results, parts[0]["budget"], parts[0].get("imu_changed", {}))
         return
 
+    imu = {k: float(v) for k, v in (kv.split("=", 1) for kv in args.imu)}
+
     def one(seed: int) -> dict[str, Any]:
-        return chain(seed, args.restarts, args.maxiter, 3 if seed in args.seeds_on else 1)
+        seeds = 3 if seed in args.seeds_on else 1
+        return chain(seed, args.restarts, args.maxiter, seeds, imu or None, tuple(args.modes))
 
     results = [judged(one, seed) for seed in range(args.first, args.first + args.stands)]
-    write(args.out, results, {"restarts": args.restarts, "maxiter": args.maxiter})
+    write(args.out, results, {"restarts": args.restarts, "maxiter": args.maxiter}, imu)
 
 
-def write(out: Path, results: list[dict[str, Any]], budget: dict[str, int]) -> None:
+def write(
+    out: Path, results: list[dict[str, Any]], budget: dict[str, int], imu: dict[str, float]
+) -> None:
     doc = {
         "machine": platform.platform(),
         "budget": budget,
+        "imu_changed": imu,
         "tolerance": TOLERANCE,
         "summary": summary(results),
         "stands": results,

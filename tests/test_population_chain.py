@@ -67,3 +67,37 @@ def test_the_chain_on_a_drawn_stand(seed: int) -> None:
         predicted,
     )
     assert 0.1 < r["limit"]["settling_s"] < math.inf
+
+
+def test_the_trajectory_modes_step_is_judged_on_the_same_criteria() -> None:
+    """bench/population_chain.py --modes pid trajectory: the trajectory mode's
+    flown steps are judged against its own predicted range and the stand's limit,
+    apart from the pid mode's, and counted in the summary."""
+    bench = _bench()
+    fast = {"rise_time_s": 0.2, "settling_time_s": 0.4, "overshoot_pct": 0.5}
+    predicted = {"rise_time_s": [0.2, 0.2], "settling_time_s": [0.38, 0.41]}
+    predicted["overshoot_pct"] = [0.4, 0.6]
+    tune = {"predicted_range": predicted, "predicted_range_ideal": predicted}
+    r = {
+        "seed": 0,
+        "experiments": {},
+        "truth": {},
+        "limit": {"settling_s": 0.25},
+        "tune": tune,
+        "step": {"flown": {**fast, "settling_time_s": 1.0}},  # the pid mode: 4× the limit
+        "trajectory": {
+            "tune": tune,
+            "step": {"flown": fast},
+            "step_ideal": {"flown": {**fast, "overshoot_pct": 3.0}},
+        },
+    }
+    r["judged"] = judged = bench.judge(r)
+    assert judged["settling_le_2x_limit_trajectory"] and not judged["settling_le_2x_limit"]
+    assert judged["overshoot_in_range_trajectory"] and judged["settling_in_range_trajectory"]
+    assert judged["overshoot_le_2pct_trajectory"]
+    assert not judged["overshoot_le_2pct_trajectory_ideal"]
+    meeting = bench.summary([r])["meeting"]
+    assert meeting["settling_le_2x_limit_trajectory"] == 1
+    assert (
+        meeting["settling_le_2x_limit"] == 0 and meeting["overshoot_le_2pct_trajectory_ideal"] == 0
+    )
