@@ -146,3 +146,31 @@ def test_the_device_makes_its_attitude_from_the_sensor_and_it_is_not_the_truth()
     out, beside the motor where the seed puts it, its own motion pulls it further off."""
     near, far = _hold_error_deg(0.05), _hold_error_deg(0.24)
     assert near < 1.5 and far > near
+
+
+def _fusion_lag_s(dlpf_hz: float) -> float:
+    """The attitude of an IMU on the bearing with nothing but its low-pass, fed a
+    sine swing tick by tick (1 kHz): its error fitted as lag·θ̇."""
+    from rigd.sim.attitude import ImuAttitude
+
+    cfg = QUIET.model_copy(update={"radius_m": 0.0, "dlpf_hz": dlpf_hz})
+    axis = (1.0, 0.0, 0.0)
+    att = ImuAttitude(cfg, axis, np.eye(3), np.eye(3), 0.001, np.random.default_rng(1))
+    t = np.arange(3000) * 0.001
+    theta, omega = 0.5 * np.sin(8.0 * t), 4.0 * np.cos(8.0 * t)
+    seen = np.empty_like(t)
+    for k in range(t.size):
+        att.tick(IDENTITY, float(theta[k]), float(omega[k]), float(-32.0 * theta[k]), 0.0)
+        w, x = att.fusion.q[0], att.fusion.q[1]
+        seen[k] = 2.0 * math.atan2(x, w)
+    lag, _ = np.linalg.lstsq(np.c_[-omega, np.ones_like(t)], seen - theta, rcond=None)[0]
+    return float(lag)
+
+
+def test_the_fusion_lags_the_beam_by_its_low_pass() -> None:
+    """The DLPF's first-order lag, 1/(2π·f), is what the device's attitude lags by
+    (the lag [model] sensor_lag_s stands for): at 20 Hz 1/(2π·20) − 1/(2π·260) =
+    7.35 ms more than at 260 Hz, within 10 % (7.0 ms)."""
+    extra = _fusion_lag_s(20.0) - _fusion_lag_s(260.0)
+    expected = 1.0 / (2.0 * math.pi * 20.0) - 1.0 / (2.0 * math.pi * 260.0)
+    assert extra == pytest.approx(expected, rel=0.10), extra
