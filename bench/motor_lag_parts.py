@@ -43,14 +43,12 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-from population_chain import DLPF_DELAY_S, WALL0, _Tee, new_stand  # noqa: E402
+from population_chain import DLPF_DELAY_S, EXPERIMENTS, experiment, new_stand  # noqa: E402
 
-from rigd.cli.experiment import build_parser, flown  # noqa: E402
 from rigd.config import ModelConfig, load  # noqa: E402
 from rigd.config.write import update_config  # noqa: E402
 from rigd.core.sink import MemorySink  # noqa: E402
 from rigd.identify import motorlag  # noqa: E402
-from rigd.recording.mcapfile import McapSink, run_metadata  # noqa: E402
 from rigd.sim import population  # noqa: E402
 from rigd.sim.virtual import VirtualRig  # noqa: E402
 
@@ -65,28 +63,24 @@ PARTS: dict[str, dict[str, Any]] = {
     "ideal device": {"device": "ideal"},
 }
 FITTED = ("j_kgm2", "k_v", "k_a", "f_max_n", "thrust_k", "motor_tau_s")
+STEPS_ARGS = next(extra for kind, extra, _ in EXPERIMENTS if kind == "steps")
 
 
 def fly_steps(toml: Path, log: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The steps experiment (as bench/population_chain.py flies it) logged to
+    """The steps experiment, as bench/population_chain.py flies it, logged to
     ``log``; per cycle in RUN, the measured-minus-true angle and the true rate."""
-    args = build_parser().parse_args(["steps", "--dwell-s", "2.5"])
-    cfg, exp, duration = flown(args, load(toml))
-    meta = run_metadata(cfg, "virtual", WALL0, duration, "steps")
-    sink = McapSink(log, meta, WALL0, block_when_full=True)
-    memory = MemorySink()
-    rig = VirtualRig(cfg, duration, sink=_Tee(sink, memory), experiment=exp)
-    err, rate = [], []
-    while not rig.runner.finished:
-        rig.step()
+    err: list[float] = []
+    rate: list[float] = []
+
+    def watch(rig: VirtualRig, memory: MemorySink) -> None:
         if memory.cycles:  # a cycle ran in this step: its angle beside the truth's
             if rig.runner.state.name == "RUN":
                 s = rig.device.plant.s
                 err.append(memory.cycles[-1]["theta"] - s.theta)
                 rate.append(s.omega)
             memory.cycles.clear()
-    rig.runner.finish(rig.clock.t_ns - rig.runner.period_ns)
-    rig.sink.close()
+
+    experiment(toml, "steps", log, STEPS_ARGS, watch)
     return np.asarray(err), np.asarray(rate)
 
 

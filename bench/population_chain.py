@@ -48,6 +48,7 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -79,9 +80,16 @@ def _faults(events: list[dict[str, Any]]) -> list[str]:
     return [e.get("code", "?") for e in events if e.get("kind") == "fault"]
 
 
-def experiment(toml: Path, kind: str, log: Path, extra: list[str] | None = None) -> dict[str, Any]:
+def experiment(
+    toml: Path,
+    kind: str,
+    log: Path,
+    extra: list[str] | None = None,
+    watch: Callable[[VirtualRig, MemorySink], None] | None = None,
+) -> dict[str, Any]:
     """One `rigd experiment KIND` on the simulated clock, logged to ``log``, as the
-    CLI makes it (its gentle gains too)."""
+    CLI makes it (its gentle gains too); ``watch(rig, memory)`` after every step of
+    the rig (``memory``: what the runner has handed its log)."""
     args = build_parser().parse_args([kind, *(extra or [])])
     cfg, exp, duration = flown(args, load(toml))
     meta = run_metadata(cfg, "virtual", WALL0, duration, kind)
@@ -92,6 +100,8 @@ def experiment(toml: Path, kind: str, log: Path, extra: list[str] | None = None)
     while not rig.runner.finished:
         rig.step()
         peak = max(peak, math.degrees(rig.device.plant.s.theta))
+        if watch is not None:
+            watch(rig, memory)
     rig.runner.finish(rig.clock.t_ns - rig.runner.period_ns)
     rig.sink.close()
     return {"faults": _faults(memory.events), "true_peak_deg": round(peak, 2)}
@@ -299,11 +309,12 @@ def judge(r: dict[str, Any]) -> dict[str, Any]:
             out["overshoot_in_models" + suffix] = flown["overshoot_pct"] <= over[1] + 0.5
     mode = r.get("trajectory")  # the trajectory mode's tune and step, where flown
     if mode and mode.get("tune"):
-        for key, suffix in (("step", "_trajectory"), ("step_ideal", "_trajectory_ideal")):
+        for key, ideal in (("step", ""), ("step_ideal", "_ideal")):
             flown = (mode.get(key) or {}).get("flown")
-            pred = mode["tune"].get("predicted_range" + suffix.replace("_trajectory", ""))
-            judged_step = _judge_step(flown, pred, r["limit"])
-            out.update({k + suffix: v for k, v in judged_step.items()})
+            judged_step = _judge_step(
+                flown, mode["tune"].get("predicted_range" + ideal), r["limit"]
+            )
+            out.update({k + "_trajectory" + ideal: v for k, v in judged_step.items()})
     settled = [p["settling_time_s"] for p in r.get("tune_seeds", {}).values()]
     if len(settled) > 1 and None not in settled:
         out["seeds_spread"] = max(settled) / min(settled) - 1.0
@@ -441,12 +452,13 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     """How many stands meet each criterion, the coverage over every identified
     parameter, and the worst stand (the one failing most) with its draw."""
     judged = [r["judged"] for r in results]
-    flags: tuple[str, ...] = ("experiments_safe", "overshoot_le_2pct", "settling_le_2x_limit")
-    flags += ("overshoot_in_range", "settling_in_range", "overshoot_in_models")
+    per_step = ("overshoot_le_2pct", "settling_le_2x_limit", "overshoot_in_range")
+    per_step += ("settling_in_range",)  # what _judge_step says of a flown step
+    flags: tuple[str, ...] = ("experiments_safe", *per_step, "overshoot_in_models")
     ideal = tuple(f + "_ideal" for f in flags[1:])  # the chain without the sensor path
     flown = flags + ideal
     if any("settling_le_2x_limit_trajectory" in j for j in judged):  # --modes … trajectory
-        flown += tuple(f + m for m in ("_trajectory", "_trajectory_ideal") for f in flags[1:5])
+        flown += tuple(f + m for m in ("_trajectory", "_trajectory_ideal") for f in per_step)
     counts: dict[str, Any] = {f: sum(bool(j.get(f)) for j in judged) for f in flown}
     seeded = [j["seeds_agree_5pct"] for j in judged if "seeds_agree_5pct" in j]
     counts["seeds_agree_5pct"] = f"{sum(seeded)}/{len(seeded)}"

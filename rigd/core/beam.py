@@ -71,7 +71,7 @@ def curve(k: X | float | None, u: X) -> X:
     return u if k is None else u + k * (u * u - u)
 
 
-def slope(k: float | None, u: float) -> float:
+def slope(k: float | None, u: X) -> X | float:
     """f'(u): the thrust's share per unit of throttle at ``u``."""
     return 1.0 if k is None else 1.0 - k + 2.0 * k * u
 

@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 import orjson
 
-from rigd.core.beam import throttle_for
+from rigd.core.beam import slope, throttle_for
 from rigd.core.protocol import ORIENT8_SCALE
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
@@ -166,10 +166,10 @@ def _fit(
 
 
 def _slope(x: npt.NDArray[np.float64], s: npt.NDArray[np.float64]) -> Any:
-    """∂u/∂(sin θ) of the fitted curve at each plateau: K/f′(u), f′(u) = 1 − k + 2k·u."""
+    """∂u/∂(sin θ) of the fitted curve at each plateau: K/f′(u)."""
     k = float(x[1]) if len(x) > 1 else 0.0
     u = throttle_for(k, np.asarray(x[0] * s, dtype=np.float64), np.sqrt)
-    return x[0] / (1.0 - k + 2.0 * k * u)
+    return x[0] / slope(k, u)
 
 
 def plot(points: list[tuple[float, float, int]], res: dict[str, Any], out: Any) -> None:
