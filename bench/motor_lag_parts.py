@@ -12,18 +12,20 @@ stand's own device and with one part of its sensor path changed at a time. Per
 flight: the motor lag found (with steps up and steps down fitted apart), and
 the angle the host measured against the beam's true one, fitted over the
 flight as error = lead·θ̇ + offset (a lead < 0 is a lag: the ideal device's
-is the frame's age at the cycle, the DLPF adds 1/(2π·f)). An uncompensated
+is the frame's age at the cycle; the simulated DLPF adds 1/(2π·f) less about
+1 ms of sampling and integrating at 1 kHz: 6.7, 2.5 and 0.6 ms at 20, 44 and
+98 Hz, where the datasheet says 8.3, 4.8 and 2.8). An uncompensated
 accelerometer at radius r reads the beam's own acceleration as a tilt,
 
     atan2(α·r·cos φ − θ̇²·r·sin φ, g + α·r·sin φ + θ̇²·r·cos φ),
 
-φ the sensor's angle from hanging, which the fusion follows at kp per second
-while its gate passes it (the propeller's vibration swings the reading through
-1 g and lets more of it pass). Where the tangential term wins, low on the
-swing, the angle leads the beam's acceleration; where the centripetal one does,
-near horizontal, it reads low whichever way the beam moves, so steps up and
-steps down see different lags. Writes
-bench/results/motor_lag_parts.json and prints a table.
+φ the sensor's angle from hanging, which the fusion follows at its kp (low on
+the swing the tangential term is nearly across gravity: a gate on the
+reading's magnitude lets it through, and the vibration changes little).
+Where the tangential term wins, low on the swing, the angle leads the beam's
+acceleration; where the centripetal one does, near horizontal, it reads low
+whichever way the beam moves, so steps up and steps down see different lags.
+Writes bench/results/motor_lag_parts.json and prints a table.
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ def flight(seed: int, part: str) -> dict[str, Any]:
         cfg = new_stand(toml, population.draw(seed).toml())
         truth = ModelConfig.of_plant(cfg.sim.plant).model_dump()
         update_config(toml, {"model": {k: truth[k] for k in FITTED}}, "the truth")
-        if PARTS[part]:
+        if PARTS[part]:  # the part's keys only: the rest of the stand's [sim.imu] stays
             update_config(toml, {"sim": PARTS[part]}, "bench")
         if load(toml).sim.device != "imu":  # no filter: no lag to know
             update_config(toml, {"model": {"sensor_lag_s": 0.0}}, "bench")

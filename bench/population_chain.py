@@ -16,8 +16,8 @@ bench/results/population_chain_seeds.json is stands 0–4 at rigd tune's own bud
 each from three seeds (--first 0 --stands 3 --seeds-on 0 1 2, and 3, 4).
 `--modes pid trajectory` tunes and flies the trajectory mode too (its results
 under "trajectory", judged on the same criteria); `--imu radius_m=0` moves every
-IMU onto the bearing (bench/results/population_chain_bearing.json: both, in the
-same halves, without the other seeds).
+IMU onto the bearing, all else of each stand's IMU kept
+(bench/results/population_chain_bearing.json: both modes, in the same halves).
 
 For each stand (rigd.sim.population, docs/stands.md), what a builder does on a
 new stand, as the daemon's runner flies it against the simulated rig:
@@ -428,7 +428,7 @@ def chain_on(
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "rig.toml"
         cfg = new_stand(toml, stand_toml)
-        if imu and cfg.sim.device == "imu":
+        if imu and cfg.sim.device == "imu":  # these keys; the rest of its IMU stays
             update_config(toml, {"sim": {"imu": imu}}, "bench")
         out = {**(out or {}), "truth": truth_of(cfg), "limit": limit_of(cfg)}
         if not identify_stand(toml, out, fly_experiment):

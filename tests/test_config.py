@@ -232,3 +232,21 @@ def test_any_damage_to_the_text_is_valid_or_a_config_error(
         load(p)
     except ConfigError as exc:
         assert "\n" not in str(exc) and str(exc).startswith(str(p))
+
+
+def test_updating_a_nested_table_keeps_its_other_keys(tmp_path: Path) -> None:
+    """A mapping in an update is a table's keys, set one by one: changing one key
+    of [sim.imu] keeps the others and their comments (replacing the table put every
+    other IMU setting back to its default, unseen: a bench's stands lost their own
+    DLPF that way)."""
+    from rigd.config.write import update_config
+
+    toml = tmp_path / "rig.toml"
+    toml.write_text(
+        '[sim]\ndevice = "imu"\n\n[sim.imu]\ndlpf_hz = 20.0 # the board\'s\nfusion_kp = 1.5\n'
+    )
+    update_config(toml, {"sim": {"imu": {"radius_m": 0.0}, "seed": 3}}, "test")
+    imu = load(toml).sim.imu
+    assert (imu.radius_m, imu.dlpf_hz, imu.fusion_kp) == (0.0, 20.0, 1.5)
+    assert load(toml).sim.seed == 3
+    assert "# the board's" in toml.read_text()

@@ -86,3 +86,23 @@ def test_step_from_rest_starts_from_true_rest(beam: dict[str, float]) -> None:
     step = next(c for c in sink.cycles if c["t"] >= exp.stepped_at)  # type: ignore[attr-defined]
     assert step["i"] == 0.0 and step["u"] < 0.005  # idle, or the last of a brake pulse
     assert runner.state.value == "DONE" and runner.cycle.snapshot.fault is None
+
+
+def test_step_from_rest_ends_its_wait_when_the_beam_never_settles_near_zero() -> None:
+    """A beam that the control mode keeps swinging 3–5° about its 0° setpoint (the
+    trajectory mode on stand 17's ideal twin) is never near 0° for half a second:
+    the rest is asked at half of ``max_wait_s`` anyway and the step is made by all
+    of it, so that a run without a duration ends (it flew on for ever)."""
+    exp = StepFromRest(90.0, hold_s=1.0, max_wait_s=20.0)
+    asked = stepped = None
+    for k in range(200 * 30):  # 30 s at 200 Hz
+        t = k / 200
+        theta = math.radians(4.0 + math.sin(2 * math.pi * 1.3 * t))
+        exp.observe({"t": t, "state": "RUN", "theta": theta, "setpoint": 0.0})  # type: ignore[typeddict-item]
+        if asked is None and exp.rest:
+            asked = t
+        if exp.stepped_at is not None:
+            stepped = exp.stepped_at
+            break
+    assert asked is not None and 10.0 <= asked <= 10.01
+    assert stepped is not None and 20.0 <= stepped <= 20.01

@@ -168,9 +168,12 @@ def _fusion_lag_s(dlpf_hz: float) -> float:
 
 
 def test_the_fusion_lags_the_beam_by_its_low_pass() -> None:
-    """The DLPF's first-order lag, 1/(2π·f), is what the device's attitude lags by
-    (the lag [model] sensor_lag_s stands for): at 20 Hz 1/(2π·20) − 1/(2π·260) =
-    7.35 ms more than at 260 Hz, within 10 % (7.0 ms)."""
+    """The DLPF's first-order lag, 1/(2π·f), is what separates the device's
+    settings: at 20 Hz 1/(2π·20) − 1/(2π·260) = 7.35 ms more than at 260 Hz,
+    within 10 % (7.0 ms). Each is about 1 ms less than 1/(2π·f) (a sample at the
+    end of each 1 ms tick, the gyro integrated over the tick before it): 6.7 ms at
+    20 Hz, where the MPU6050's datasheet, what [model] sensor_lag_s knows, says
+    8.3 (docs/stands.md, "The sensor on the bearing")."""
     extra = _fusion_lag_s(20.0) - _fusion_lag_s(260.0)
     expected = 1.0 / (2.0 * math.pi * 20.0) - 1.0 / (2.0 * math.pi * 260.0)
     assert extra == pytest.approx(expected, rel=0.10), extra

@@ -133,7 +133,9 @@ class StepFromRest(_Requests):
     the integrator cleared) but for braking the swing's downswings. When the beam
     is still, command ``target`` for ``hold_s``, bumplessly from that state; then
     land. A step from a still-swinging beam would not be the step the gains were
-    designed for."""
+    designed for. ``max_wait_s`` bounds the wait from the first cycle in RUN: the
+    rest is asked by half of it whatever the beam does, and the step made by all
+    of it."""
 
     def __init__(
         self,
@@ -176,6 +178,11 @@ class StepFromRest(_Requests):
         self._near.add(t, theta)
         if self.rest_at is None:
             self._watch_descent(t, record["setpoint"])
+            if self.rest_at is None and t - self._run_since > 0.5 * self.max_wait_s:
+                # never held near 0° (a swing the control mode itself keeps up: the
+                # trajectory mode's bursts on a light beam): rest anyway, so that the
+                # wait ends; without this a run of no duration flew on for ever
+                self.rest, self.rest_at = True, t
         elif self._at_rest(t) or t - self._run_since > self.max_wait_s:
             self.target_rad, self.stepped_at = self.target, t
             self.target_rate_rad_s = None  # the step at the config's ramp, as tuned
