@@ -178,24 +178,24 @@ class StepFromRest(_Requests):
         self._near.add(t, theta)
         if self.rest_at is None:
             self._watch_descent(t, record["setpoint"])
-            if self.rest_at is None and t - self._run_since > 0.5 * self.max_wait_s:
-                # never held near 0° (a swing the control mode itself keeps up: the
-                # trajectory mode's bursts on a light beam): rest anyway, so that the
-                # wait ends; without this a run of no duration flew on for ever
-                self.rest, self.rest_at = True, t
         elif self._at_rest(t) or t - self._run_since > self.max_wait_s:
             self.target_rad, self.stepped_at = self.target, t
             self.target_rate_rad_s = None  # the step at the config's ramp, as tuned
             self.rest = False
 
     def _watch_descent(self, t: float, setpoint: float | None) -> None:
-        """The ramp is down and the beam has been near 0° for half a second."""
+        """Ask to rest once the ramp is down and the beam has been near 0° for half a
+        second, or once half of ``max_wait_s`` is gone: a beam the control mode
+        itself keeps swinging (the trajectory mode's bursts on a light beam) is never
+        near for long, and a run of no duration then flew on for ever."""
         near = self._near
-        if (
+        settled = (
             setpoint == 0.0
             and near.covered_s >= 0.45
             and max(abs(v) for v in near.values()) < self.near_rad
-        ):
+        )
+        assert self._run_since is not None
+        if settled or t - self._run_since > 0.5 * self.max_wait_s:
             self.rest, self.rest_at = True, t
 
     def _at_rest(self, t: float) -> bool:
