@@ -48,6 +48,18 @@ class RunLog:
         assert len(inside) > 0.9 * (hi - lo) / 1e6 * frame_rate_hz
         return max(abs(deg - target_deg) for deg in inside)
 
+    def cycle_span_s(self) -> float:
+        """The span of the cycles, for counting them against the frame period: the
+        longer of the host's span and the device's (the frames' MCU µs). After a stall
+        of the host the loop answers the frames that piled up back to back, so the
+        host's span is shorter than their count says (CI: 3200 cycles in 15.91 s,
+        12400 in 61.67 s); when the simulator itself stalls, its clock leaves the
+        pause out and the loop coasts on the host's. A corrupted frame's extra wake
+        would outrun both clocks, so a check against this span still fails it."""
+        host_s = self.cycles[-1]["t"] - self.cycles[0]["t"]
+        device_s = (self.cycles[-1]["frame_us"] - self.cycles[0]["frame_us"]) * 1e-6
+        return float(max(host_s, device_s))
+
     def faults(self) -> list[dict[str, Any]]:
         return [e for e in self.events if e["kind"] == "fault"]
 

@@ -50,14 +50,8 @@ def test_the_locked_loop_follows_a_fast_device_and_replays_exactly(tmp_path: Pat
     assert lock["locked"] and abs(lock["ppm"] - 200) < 100, lock
     assert lock["coasted"] >= 0.01 * dev.summary["frames_sent"], (lock, dev.summary)
     assert dev.summary["frames_corrupted"] > 0, dev.summary
-    # one cycle per frame period: after a stall of the host the loop answers the
-    # frames that piled up back to back, so the host's span of the cycles is shorter
-    # than their count says (CI: 3200 cycles in 15.91 s); when the simulator itself
-    # stalls, its device's clock leaves the pause out and the loop coasts on the
-    # host's. A corrupted frame's extra wake would outrun both clocks.
-    host_s = log.cycles[-1]["t"] - log.cycles[0]["t"]
-    device_s = (log.cycles[-1]["frame_us"] - log.cycles[0]["frame_us"]) * 1e-6
-    span_s = max(host_s, device_s)
+    # one cycle per frame period, on a span a stall of the host cannot shorten
+    span_s = log.cycle_span_s()
     assert len(log.cycles) <= span_s / PERIOD_S * 1.005 + 1, (len(log.cycles), span_s)
     assert log.hold_error_deg(after_s=6.0, target_deg=90.0) < 1.0
     fresh = [b["frame_age"] for a, b in pairwise(log.cycles) if a["frame_seq"] != b["frame_seq"]]
