@@ -286,3 +286,25 @@ def test_the_tuned_step_on_the_simulated_clock_meets_the_tunes_prediction(
     (step,) = [s for s in steps if not s["landing"] and s["target_deg"] == 90.0]
     lo, hi, first_entry = stepcheck.predicted_range(cfg, str(toml), (0, 1))
     assert not stepcheck.misses(step, lo, hi, first_entry), (step, lo, hi)
+
+
+def test_the_scenarios_variants_are_the_models_the_tune_judges() -> None:
+    """`Scenario.variants` is the robust set both the objective and `models_range`
+    fly: a set of one model (the motor lag ×1.4) gives that model's step as the
+    range, and the objective's cost moves with the set."""
+    from dataclasses import replace
+
+    from rigd.cli.tune import loop_of, plant_of
+    from rigd.tune.objective import cost
+    from rigd.tune.tuner import PARAMS, Scenario, models_range, step_metrics
+
+    cfg = RigConfig()
+    plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
+    gains = {p: float(getattr(cfg.control, p)) for p in PARAMS}
+    slow = (("motor_tau_s", 1.4, 1.4),)
+    lagged = replace(plant, motor_tau_s=1.4 * plant.motor_tau_s)
+    one = step_metrics(gains, lagged, loop, draws=1)["overshoot_pct"]
+    assert models_range(gains, plant, loop, variants=slow)["overshoot_pct"] == (one, one)
+    x = np.array([[gains[p] for p in PARAMS]])
+    default, harsh = Scenario(), Scenario(variants=slow)
+    assert cost(x, plant, loop, default)[0] != cost(x, plant, loop, harsh)[0]

@@ -1,5 +1,5 @@
 """The tune's objective: a candidate's cost, flown on the nominal model and on every
-model with one parameter off by ±20 % in one batched simulation
+model with one parameter off (the scenario's variants) in one batched simulation
 (:mod:`.batchrun`), and judged step by step (docs/identification.md, "The
 objective"); and the search's shortcut, a candidate dropped as soon as it is
 decided (:func:`cost`'s ``bound``).
@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec
 from rigd.tune.batchrun import BatchRun
-from rigd.tune.tuner import I_SEED, PERTURBED, Plant, Scenario, reference_of
+from rigd.tune.tuner import BEAM_FIELDS, I_SEED, Plant, Scenario, Variants, reference_of
 
 # The step's quality (ITAE, settling, overshoot) is measured on the nominal model with
 # an exact sensor and the throttle the sensor's noise gives on average (batchrun.simulate's
@@ -34,13 +34,13 @@ UNSETTLED_WEIGHT = 1000.0  # per unit of the step the worst model is still off a
 CHECK_S = 0.5
 
 
-def _models(plant: Plant, n: int) -> tuple[BeamModel, int]:
+def _models(plant: Plant, n: int, spec: Variants) -> tuple[BeamModel, int]:
     """The nominal model 1 + NOISY_RUNS times (the first with an exact sensor, the
-    others each with its own sensor noise), then each parameter ×0.8 and ×1.2:
-    (model arrays for n candidates, variants)."""
-    variants = [plant] * (1 + NOISY_RUNS) + plant.variants()
+    others each with its own sensor noise), then the models of ``spec`` (the
+    scenario's variants): (model arrays for n candidates, variants)."""
+    variants = [plant] * (1 + NOISY_RUNS) + plant.variants(spec)
     v = len(variants)
-    cols = {name: np.repeat([getattr(p, name) for p in variants], n) for name in PERTURBED}
+    cols = {name: np.repeat([getattr(p, name) for p in variants], n) for name in BEAM_FIELDS}
     # The curve is not perturbed: the cycle maps thrust through the model's curve, and
     # a curve off by some share is the thrust's gain off by about as much (thrust_nm's).
     return BeamModel(**cols, thrust_k=plant.curve_column(n * v)), v
@@ -51,7 +51,7 @@ def batch_run(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[Batch
     ready to fly: (the run, variants). A variant's sensor noise is the same for
     every candidate and every call."""
     s = x.shape[0]
-    model, reps = _models(plant, s)
+    model, reps = _models(plant, s, sc.variants)
     col = {name: np.tile(x[:, k], reps) for k, name in enumerate(sc.params)}
     g = Gains(
         col["kp"],

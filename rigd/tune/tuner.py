@@ -58,10 +58,13 @@ FLOOR_STEP, CAPTURE_STEP_HZ = 0.005, 0.5
 # The daemon enters RUN with the integrator seeded for a bumpless start; what is left
 # of that seed is a disturbance the integrator must remove. Typical: a few % throttle.
 I_SEED = 0.0
-PERTURBED = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
-PERTURBATION = (0.8, 1.2)  # each of PERTURBED, one at a time: the search's other models
+BEAM_FIELDS = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
+# The search's other models: (parameter, factor down, factor up), one parameter of the
+# beam off at a time, each way in turn. Each of them ±20 %.
+Variants = tuple[tuple[str, float, float], ...]
+VARIANTS: Variants = tuple((name, 0.8, 1.2) for name in BEAM_FIELDS)
 MAX_OVERSHOOT_PCT = 2.0
-# ...and on every model ±20 % (PERTURBED, PERTURBATION). Bounded on the nominal model alone, the
+# ...and on every one of the other models (VARIANTS). Bounded on the nominal model alone, the
 # search sits where the nominal step just touches its 2 %, a knife's edge: on drawn
 # stands whose motor lag `identify` read 14–29 % short, gains predicted at 1.5–1.8 %
 # overshot 10–14 % on the stand's true model (bench/population_chain.py, stands 12
@@ -100,15 +103,15 @@ class Plant:
 
     def columns(self, n: int) -> BeamModel:
         """``n`` loops of this beam, as the batch takes them."""
-        cols = {name: np.full(n, getattr(self, name)) for name in PERTURBED}
+        cols = {name: np.full(n, getattr(self, name)) for name in BEAM_FIELDS}
         return BeamModel(**cols, thrust_k=self.curve_column(n))
 
-    def variants(self) -> list[Plant]:
-        """This beam with one of PERTURBED scaled by each of PERTURBATION, in turn."""
+    def variants(self, spec: Variants = VARIANTS) -> list[Plant]:
+        """This beam with one parameter of ``spec`` scaled down, then up, in turn."""
         return [
             replace(self, **{name: getattr(self, name) * f})
-            for name in PERTURBED
-            for f in PERTURBATION
+            for name, down, up in spec
+            for f in (down, up)
         ]
 
     def curve_column(self, n: int) -> Arr | None:
@@ -124,6 +127,7 @@ class Scenario:
     trajectory: TrajectoryConfig | None = None  # tune the trajectory mode's PID on it
     # overshoot bound on every model variant (None: only the nominal one's is bound)
     robust_overshoot_pct: float | None = ROBUST_OVERSHOOT_PCT_PID
+    variants: Variants = VARIANTS  # the other models the gains must settle on
 
     @property
     def params(self) -> tuple[str, ...]:
@@ -286,15 +290,17 @@ def models_range(
     loop: LoopSpec,
     target_deg: float = 90.0,
     trajectory: TrajectoryConfig | None = None,
+    variants: Variants = VARIANTS,
 ) -> dict[str, tuple[float, float] | None]:
-    """The expected step on every model with one parameter ×0.8 or ×1.2 (the search's
-    variants): each metric's range over them, None where one of them never settles.
-    What a model off by as much as `identify` can be off costs the step. The
+    """The expected step on every model of ``variants`` (the search's other models,
+    by default each parameter ×0.8 and ×1.2): each metric's range over them, None
+    where one of them never settles. What a model off by as much as `identify` can
+    be off costs the step. The
     trajectory mode's reference is the nominal model's on every one, as the
     search's objective has it: the daemon plans it on [model], not on the beam."""
     runs = [
         step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory, believed=plant)
-        for model in plant.variants()
+        for model in plant.variants(variants)
     ]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
     values = {key: [r[key] for r in runs] for key in keys}
