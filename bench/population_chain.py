@@ -229,7 +229,9 @@ def tune_stand(
         "predicted": expected,
         "predicted_range": predicted["noise"],
         "predicted_range_ideal": twin_range,
-        "models_range": models_range(result.gains, plant, loop, trajectory=trajectory),
+        "models_range": models_range(
+            result.gains, plant, loop, trajectory=trajectory, variants=sc.variants
+        ),
     }
 
 

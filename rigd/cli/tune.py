@@ -275,7 +275,7 @@ def _print_table(
         f"(predicted 0→{target_deg:.0f}° step from rest on the nominal model: the expected "
         "step, then its range over 16 runs through the sensor's noise)"
     )
-    models = models_range(chosen, plant, loop, target_deg, sc.trajectory)
+    models = models_range(chosen, plant, loop, target_deg, sc.trajectory, sc.variants)
     over, settle = models["overshoot_pct"], models["settling_time_s"]
     over_s = "—" if over is None else f"{over[0]:.2f}–{over[1]:.2f} %"
     settle_s = "some never settle" if settle is None else f"{settle[0]:.3f}–{settle[1]:.3f} s"

@@ -295,9 +295,9 @@ def models_range(
     """The expected step on every model of ``variants`` (the search's other models,
     by default each parameter ×0.8 and ×1.2): each metric's range over them, None
     where one of them never settles. What a model off by as much as `identify` can
-    be off costs the step. The
-    trajectory mode's reference is the nominal model's on every one, as the
-    search's objective has it: the daemon plans it on [model], not on the beam."""
+    be off costs the step. The trajectory mode's reference is the nominal model's on
+    every one, as the search's objective has it: the daemon plans it on [model], not
+    on the beam."""
     runs = [
         step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory, believed=plant)
         for model in plant.variants(variants)
