@@ -50,9 +50,10 @@ def test_the_locked_loop_follows_a_fast_device_and_replays_exactly(tmp_path: Pat
     assert lock["locked"] and abs(lock["ppm"] - 200) < 100, lock
     assert lock["coasted"] >= 0.01 * dev.summary["frames_sent"], (lock, dev.summary)
     assert dev.summary["frames_corrupted"] > 0, dev.summary
-    # one cycle per frame period, on a span a stall of the host cannot shorten
-    span_s = log.cycle_span_s()
-    assert len(log.cycles) <= span_s / PERIOD_S * 1.005 + 1, (len(log.cycles), span_s)
+    # one cycle per frame period (a late frame's own cycle aside), on a span a stall
+    # of the host cannot shorten
+    span_s, own = log.cycle_span_s(), log.answered_at_once(PERIOD_S)
+    assert len(log.cycles) <= span_s / PERIOD_S * 1.005 + 1 + own, (len(log.cycles), span_s, own)
     assert log.hold_error_deg(after_s=6.0, target_deg=90.0) < 1.0
     fresh = [b["frame_age"] for a, b in pairwise(log.cycles) if a["frame_seq"] != b["frame_seq"]]
     fresh.sort()
