@@ -51,7 +51,7 @@ from rigd.config import load  # noqa: E402
 from rigd.config.write import update_config  # noqa: E402
 from rigd.sim import population  # noqa: E402
 from rigd.tune.search import tune  # noqa: E402
-from rigd.tune.tuner import VARIANTS, Plant, Variants, step_metrics  # noqa: E402
+from rigd.tune.tuner import VARIANTS, Variants, step_metrics  # noqa: E402
 
 SEEDS_FILE = HERE / "results" / "population_chain_seeds.json"
 TWENTY = ("j_kgm2", "k_v", "k_a")
@@ -84,7 +84,7 @@ def basins(
     cfg = load(toml)
     plant, loop = plant_of(cfg, False, str(toml)), loop_of(cfg)
     sc = replace(scenario_of(cfg, 2.0), variants=variants)
-    truth = Plant(*cfg.sim.plant.torques(), cfg.sim.plant.thrust_k)
+    truth = plant_of(cfg, True, str(toml))  # the stand's [sim.plant]
     out: dict[str, Any] = {}
     for seed in seeds:
         t0 = time.perf_counter()

@@ -75,6 +75,11 @@ class RunLog:
             if b["frame_seq"] != a["frame_seq"] and b["t"] - a["t"] < 0.5 * period_s
         )
 
+    def cycles_allowed(self, period_s: float) -> float:
+        """How many cycles one per frame period allows: the span's periods (0.5 %
+        for the clocks' rates), and each late frame's own cycle."""
+        return self.cycle_span_s() / period_s * 1.005 + 1 + self.answered_at_once(period_s)
+
     def faults(self) -> list[dict[str, Any]]:
         return [e for e in self.events if e["kind"] == "fault"]
 

@@ -249,12 +249,8 @@ def test_one_percent_of_bytes_corrupted_for_a_minute(tmp_path: Path) -> None:
     # No more than one cycle per frame period: a corrupted frame wakes no cycle of its
     # own (the locked loop, the default, once ran 15 % more cycles than the rate here),
     # late frames' own cycles aside, on a span a stall of the host cannot shorten.
-    span_s, own = log.cycle_span_s(), log.answered_at_once(1.0 / CFG.loop.rate_hz)
-    assert len(log.cycles) <= span_s * CFG.loop.rate_hz * 1.005 + 1 + own, (
-        len(log.cycles),
-        span_s,
-        own,
-    )
+    allowed = log.cycles_allowed(1.0 / CFG.loop.rate_hz)
+    assert len(log.cycles) <= allowed, (len(log.cycles), allowed)
     # From 5 s into RUN, past the lift's settling tail (as the e2e holds are judged).
     assert log.true_hold_error_deg(trace, 5.0, 90.0, CFG.sim.frame_rate_hz) < 1.0
     assert log.hold_error_deg(after_s=5.0, target_deg=90.0) < 1.0

@@ -52,8 +52,8 @@ def test_the_locked_loop_follows_a_fast_device_and_replays_exactly(tmp_path: Pat
     assert dev.summary["frames_corrupted"] > 0, dev.summary
     # one cycle per frame period (a late frame's own cycle aside), on a span a stall
     # of the host cannot shorten
-    span_s, own = log.cycle_span_s(), log.answered_at_once(PERIOD_S)
-    assert len(log.cycles) <= span_s / PERIOD_S * 1.005 + 1 + own, (len(log.cycles), span_s, own)
+    allowed = log.cycles_allowed(PERIOD_S)
+    assert len(log.cycles) <= allowed, (len(log.cycles), allowed)
     assert log.hold_error_deg(after_s=6.0, target_deg=90.0) < 1.0
     fresh = [b["frame_age"] for a, b in pairwise(log.cycles) if a["frame_seq"] != b["frame_seq"]]
     fresh.sort()
