@@ -8,10 +8,11 @@ import subprocess
 import sys
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import pytest
 import tomlkit
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from conftest import ROOT
@@ -188,6 +189,15 @@ def _apply(doc: dict[str, object], kind: str, where: str, value: object) -> str:
     return f"{'.'.join(tables)}.{leaf}"
 
 
+def _is_field(table: str, name: str) -> bool:
+    model: Any = RigConfig
+    for t in table.split("."):
+        model = getattr(model.model_fields.get(t), "annotation", None)
+        if not hasattr(model, "model_fields"):
+            return False
+    return name in model.model_fields
+
+
 @settings(
     max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -198,6 +208,9 @@ def test_any_mutation_is_valid_or_one_line_naming_file_and_key(
     """A valid rig.toml with one value replaced by anything, or one unknown key
     added, either still validates or fails with exactly one ConfigError line that
     names the file and the key (or its table, for a rule across keys)."""
+    # an "added" key that is a real one of its table (hypothesis drew [control] kd) is
+    # not unknown: accepting it is right
+    assume(not (mutation[0] == "add" and _is_field(mutation[1], str(mutation[2]))))
     doc = copy.deepcopy(BASE)
     key = _apply(doc, *mutation)
     p = tmp_path / "rig.toml"
