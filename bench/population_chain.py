@@ -6,9 +6,10 @@ Plain command, not a test:
     python bench/population_chain.py --stands 20 --restarts 4 --maxiter 20   # a quicker one
 
 In two halves on two cores, joined afterwards (the committed run, with
---restarts 4 --maxiter 20 on both; the first five stands also tuned from seeds 2, 3):
+--restarts 4 --maxiter 20 --modes pid trajectory on both, no stand tuned from
+other seeds: bench/tune_seed_basins.py checks the seeds at rigd tune's budget):
 
-    python bench/population_chain.py --first 0 --stands 10 --out a.json
+    python bench/population_chain.py --first 0 --stands 10 --seeds-on --out a.json
     python bench/population_chain.py --first 10 --stands 10 --seeds-on --out b.json
     python bench/population_chain.py --merge a.json b.json
 
@@ -230,7 +231,7 @@ def tune_stand(
         "predicted_range": predicted["noise"],
         "predicted_range_ideal": twin_range,
         "models_range": models_range(
-            result.gains, plant, loop, trajectory=trajectory, variants=sc.variants
+            result.gains, plant, loop, trajectory=trajectory, variants=sc.robust_set
         ),
     }
 

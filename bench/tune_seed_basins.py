@@ -18,11 +18,15 @@ readings tell apart what the disagreement is:
   matter of the criterion, and no search budget makes the seeds agree.
 
 `--variants` names the search's other models (the robust bound's set): "today"
-(rigd.tune.tuner.VARIANTS, every parameter ±20 %), "hover5" (the hover ratio, m·g·l_m
-alone, ±5 %: what the staircase measures it within; thrust_nm not moved alone) and
-"hover5-lag40" (that, and the motor lag up to ×1.4: what identify reads it short by
-on drawn stands). Each winner's predicted step is also flown on the stand's true
-model (its [sim.plant], the same loop), what the tune's robustness is for.
+(rigd.tune.tuner.VARIANTS, every parameter ±20 %: the pid mode's set when this
+bench was first run, the trajectory mode's still), "hover5" (the hover ratio,
+m·g·l_m alone, ±5 %: what the staircase measures it within; thrust_nm not moved
+alone), "hover5-lag40" (that, and the motor lag up to ×1.4: what identify reads it
+short by on drawn stands) and "measured" (rigd.tune.tuner.VARIANTS_PID, the pid
+mode's set since: that, with F_max ±5 % too; run on stands 0–4 with `--out` the
+committed file, which keeps the sets measured before at the same budget). Each
+winner's predicted step is also flown on the stand's true model (its [sim.plant],
+the same loop), what the tune's robustness is for.
 
 Writes bench/results/tune_seed_basins.json, one entry per variant set.
 """
@@ -51,7 +55,7 @@ from rigd.config import load  # noqa: E402
 from rigd.config.write import update_config  # noqa: E402
 from rigd.sim import population  # noqa: E402
 from rigd.tune.search import tune  # noqa: E402
-from rigd.tune.tuner import VARIANTS, Variants, step_metrics  # noqa: E402
+from rigd.tune.tuner import VARIANTS, VARIANTS_PID, Variants, step_metrics  # noqa: E402
 
 SEEDS_FILE = HERE / "results" / "population_chain_seeds.json"
 TWENTY = ("j_kgm2", "k_v", "k_a")
@@ -63,6 +67,7 @@ VARIANT_SETS: dict[str, Variants] = {
         ("mgl_nm", 0.95, 1.05),
         ("motor_tau_s", 0.8, 1.4),
     ),
+    "measured": VARIANTS_PID,
 }
 MODEL_KEYS = ("j_kgm2", "k_v", "k_a", "f_max_n", "thrust_k", "motor_tau_s")
 
@@ -145,7 +150,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=HERE / "results" / "tune_seed_basins.json")
     args = ap.parse_args()
     identified = {s["seed"]: s["identified"] for s in json.loads(SEEDS_FILE.read_text())["stands"]}
-    sets: dict[str, Any] = {}
+    # a set measured before stays beside the new ones (the same budget: checked)
+    before = json.loads(args.out.read_text()) if args.out.exists() else {}
+    sets: dict[str, Any] = before.get("sets", {})
+    budget = {"restarts": args.restarts, "maxiter": args.maxiter}
+    if before and before["budget"] != budget:
+        sys.exit(f"{args.out} was measured at {before['budget']}, not {budget}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.variants:
             stands: dict[str, Any] = {}
@@ -157,7 +167,6 @@ def main() -> None:
                 print(f"  {stands[str(seed)]['reading']}", flush=True)
             sets[name] = {"variants": VARIANT_SETS[name], "stands": stands}
     machine = {"cpus": os.cpu_count(), "python": platform.python_version()}
-    budget = {"restarts": args.restarts, "maxiter": args.maxiter}
     out = {"machine": machine, "budget": budget, "sets": sets}
     args.out.write_text(json.dumps(out, indent=1))
 

@@ -164,12 +164,13 @@ def test_full_tune_meets_the_seed_targets() -> None:
     """`rigd tune`'s whole search (default settings, about 100 s on 2 cores) on the
     seed's beam with a 30 ms motor lag, 200 Hz ORIENT8: the chosen gains' predicted
     0→90° step overshoots ≤ 2 % and settles within 2 % in ≤ 0.65 s, with every model
-    ±20 % overshooting ≤ 6 % on the scenario's steps, and a second restart confirms
-    the best; the seed's own gains do not come close (≈ 12 %, ≈ 2 s). (0.65 s, not
-    0.6: the bound on the ±20 % models costs the seed's beam 0.545 → 0.60 s.)"""
+    of the pid mode's robust set (VARIANTS_PID) within its bound (6 %), and a second
+    restart confirms the best; the seed's own gains do not come close (≈ 12 %,
+    ≈ 2 s). (0.65 s, not 0.6: bounding the ±20 % models cost the seed's beam
+    0.545 → 0.60 s.)"""
     from rigd.cli.tune import loop_of, plant_of
     from rigd.tune.search import tune
-    from rigd.tune.tuner import PARAMS, models_range, step_metrics
+    from rigd.tune.tuner import PARAMS, ROBUST_OVERSHOOT_PCT_PID, models_range, step_metrics
 
     cfg = RigConfig()
     plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
@@ -178,7 +179,8 @@ def test_full_tune_meets_the_seed_targets() -> None:
     before = step_metrics({p: float(getattr(cfg.control, p)) for p in PARAMS}, plant, loop)
     assert after["overshoot_pct"] <= 2.0 and after["settling_time_s"] <= 0.65, after
     models = models_range(result.gains, plant, loop)
-    assert models["overshoot_pct"] is not None and models["overshoot_pct"][1] <= 6.0, models
+    worst = models["overshoot_pct"]
+    assert worst is not None and worst[1] <= ROBUST_OVERSHOOT_PCT_PID, models
     assert result.confirmed, result.report()
     assert before["overshoot_pct"] > 10.0 and before["settling_time_s"] > 1.5
 
@@ -308,3 +310,41 @@ def test_the_scenarios_variants_are_the_models_the_tune_judges() -> None:
     x = np.array([[gains[p] for p in PARAMS]])
     default, harsh = Scenario(), Scenario(variants=slow)
     assert cost(x, plant, loop, default)[0] != cost(x, plant, loop, harsh)[0]
+
+
+def test_each_mode_tunes_on_its_own_robust_set() -> None:
+    """The pid mode's robust set is the measured one (the hover ratio's parts ±5 %,
+    the motor lag up to ×1.4), the trajectory mode's every parameter ±20 %; a
+    scenario's own set wins, and `models_range` without one flies the mode's."""
+    from rigd.cli.tune import loop_of, plant_of
+    from rigd.config import TrajectoryConfig
+    from rigd.tune.tuner import PARAMS, VARIANTS, VARIANTS_PID, Scenario, models_range
+
+    pid, trajectory = Scenario(), Scenario(trajectory=TrajectoryConfig())
+    assert pid.robust_set == VARIANTS_PID and trajectory.robust_set == VARIANTS
+    assert Scenario(variants=VARIANTS).robust_set == VARIANTS
+    hover = {name: (down, up) for name, down, up in VARIANTS_PID}
+    assert hover["mgl_nm"] == hover["thrust_nm"] == (0.95, 1.05)
+    cfg = RigConfig()
+    plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
+    gains = {p: float(getattr(cfg.control, p)) for p in PARAMS}
+    default = models_range(gains, plant, loop)
+    assert default == models_range(gains, plant, loop, variants=VARIANTS_PID)
+    assert default != models_range(gains, plant, loop, variants=VARIANTS)
+
+
+def test_tune_warns_when_its_gains_miss_the_goals() -> None:
+    """`rigd tune` says so when the gains it prints are predicted to miss the nominal
+    bound (the seed's own gains: ≈ 12 %), and says nothing when they meet it."""
+    from rigd.cli.tune import loop_of, missed_goals, plant_of
+    from rigd.tune.tuner import PARAMS, Scenario, step_metrics
+
+    cfg = RigConfig()
+    plant, loop = plant_of(cfg, True, "defaults"), loop_of(cfg)
+    seed = step_metrics({p: float(getattr(cfg.control, p)) for p in PARAMS}, plant, loop)
+    (line,) = missed_goals(seed, Scenario())
+    assert line.startswith("rigd tune: warning:") and "bound 2 %" in line, line
+    tuned = load(ROOT / "config" / "sim-tuned.toml").control
+    good = step_metrics({p: float(getattr(tuned, p)) for p in PARAMS}, plant, loop)
+    assert good["overshoot_pct"] <= 2.0 and missed_goals(good, Scenario()) == []
+    assert missed_goals({"settling_time_s": None, "overshoot_pct": 0.5}, Scenario())

@@ -46,8 +46,9 @@ def test_the_same_seed_gives_the_same_gains_however_many_jobs() -> None:
 def test_seeds_agree_with_a_reduced_budget() -> None:
     """Three seeds, each with two restarts of 45 generations instead of eight of 30
     (about 35 s each, in one process): the tuned gains' predicted 0→90° settling
-    spreads by at most 5 %, with the overshoot bound held. Since the tune bounds the
-    overshoot on the ±20 % models, two restarts of 30 generations end 5.2 % apart
+    spreads by at most 5 %, with the overshoot bound held. (Measured when the pid
+    mode's robust set was ±20 % on every parameter, bounded at 6 %:) since the tune
+    bounds the overshoot on those models, two restarts of 30 generations end 5.2 % apart
     (0.58, 0.60, 0.61 s), four of 20 are a lottery (0.60–0.85 s); two of 45 give
     0.60–0.62 s, and rigd tune's own eight of 30 0.595–0.60 s. Today's search before
     issue 14 (differential evolution over the raw gains, stepped penalties, 60

@@ -26,6 +26,7 @@ from rigd.tune.tuner import (
     ROBUST_OVERSHOOT_PCT_TRAJECTORY,
     Plant,
     Scenario,
+    Variants,
     models_range,
     step_metrics,
 )
@@ -52,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--robust-overshoot-pct",
         type=float,
-        help="overshoot bound on every model ±20 %% "
+        help="overshoot bound on every model of the robust set "
         f"(default {ROBUST_OVERSHOOT_PCT_PID:g} in the pid mode, "
         f"{ROBUST_OVERSHOOT_PCT_TRAJECTORY:g} "
         "in the trajectory mode)",
@@ -133,7 +134,7 @@ def main(argv: Sequence[str]) -> int:
     before = step_metrics(current, plant, loop, args.target_deg, trajectory=sc.trajectory)
     after = step_metrics(chosen, plant, loop, args.target_deg, trajectory=sc.trajectory)
     _print_table(plant, loop, sc, current, chosen, before, after, args.target_deg)
-    for line in [] if result is None else result.report():
+    for line in ([] if result is None else result.report()) + missed_goals(after, sc):
         print(line)
     print(_limit_line(plant, args.target_deg, after["settling_time_s"]))
     if args.plot:
@@ -184,6 +185,24 @@ def _fly(
             return EXIT_USAGE
         written = args.config
     return tunefly.report(verdict, written)
+
+
+def missed_goals(after: dict[str, Any], sc: Scenario) -> list[str]:
+    """A warning line when the chosen gains' predicted step misses the nominal goals:
+    then no gains the search found meet its bounds on this model, and its costs
+    were penalties (a model the robust set cannot all settle, or too small a budget)."""
+    missed = []
+    if after["settling_time_s"] is None:
+        missed.append("does not settle within 2 %")
+    over, bound = after["overshoot_pct"], sc.max_overshoot_pct
+    if over is not None and over > bound:
+        missed.append(f"overshoots {over:.1f} % (bound {bound:g} %)")
+    if not missed:
+        return []
+    return [
+        "rigd tune: warning: the tuned step " + " and ".join(missed) + " on the nominal model: "
+        "check [model], raise --restarts or --maxiter, or loosen --robust-overshoot-pct"
+    ]
 
 
 def _limit_line(plant: Plant, target_deg: float, settling_s: float | None) -> str:
@@ -275,11 +294,19 @@ def _print_table(
         f"(predicted 0→{target_deg:.0f}° step from rest on the nominal model: the expected "
         "step, then its range over 16 runs through the sensor's noise)"
     )
-    models = models_range(chosen, plant, loop, target_deg, sc.trajectory, sc.variants)
+    models = models_range(chosen, plant, loop, target_deg, sc.trajectory, sc.robust_set)
     over, settle = models["overshoot_pct"], models["settling_time_s"]
     over_s = "—" if over is None else f"{over[0]:.2f}–{over[1]:.2f} %"
     settle_s = "some never settle" if settle is None else f"{settle[0]:.3f}–{settle[1]:.3f} s"
-    print(f"with each model parameter ×0.8 or ×1.2: overshoot {over_s}, settling {settle_s}")
+    print(f"on each model of {_described(sc.robust_set)}: overshoot {over_s}, settling {settle_s}")
+
+
+def _described(spec: Variants) -> str:
+    """The robust set as a user reads it: 'j_kgm2, k_v ×0.8 or ×1.2; mgl_nm ×0.95 or …'."""
+    groups: dict[tuple[float, float], list[str]] = {}
+    for name, down, up in spec:
+        groups.setdefault((down, up), []).append(name)
+    return "; ".join(f"{', '.join(n)} ×{d:g} or ×{u:g}" for (d, u), n in groups.items())
 
 
 def _fmt(x: Any) -> str:

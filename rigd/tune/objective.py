@@ -51,7 +51,7 @@ def batch_run(x: Arr, plant: Plant, loop: LoopSpec, sc: Scenario) -> tuple[Batch
     ready to fly: (the run, variants). A variant's sensor noise is the same for
     every candidate and every call."""
     s = x.shape[0]
-    model, reps = _models(plant, s, sc.variants)
+    model, reps = _models(plant, s, sc.robust_set)
     col = {name: np.tile(x[:, k], reps) for k, name in enumerate(sc.params)}
     g = Gains(
         col["kp"],

@@ -5,9 +5,10 @@ Objective: integrated time-weighted absolute error (ITAE) and the time outside
 the 2 % band over a step from rest to the target and steps between angles,
 subject to overshoot ≤ 2 % on the nominal model, no throttle chatter once
 settled, and robustness: the same gains must settle on every model with one
-parameter off by ±20 %. Each evaluation of a population is one batched
-simulation (:mod:`.batch`), and the objective is built to be smooth in the
-gains (docs/identification.md, "The objective").
+parameter off by as much as `identify` can be off (±20 % in the trajectory mode,
+a narrower hover ratio in the pid mode: VARIANTS_PID). Each evaluation of a
+population is one batched simulation (:mod:`.batch`), and the objective is built
+to be smooth in the gains (docs/identification.md, "The objective").
 """
 
 from __future__ import annotations
@@ -60,17 +61,43 @@ FLOOR_STEP, CAPTURE_STEP_HZ = 0.005, 0.5
 I_SEED = 0.0
 BEAM_FIELDS = ("j_kgm2", "mgl_nm", "thrust_nm", "k_v", "k_a", "motor_tau_s")
 # The search's other models: (parameter, factor down, factor up), one parameter of the
-# beam off at a time, each way in turn. Each of them ±20 %.
+# beam off at a time, each way in turn. The trajectory mode's: each of them ±20 %.
 Variants = tuple[tuple[str, float, float], ...]
 VARIANTS: Variants = tuple((name, 0.8, 1.2) for name in BEAM_FIELDS)
+# The pid mode's: what a builder's measurements leave. J, k_v and k_a ±20 %; the hover
+# ratio's two parts ±5 % (a scale and a tape give m·g·l_m, the staircase F_max within
+# 5 %: docs/stands.md); the motor lag ×0.8 to ×1.4, as `identify` reads it short
+# through a sensor. With ±20 % on both parts (a hover ratio 20 % off, an error the
+# chain does not make) the costs were penalties, flat along the settling: on drawn
+# stands the seeds' winners settled up to 18 % apart and the tune chose slow ramps;
+# with this set within 0.6–3.8 %, and 0.825–0.845 s where they had taken 1.37–1.53 s
+# (bench/results/tune_seed_basins.json, "today" against "measured").
+VARIANTS_PID: Variants = (
+    *((name, 0.8, 1.2) for name in ("j_kgm2", "k_v", "k_a")),
+    ("mgl_nm", 0.95, 1.05),
+    ("thrust_nm", 0.95, 1.05),
+    ("motor_tau_s", 0.8, 1.4),
+)
+
+
+def default_variants(trajectory: TrajectoryConfig | None) -> Variants:
+    """The robust set of the mode: the trajectory mode's ±20 %, the pid mode's measured."""
+    return VARIANTS if trajectory is not None else VARIANTS_PID
+
+
 MAX_OVERSHOOT_PCT = 2.0
-# ...and on every one of the other models (VARIANTS). Bounded on the nominal model alone, the
-# search sits where the nominal step just touches its 2 %, a knife's edge: on drawn
+# ...and on every one of the other models (the robust set). Bounded on the nominal model
+# alone, the search sits where the nominal step just touches its 2 %, a knife's edge: on drawn
 # stands whose motor lag `identify` read 14–29 % short, gains predicted at 1.5–1.8 %
 # overshot 10–14 % on the stand's true model (bench/population_chain.py, stands 12
 # and 14). Bounded at 2 % or 4 % there, the search fell into the slow-ramp basin
-# (the seed's beam: settling 0.91–0.92 s from 0.545 s); at 6 % it keeps the fast one
-# (0.60 s, overshoot 0.35 %) and the true models overshoot 0.8–1.2 %.
+# (the seed's beam: settling 0.91–0.92 s from 0.545 s); at 6 % it kept the fast one
+# (0.60 s, overshoot 0.35 %) and the true models overshot 0.8–1.2 %. That was on the
+# ±20 % set. On VARIANTS_PID it stays 6 %: three drawn stands fly 2.5–4.0 % through
+# their IMUs (12, 16, 17; their twins ≤ 0.5 %: the sensor path's, which no model of
+# the tune has), and at 3 % those fly 0.3–1.1 %, but at rigd tune's own budget
+# stands 0, 3 and 4 fall into the slow basin (0.59 → 0.99–1.09 s, 0.84 → 1.31 s,
+# 0.82 → 1.48–1.51 s), stand 0's seeds 9.6 % apart (docs/identification.md).
 ROBUST_OVERSHOOT_PCT_PID = 6.0
 # The trajectory mode's: without reverse thrust a beam 20 % heavier than its model (or
 # 20 % lighter in gravity) coasts past whatever the reference planned unless the
@@ -127,7 +154,12 @@ class Scenario:
     trajectory: TrajectoryConfig | None = None  # tune the trajectory mode's PID on it
     # overshoot bound on every model variant (None: only the nominal one's is bound)
     robust_overshoot_pct: float | None = ROBUST_OVERSHOOT_PCT_PID
-    variants: Variants = VARIANTS  # the other models the gains must settle on
+    # the other models the gains must settle on (None: the mode's, default_variants)
+    variants: Variants | None = None
+
+    @property
+    def robust_set(self) -> Variants:
+        return default_variants(self.trajectory) if self.variants is None else self.variants
 
     @property
     def params(self) -> tuple[str, ...]:
@@ -290,17 +322,17 @@ def models_range(
     loop: LoopSpec,
     target_deg: float = 90.0,
     trajectory: TrajectoryConfig | None = None,
-    variants: Variants = VARIANTS,
+    variants: Variants | None = None,
 ) -> dict[str, tuple[float, float] | None]:
     """The expected step on every model of ``variants`` (the search's other models,
-    by default each parameter ×0.8 and ×1.2): each metric's range over them, None
+    by default the mode's, default_variants): each metric's range over them, None
     where one of them never settles. What a model off by as much as `identify` can
     be off costs the step. The trajectory mode's reference is the nominal model's on
     every one, as the search's objective has it: the daemon plans it on [model], not
     on the beam."""
     runs = [
         step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory, believed=plant)
-        for model in plant.variants(variants)
+        for model in plant.variants(variants or default_variants(trajectory))
     ]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
     values = {key: [r[key] for r in runs] for key in keys}
