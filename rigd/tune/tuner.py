@@ -80,8 +80,13 @@ VARIANTS_PID: Variants = (
 )
 
 
-def default_variants(trajectory: TrajectoryConfig | None) -> Variants:
-    """The robust set of the mode: the trajectory mode's ±20 %, the pid mode's measured."""
+def default_variants(
+    trajectory: TrajectoryConfig | None, variants: Variants | None = None
+) -> Variants:
+    """``variants`` where given, else the mode's robust set: the trajectory mode's
+    ±20 %, the pid mode's measured one. The one rule Scenario and models_range share."""
+    if variants is not None:
+        return variants
     return VARIANTS if trajectory is not None else VARIANTS_PID
 
 
@@ -159,7 +164,7 @@ class Scenario:
 
     @property
     def robust_set(self) -> Variants:
-        return default_variants(self.trajectory) if self.variants is None else self.variants
+        return default_variants(self.trajectory, self.variants)
 
     @property
     def params(self) -> tuple[str, ...]:
@@ -332,7 +337,7 @@ def models_range(
     on the beam."""
     runs = [
         step_metrics(gains, model, loop, target_deg, draws=1, trajectory=trajectory, believed=plant)
-        for model in plant.variants(variants or default_variants(trajectory))
+        for model in plant.variants(default_variants(trajectory, variants))
     ]
     keys = ("rise_time_s", "settling_time_s", "overshoot_pct")
     values = {key: [r[key] for r in runs] for key in keys}
