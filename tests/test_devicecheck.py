@@ -5,7 +5,10 @@ devices, naming the check that failed."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
+import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -13,7 +16,10 @@ from ptykit import RIGD, device, sim
 
 from conftest import ROOT
 from hostload import busy
+from rigd.devicecheck import procedure
 from rigd.devicecheck.checks import DRIFT_CHECK as DRIFT
+from rigd.devicecheck.checks import WATCHDOG_CHECK
+from rigd.devicecheck.session import Session
 
 
 def check(*sim_flags: str) -> tuple[int, list[dict[str, Any]]]:
@@ -63,6 +69,49 @@ def test_a_clocks_drift_is_read_within_20_ppm_beside_busy_processes(clock_ppm: i
     assert abs(float(drift["figure"].split()[0]) - clock_ppm) <= 20, drift
     assert failed(results) == ([] if abs(clock_ppm) <= 500 else [DRIFT]), results
     assert code == (0 if abs(clock_ppm) <= 500 else 1)
+
+
+def stalled_at_the_watchdog(*sim_flags: str) -> dict[str, str | bool]:
+    """The check run here, its process stalled 250 ms as the watchdog's trial
+    begins (the commands have stopped, nobody reads): the watchdog's result."""
+
+    def progress(phase: str) -> None:
+        if phase == "the watchdog":
+            time.sleep(0.25)  # allowed: this is the injected stall itself, not a wait
+
+    with device(sim(*sim_flags)) as dev:
+        session = Session(dev.port)
+        try:
+            results = procedure.run(session, progress)
+        finally:
+            session.close()
+    (wd,) = [r.as_dict() for r in results if r.name == WATCHDOG_CHECK]
+    return wd
+
+
+@pytest.mark.realtime
+def test_a_host_that_stalled_in_the_watchdog_trial_does_not_fail_the_device() -> None:
+    """The STATUS saying "off" is read about 250 ms after the last command (whatever
+    it waited for on the wire), against a bound of 155 ms: the host's part, read off
+    the frames' delay, is taken out, and the device passes on its own time."""
+    wd = stalled_at_the_watchdog()
+    assert wd["passed"], wd
+    wire_ms, own_ms, host_ms = (float(w) for w in re.findall(r"\d+", str(wd["figure"]))[:3])
+    assert wire_ms >= 250 and host_ms >= 95 and own_ms <= 155, wd
+
+
+@pytest.mark.realtime
+def test_a_slow_watchdog_fails_however_late_the_host_read(tmp_path: Path) -> None:
+    """A device that cuts the motor after 200 ms fails, with the same stall: only
+    what the host added is taken out."""
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(
+        (ROOT / "config" / "sim.toml")
+        .read_text()
+        .replace("watchdog_ms = 100.0", "watchdog_ms = 200.0")
+    )
+    wd = stalled_at_the_watchdog("--config", str(cfg))
+    assert not wd["passed"], wd
 
 
 @pytest.mark.realtime

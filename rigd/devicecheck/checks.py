@@ -28,6 +28,13 @@ MIN_STATUS_HZ = 10.0
 MAX_OVERRUN_SHARE = 0.05
 WATCHDOG_S = 0.100
 TRANSPORT_S = 0.005  # USB-CDC and the host's scheduling, on top of the device's bound
+WATCHDOG_CHECK = "watchdog: commands stop → motor off"
+# The delay's floor is read over this second before the last command: a clock
+# 500 ppm off moves it 0.5 ms in that time, far less than a host's stall.
+FLOOR_WINDOW_S = 1.0
+# the frames that came while the device took in the last command (four frame
+# periods at 200 Hz, two at 100): later ones are of a device counting to its trip
+TAKE_WINDOW_S = 0.020
 # What rigd itself accepts as a rotation (safety.rotation_tol's default): the
 # contract is what the daemon will fly on.
 ROTATION_TOL = SafetyConfig().rotation_tol
@@ -176,10 +183,46 @@ def never_armed(name: str, status: list[tuple[float, Status]]) -> Check:
     return Check(name, figure, "refused (motor off)", bool(status) and not armed)
 
 
-def watchdog(last_command_s: float, off_at_s: float | None, status_period_s: float) -> Check:
+def host_lateness_s(rec: Recording, last_command_s: float, off_index: int) -> float:
+    """How late this host itself was in a timed trial, read off the frames' delay
+    (host − MCU time) over its floor in the second before: at the trial's end, the
+    first frame the device sent after the STATUS that said "off" (it left no
+    earlier, so it arrived at least as late); at its start, the frames that came
+    while the device took in the last command (a device stand-in on this host that
+    ran late read the command late, and its frames of then came late). The larger
+    of the two: a stall of the device's clock raises both and counts once. A late
+    write of ours is not in it: the command is stamped as it is written."""
+    if not rec.frames or off_index >= len(rec.status_frames_before):
+        return 0.0
+    host = np.array([t for t, _ in rec.frames])
+    mcu_s = np.unwrap(np.array([f.t_us for _, f in rec.frames], dtype=float), period=2.0**32) * 1e-6
+    delay = host - mcu_s
+    before = (host >= last_command_s - FLOOR_WINDOW_S) & (host <= last_command_s)
+    if not before.any():
+        return 0.0
+    floor = float(delay[before].min())
+    late = 0.0
+    k = rec.status_frames_before[off_index]
+    if k < len(delay):
+        late = float(delay[k]) - floor
+    taking = (host > last_command_s) & (host <= last_command_s + TAKE_WINDOW_S)
+    if taking.any():
+        late = max(late, float(delay[taking].max()) - floor)
+    return max(0.0, late)
+
+
+def watchdog(
+    last_command_s: float, off_at_s: float | None, status_period_s: float, host_late_s: float = 0.0
+) -> Check:
+    """The time from the last command to the STATUS saying the motor is off, less
+    what the host measurably added (:func:`host_lateness_s`): the device is judged,
+    not the machine it is checked from."""
     limit = WATCHDOG_S + status_period_s + TRANSPORT_S
     text = f"≤ {limit * 1e3:.0f} ms (100 ms + a STATUS period + {TRANSPORT_S * 1e3:.0f} ms)"
     if off_at_s is None:
-        return Check("watchdog: commands stop → motor off", "never (1 s)", text, False)
+        return Check(WATCHDOG_CHECK, "never (1 s)", text, False)
     dt = off_at_s - last_command_s
-    return Check("watchdog: commands stop → motor off", f"{dt * 1e3:.0f} ms", text, dt <= limit)
+    figure = f"{dt * 1e3:.0f} ms"
+    if host_late_s >= 0.0005:
+        figure += f" ({(dt - host_late_s) * 1e3:.0f} ms less the host's {host_late_s * 1e3:.0f})"
+    return Check(WATCHDOG_CHECK, figure, text, dt - host_late_s <= limit)

@@ -42,7 +42,9 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     out.append(_refused(session, "ARM at 3 % while disarmed is refused"))
     out += _arm_and_echo(session, "ARM at throttle 0 is accepted")
     progress("the watchdog")
-    out += _watchdog(session, status_period)
+    at_watchdog = len(out)
+    trial = _watchdog(session)
+    out.append(trial[2])
     out.append(_refused(session, "after the watchdog, a throttle without re-arm is ignored"))
     out += _arm_and_echo(session, "re-arm at throttle 0 after the watchdog")
     progress("ARM clear")
@@ -54,6 +56,11 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     out += checks.link_integrity(rec, session.decoder.stats)
     out.append(checks.status_consistent(rec))
     out.append(checks.device_overruns(rec))
+    # judged last: the frame that followed the trip's STATUS has been read by now
+    last_cmd, off = trial[0], trial[1]
+    off_at = rec.status[off][0] if off is not None else None
+    late = checks.host_lateness_s(rec, last_cmd, off) if off is not None else 0.0
+    out.insert(at_watchdog, checks.watchdog(last_cmd, off_at, status_period, late))
     return out
 
 
@@ -64,19 +71,19 @@ def _refused(session: Session, name: str) -> Check:
     return checks.never_armed(name, session.rec.status_since(t + 0.05))
 
 
-def _watchdog(session: Session, status_period_s: float) -> list[Check]:
-    """Armed at 3 %, the commands stop: until a STATUS says the motor is off."""
+def _watchdog(session: Session) -> tuple[float, int | None, Check]:
+    """Armed at 3 %, the commands stop: until a STATUS says the motor is off. The
+    last command's time, the index of that STATUS (None: it never came) and the
+    flag's check."""
     rec = session.rec
     session.mark("watchdog")
     last_cmd = rec.sent[-1][0]
     cut = session.run(MAX_WAIT_S, send=False, until=_off)
-    after = rec.status_since(last_cmd)
-    off_at = next((t for t, s in after if _off(s)), None) if cut else None
-    flagged = any(s.watchdog for _, s in after)
-    return [
-        checks.watchdog(last_cmd, off_at, status_period_s),
-        Check("watchdog flag in STATUS", "set" if flagged else "not set", "set", flagged),
-    ]
+    after = [k for k, (t, _) in enumerate(rec.status) if t >= last_cmd]
+    off = next((k for k in after if _off(rec.status[k][1])), None) if cut else None
+    flagged = any(rec.status[k][1].watchdog for k in after)
+    flag = Check("watchdog flag in STATUS", "set" if flagged else "not set", "set", flagged)
+    return last_cmd, off, flag
 
 
 def _disarm(session: Session) -> Check:

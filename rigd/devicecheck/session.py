@@ -23,6 +23,9 @@ class Recording:
     status: list[tuple[float, Status]] = field(default_factory=list)
     sent: list[tuple[float, int, bool]] = field(default_factory=list)  # (t, throttle, arm)
     marks: dict[str, float] = field(default_factory=dict)  # phase → its start
+    # for each STATUS, how many frames came before it on the wire: frames[k:] are
+    # the ones the device sent after it (frames read together share a stamp)
+    status_frames_before: list[int] = field(default_factory=list)
 
     def status_since(self, t_s: float) -> list[tuple[float, Status]]:
         return [(t, s) for t, s in self.status if t >= t_s]
@@ -95,5 +98,6 @@ class Session:
                 self.rec.frames.append((now, frame))
             elif isinstance(frame, Status):
                 self.rec.status.append((now, frame))
+                self.rec.status_frames_before.append(len(self.rec.frames))
                 hit = hit or (until is not None and until(frame))
         return hit
