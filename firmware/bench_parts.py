@@ -9,6 +9,7 @@ import time
 
 from rigfw.app import Firmware
 from rigfw.fusion import Mahony
+from rigfw.motion import LeverArm
 from rigfw.motor import MotorGate
 from rigfw.mpu6050 import MPU6050
 from rigfw.proto import COMMAND, ORIENT8, ORIENT16, CommandParser, Encoder, crc16
@@ -60,7 +61,9 @@ class BenchHal:
 fusion, enc, parser, gate = Mahony(), Encoder(), CommandParser(), MotorGate(0)
 m = fusion.m  # the frames encode a real rotation
 imu = MPU6050(QuietBus())
-fw = Firmware(BenchHal(), frame_type=ORIENT16)
+# configured as on the seed's stand: the sensor 0.24 m from the bearing
+fw = Firmware(BenchHal(), frame_type=ORIENT16, sensor_pos_m=(0.05, -0.2, 0.12))
+lever = LeverArm((0.05, -0.2, 0.12))
 
 
 def stats(samples):
@@ -80,6 +83,10 @@ def timed(fn):
 
 def mahony(k):
     fusion.update(0.01, -0.02, 0.3, 0.1, 0.7, 0.7, 0.005)  # the matrix with it
+
+
+def lever_arm(k):
+    lever.compensate(0.1, 0.7, 0.7, 0.01, -0.02, 0.3 + k * 1e-6, 0.005)
 
 
 def orient8(k):
@@ -140,6 +147,7 @@ def main():
     parts = {
         "iteration": timed(iteration),
         "mahony_update": timed(mahony),
+        "lever_arm": timed(lever_arm),
         "orient8": timed(orient8),
         "orient16": timed(orient16),
         "status": timed(status),

@@ -4,9 +4,10 @@
 # simulated one in the unix port and in CPython), so this file runs on all three.
 
 from rigfw.compat import micropython
-from rigfw.fusion import GyroBias, Mahony
+from rigfw.fusion import GATE_G, GyroBias, Mahony
+from rigfw.motion import LeverArm
 from rigfw.motor import MotorGate
-from rigfw.mpu6050 import MPU6050, SensorFault
+from rigfw.mpu6050 import ACCEL_16G, GYRO_2000DPS, MPU6050, SensorFault
 from rigfw.proto import (
     CMD_ARM,
     FLAG_ARMED,
@@ -21,6 +22,7 @@ from rigfw.proto import (
 RATE_HZ = 200
 STATUS_HZ = 20
 MAX_DT_S = 0.05  # a longer gap between sensor reads is not integrated as one step
+CLIP_SHARE = 0.98  # a gyro axis this near its full scale has clipped
 
 
 class Firmware:
@@ -30,9 +32,25 @@ class Firmware:
     ``i2c`` (machine.I2C's readfrom_mem_into / writeto_mem), read_link() (the
     bytes the host sent since the last call, or None), write_link(buf) and
     set_motor(throttle 0…10000).
+
+    ``sensor_pos_m``: where the sensor is from the bearing axis, in its own axes
+    (x, y, z in metres, docs/firmware.md); the accelerometer's reading of the
+    beam's own motion is taken out with it. ``gate_g``: the acceleration
+    rejection's bound (None: no gate). ``gyro_fs``, ``accel_fs``: the MPU6050's
+    FS_SEL and AFS_SEL (rigfw.mpu6050).
     """
 
-    def __init__(self, hal, frame_type=ORIENT16, rate_hz=RATE_HZ, status_hz=STATUS_HZ):
+    def __init__(
+        self,
+        hal,
+        frame_type=ORIENT16,
+        rate_hz=RATE_HZ,
+        status_hz=STATUS_HZ,
+        sensor_pos_m=None,
+        gate_g=GATE_G,
+        gyro_fs=GYRO_2000DPS,
+        accel_fs=ACCEL_16G,
+    ):
         self.hal = hal
         self.frame_type = frame_type
         self.period_us = 1_000_000 // rate_hz
@@ -44,7 +62,9 @@ class Firmware:
         self.encoder = Encoder()
         self.imu = MPU6050(hal.i2c)
         self.bias = GyroBias()
-        self.fusion = Mahony()
+        self.fusion = Mahony(gate_g=gate_g)
+        self.lever = LeverArm(sensor_pos_m) if sensor_pos_m is not None else None
+        self.gyro_clipped = 0  # readings with an axis at the gyro's full scale
         self.aligned = False
         self.fault = None  # the sensor's failure, once it failed
         self.iterations = 0
@@ -58,7 +78,7 @@ class Firmware:
         self._last_tick = now
         self._sent_state = -1  # the flags of the last STATUS sent
         try:
-            self.imu.init(rate_divider=0)
+            self.imu.init(rate_divider=0, gyro_fs=gyro_fs, accel_fs=accel_fs)
         except SensorFault as exc:
             self._sensor_failed(exc)
 
@@ -116,7 +136,14 @@ class Firmware:
             return True
         bx, by, bz = self.bias.bias
         dt_s = dt_s if 0.0 < dt_s < MAX_DT_S else self.period_us * 1e-6
-        self.fusion.update(gx - bx, gy - by, gz - bz, ax, ay, az, dt_s)
+        clip = CLIP_SHARE * self.imu.gyro_range_rad_s
+        if abs(gx) > clip or abs(gy) > clip or abs(gz) > clip:
+            self.gyro_clipped += 1
+            self.fusion.recover()  # what it integrated is short: gravity decides
+        gx, gy, gz = gx - bx, gy - by, gz - bz
+        if self.lever is not None:
+            ax, ay, az = self.lever.compensate(ax, ay, az, gx, gy, gz, dt_s)
+        self.fusion.update(gx, gy, gz, ax, ay, az, dt_s)
         return True
 
     def _flags(self):
@@ -156,5 +183,8 @@ class Firmware:
             "watchdog_trips": g.watchdog_trips,
             "bus_errors": self.imu.bus_errors,
             "bias_attempts": self.bias.attempts,
+            "accel_rejected": self.fusion.rejected,
+            "accel_recoveries": self.fusion.recoveries,
+            "gyro_clipped": self.gyro_clipped,
             "sensor_fault": self.fault,
         }

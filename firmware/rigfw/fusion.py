@@ -15,6 +15,14 @@ from rigfw.compat import const, micropython
 
 BIAS_SAMPLES = const(200)  # 1 s at 200 Hz
 STILL_RAD_S = 0.01  # a gyro axis's standard deviation below this: at rest
+# Acceleration rejection (x-io's Fusion AHRS; Betaflight's accelerometer health
+# gate): a specific force further than this from 1 g is not gravity alone, and
+# the attitude then runs on the gyro...
+GATE_G = 0.1
+# ...but not for ever: rejected this long, the accelerometer is trusted again
+# (recovery) until a reading passes the gate, so that a wrong attitude (a clipped
+# gyro, a sensor that was knocked) cannot shut out the one thing that corrects it.
+RECOVERY_S = 1.0
 
 
 class GyroBias:
@@ -65,13 +73,38 @@ class Mahony:
     # No integral term by default: the bias is measured at boot, and what is left
     # of it (≈ 0.001 rad/s) tilts "up" by only bias/kp ≈ 0.06°; the term's nine
     # float operations a step are 10 % of the update on the board's budget.
-    def __init__(self, kp=1.0, ki=0.0):
+    def __init__(self, kp=1.0, ki=0.0, gate_g=GATE_G, recovery_s=RECOVERY_S):
         self.kp = kp
         self.ki = ki
+        self.gate_g = gate_g  # None: every reading is taken for gravity
+        self.recovery_s = recovery_s
         self.q = [1.0, 0.0, 0.0, 0.0]
         self._ie = [0.0, 0.0, 0.0]  # the integral of the error (a slow bias trim)
         self.m = [0.0] * 9
+        self.rejected = 0  # readings the gate kept out, for the stats
+        self.recoveries = 0
+        self._rejecting_s = 0.0  # how long the gate has kept the accelerometer out
         self._refresh()
+
+    def recover(self):
+        """Trust the accelerometer now, whatever the gate says (the gyro clipped:
+        the attitude it integrated is wrong)."""
+        self._rejecting_s = self.recovery_s
+
+    @micropython.native
+    def _accepts(self, n, dt_s):
+        """Is a reading of magnitude ``n`` (g) gravity enough to correct "up"?"""
+        if self.gate_g is None or abs(n - 1.0) <= self.gate_g:
+            self._rejecting_s = 0.0
+            return True
+        if self._rejecting_s >= self.recovery_s:
+            if self._rejecting_s < self.recovery_s + dt_s:
+                self.recoveries += 1
+            self._rejecting_s += dt_s
+            return True  # recovering: until a reading passes the gate
+        self._rejecting_s += dt_s
+        self.rejected += 1
+        return False
 
     def align(self, ax, ay, az):
         """Start from the attitude that gravity gives alone, heading zero: the
@@ -94,7 +127,7 @@ class Mahony:
     @micropython.native
     def update(self, gx, gy, gz, ax, ay, az, dt_s):
         n = math.sqrt(ax * ax + ay * ay + az * az)
-        if n > 0.0:
+        if n > 0.0 and self._accepts(n, dt_s):
             ax, ay, az = ax / n, ay / n, az / n
             # "up" as the attitude predicts it, in sensor coordinates: M's third row
             m = self.m

@@ -22,10 +22,15 @@ ACCEL_XOUT_H = const(0x3B)
 
 CLOCK_PLL_X = const(0x01)  # wake, clock from the X gyro's PLL (better than the RC)
 DLPF_44HZ = const(0x03)  # accel 44 Hz, gyro 42 Hz; the gyro's output rate is 1 kHz
-GYRO_500DPS = const(0x08)  # FS_SEL = 1: 65.5 LSB per °/s
-ACCEL_4G = const(0x08)  # AFS_SEL = 1: 8192 LSB per g
-GYRO_RAD_S_PER_LSB = math.radians(1.0 / 65.5)
-ACCEL_G_PER_LSB = 1.0 / 8192.0
+# The ranges the stand needs, not the finest: the trajectory mode's steps reach
+# 900 °/s on the seed's beam, and at 0.24 m from the bearing full thrust's angular
+# acceleration (≈ 460 rad/s²) alone is 11 g. At ±500 °/s and ±4 g both clipped, and
+# the attitude was 36° off (docs/firmware.md). The cost is resolution: 0.061 °/s
+# and 0.49 mg a count (from 0.015 °/s and 0.12 mg), below the gyro's own noise
+# through the 42 Hz filter (≈ 0.03 °/s rms) and far below what the fusion's gain
+# lets through of the accelerometer's.
+GYRO_2000DPS = const(3)  # FS_SEL: 131 / 2^3 = 16.4 LSB per °/s
+ACCEL_16G = const(3)  # AFS_SEL: 16384 / 2^3 = 2048 LSB per g
 
 STUCK_READS = const(50)  # identical bursts in a row: the sensor has frozen
 BUS_ERRORS = const(10)  # failed reads in a row: the bus is gone
@@ -55,10 +60,13 @@ class MPU6050:
         self.bus_errors = 0  # all of them, for the stats
         self.gyro = (0.0, 0.0, 0.0)
         self.accel = (0.0, 0.0, 0.0)
+        self.gyro_range_rad_s = 0.0  # the full scale, once set up
+        self._g_scale = 0.0  # rad/s per LSB
+        self._a_scale = 0.0  # g per LSB
 
-    def init(self, rate_divider=4):
+    def init(self, rate_divider=4, gyro_fs=GYRO_2000DPS, accel_fs=ACCEL_16G):
         """Check the chip and set it up: 1 kHz / (1 + divider) samples a second
-        (200 Hz by default)."""
+        (200 Hz by default); FS_SEL and AFS_SEL 0…3 (±250·2^fs °/s, ±2·2^fs g)."""
         who = bytearray(1)
         try:
             self.i2c.readfrom_mem_into(self.address, WHO_AM_I, who)
@@ -70,10 +78,13 @@ class MPU6050:
             (PWR_MGMT_1, CLOCK_PLL_X),
             (SMPLRT_DIV, rate_divider),
             (CONFIG, DLPF_44HZ),
-            (GYRO_CONFIG, GYRO_500DPS),
-            (ACCEL_CONFIG, ACCEL_4G),
+            (GYRO_CONFIG, gyro_fs << 3),
+            (ACCEL_CONFIG, accel_fs << 3),
         ):
             self.i2c.writeto_mem(self.address, reg, bytes((value,)))
+        self._g_scale = math.radians((1 << gyro_fs) / 131.0)
+        self._a_scale = (1 << accel_fs) / 16384.0
+        self.gyro_range_rad_s = math.radians(250.0 * (1 << gyro_fs))
 
     def read(self):
         """One burst: accel, temperature, gyro. Updates ``gyro`` and ``accel``."""
@@ -103,7 +114,7 @@ class MPU6050:
         if not same:
             self._last[:] = raw
         ax, ay, az, _t, gx, gy, gz = struct.unpack(">hhhhhhh", raw)
-        g, a = GYRO_RAD_S_PER_LSB, ACCEL_G_PER_LSB
+        g, a = self._g_scale, self._a_scale
         self.gyro = (gx * g, gy * g, gz * g)
         self.accel = (ax * a, ay * a, az * a)
         return same

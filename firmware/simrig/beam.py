@@ -12,6 +12,7 @@ import math
 
 G = 9.80665
 STEP_S = 0.001
+RADIUS_M = 0.24  # the seed's sensor, beside the motor at the beam's end
 # The seed's beam (rigd's [sim.plant] defaults), for whatever the caller leaves out.
 DEFAULTS = {
     "j_kgm2": 0.0055247,
@@ -94,8 +95,11 @@ class Rng:
 class Beam:
     """The beam, its motor and the sensor's true readings. ``p`` holds the
     plant: j_kgm2, mgl_nm (m·g·l_m), thrust_nm (F_max·l_T), k_v, k_a, motor_tau_s,
-    stop_deg, heading_deg, sensor_radius_m, gyro_bias_rad_s (3), gyro_noise_rad_s,
-    accel_noise_g, seed."""
+    stop_deg, heading_deg, sensor_radius_m (the seed's sensor is beside the motor,
+    0.24 m out), sensor_offset_deg (off the line down from the bearing, in the
+    swing's plane), gyro_bias_rad_s (3), gyro_noise_rad_s, accel_noise_g, seed; and
+    the propeller's vibration at full thrust (vibration_g, vibration_dps, prop_hz:
+    the force grows with the square of its speed, so with thrust)."""
 
     def __init__(self, p):
         p = dict(DEFAULTS, **p)
@@ -111,6 +115,10 @@ class Beam:
         self.axis = [math.cos(h), math.sin(h), 0.0]  # horizontal, in the world
         self.mount = random_mounting(self.rng)
         self.bias = p.get("gyro_bias_rad_s", (0.01, -0.015, 0.02))
+        radius = p.get("sensor_radius_m", RADIUS_M)
+        offset = math.radians(p.get("sensor_offset_deg", 0.0))
+        # where the sensor is with the beam hanging, in the world (from the bearing)
+        self.pos0 = _mat_vec(axis_rotation(self.axis, offset), [0.0, 0.0, -radius])
 
     def _accel(self, theta, omega, u_m):
         p = self.p
@@ -152,13 +160,26 @@ class Beam:
         """Sensor → world: the beam's rotation about the axis, after the mounting."""
         return _mat_mul(axis_rotation(self.axis, self.theta), self.mount)
 
+    def sensor_position(self):
+        """The sensor's position from the bearing axis in its own axes (m): what a
+        builder measures for the firmware's lever-arm compensation."""
+        return _mat_t_vec(self.mount, self.pos0)
+
+    def vibration(self):
+        """(g, rad/s, Hz): the propeller's shaking now, at the motor's speed."""
+        p, u = self.p, self.u_motor
+        return (
+            p.get("vibration_g", 0.3) * u,
+            math.radians(p.get("vibration_dps", 2.0)) * u,
+            p.get("prop_hz", 150.0) * math.sqrt(max(u, 0.0)),
+        )
+
     def readings(self):
         """(accel in g, gyro in rad/s) in the sensor's axes, with bias and noise."""
         p, r = self.p, self.attitude()
         w = [a * self.omega for a in self.axis]
         al = [a * self.alpha for a in self.axis]
-        radius = p.get("sensor_radius_m", 0.05)
-        pos = _mat_vec(axis_rotation(self.axis, self.theta), [0.0, 0.0, -radius])
+        pos = _mat_vec(axis_rotation(self.axis, self.theta), self.pos0)
         acc = _cross(al, pos)
         wxp = _cross(w, pos)
         acc = [acc[k] + v for k, v in enumerate(_cross(w, wxp))]

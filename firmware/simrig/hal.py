@@ -6,10 +6,24 @@
 import sys
 import time
 
+from rigfw.fusion import GATE_G
 from rigfw.motor import esc_pulse_us
 from simrig.mpu6050 import ACCEL_XOUT_H, SimI2C, SimMPU6050
 
 MICROPYTHON = sys.implementation.name == "micropython"
+
+
+def firmware_settings(params, beam):
+    """The firmware's own settings from the board's parameters: the lever arm as
+    the builder measured it (``lever_arm``: true, the default, the board's true
+    position; false, none), the acceleration gate (``accel_gate_g``, None: none)."""
+    out = {"gate_g": params.get("accel_gate_g", GATE_G)}
+    for key in ("gyro_fs", "accel_fs"):  # the MPU6050's ranges, if not the firmware's own
+        if key in params:
+            out[key] = params[key]
+    if params.get("lever_arm", True):
+        out["sensor_pos_m"] = beam.sensor_position()
+    return out
 
 
 class VirtualClock:
@@ -118,7 +132,10 @@ class SimHal:
             self.beam.advance(dt_us * 1e-6)
             self._synced_us = now
         accel, gyro = self.beam.readings()
-        self.chip.set_motion(accel, gyro)
+        beam = self.beam
+        self.chip.set_motion(
+            accel, gyro, dt_s=max(0, dt_us) * 1e-6, vibration=beam.vibration(), t_s=beam.t_s
+        )
 
     def sleep_us(self, n):
         self.clock.sleep_us(n)

@@ -1,19 +1,22 @@
 # The reference firmware on the simulated board, in real time, its link on
 # standard input and output (as USB-CDC is on the Pico):
-#   micropython -m simrig.run '{"j_kgm2": …, "frame_type": "orient16"}'
+#   RIGFW_BOARD='{"j_kgm2": …, "frame_type": "orient16"}' micropython -m simrig.run
+# (the board's parameters in the environment: the unix port dies at start on an
+# argument of 256 bytes or more; an argument is still read, for short ones)
 # `rigd sim --firmware` starts this and relays its bytes to a pty. Starts and
 # stops of the motor go to standard error, one line each:
 #   MOTOR {"t_s": 1.705, "on": true, "quiet_ms": 2.1}
 # (quiet_ms: how long no byte had come from the host by then).
 
 import json
+import os
 import select
 import sys
 
 from rigfw.app import Firmware
 from rigfw.proto import ORIENT8, ORIENT16
 from simrig.beam import Beam
-from simrig.hal import MICROPYTHON, BoardClock, SimHal
+from simrig.hal import MICROPYTHON, BoardClock, SimHal, firmware_settings
 
 
 class StdioLink:
@@ -27,8 +30,6 @@ class StdioLink:
         self._poll.register(sys.stdin, select.POLLIN)
         self.closed = False
         if not MICROPYTHON:
-            import os
-
             self._fd = sys.stdin.fileno()
             os.set_blocking(self._fd, False)
             self._read = os.read
@@ -72,11 +73,18 @@ def motor_event(t_s, on, quiet_s):
 
 
 def main(argv):
-    params = json.loads(argv[1]) if len(argv) > 1 else {}
+    text = argv[1] if len(argv) > 1 else os.getenv("RIGFW_BOARD")
+    params = json.loads(text) if text else {}
     frame_type = ORIENT8 if params.get("frame_type") == "orient8" else ORIENT16
     link = StdioLink()
-    hal = SimHal(Beam(params), BoardClock(), link, motor_event)
-    fw = Firmware(hal, frame_type=frame_type, rate_hz=params.get("rate_hz", 200))
+    beam = Beam(params)
+    hal = SimHal(beam, BoardClock(), link, motor_event)
+    fw = Firmware(
+        hal,
+        frame_type=frame_type,
+        rate_hz=params.get("rate_hz", 200),
+        **firmware_settings(params, beam),
+    )
     fw.run(lambda: link.closed)
     sys.stderr.write("FIRMWARE " + json.dumps(fw.stats()) + "\n")
 

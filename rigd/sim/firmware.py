@@ -27,6 +27,7 @@ from rigd.config import SimConfig
 from rigd.core.protocol import FrameType
 
 EXTRA = "pip install 'rigd[firmware]'"
+BOARD_ENV = "RIGFW_BOARD"  # the simulated board's parameters, JSON (firmware/simrig/run.py)
 
 
 class FirmwareMissing(RuntimeError):
@@ -58,7 +59,7 @@ def interpreter(name: str) -> str:
 
 def beam_params(cfg: SimConfig, frame_type: FrameType) -> dict[str, Any]:
     """[sim] as the firmware's simulated board takes it (plain numbers)."""
-    p = cfg.plant
+    p, imu = cfg.plant, cfg.imu
     return {
         "j_kgm2": p.j_kgm2,
         "mgl_nm": p.mass_kg * p.g_m_s2 * p.l_m_m,
@@ -68,6 +69,13 @@ def beam_params(cfg: SimConfig, frame_type: FrameType) -> dict[str, Any]:
         "motor_tau_s": p.motor_tau_s,
         "stop_deg": p.stop_deg,
         "heading_deg": cfg.heading_deg,
+        # the sensor where [sim.imu] puts it, and the propeller's shaking; the
+        # firmware's own ranges, filter and fusion are the firmware's
+        "sensor_radius_m": imu.radius_m,
+        "sensor_offset_deg": imu.offset_deg,
+        "vibration_g": imu.vibration_g,
+        "vibration_dps": imu.vibration_dps,
+        "prop_hz": imu.prop_hz,
         "seed": cfg.mounting_seed if cfg.mounting_seed is not None else cfg.seed,
         "rate_hz": round(cfg.frame_rate_hz),
         "frame_type": frame_type.config_name,
@@ -79,9 +87,11 @@ class FirmwareRig:
 
     def __init__(self, params: dict[str, Any], interpreter_path: str) -> None:
         fw = str(firmware_dir())
-        env = {**os.environ, "MICROPYPATH": fw, "PYTHONPATH": fw}
+        # the board's parameters in the environment, not in argv: the unix port
+        # dies at start ("FATAL: uncaught NLR") on an argument of 256 bytes or more
+        env = {**os.environ, "MICROPYPATH": fw, "PYTHONPATH": fw, BOARD_ENV: json.dumps(params)}
         self.proc = subprocess.Popen(
-            [interpreter_path, "-m", "simrig.run", json.dumps(params)],
+            [interpreter_path, "-m", "simrig.run"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
