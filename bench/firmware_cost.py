@@ -5,8 +5,10 @@ Plain command, not a test: `python bench/firmware_cost.py` (about a minute;
 needs the `firmware` extra). It runs firmware/bench_parts.py under `micropython`
 five times; each run times every part of an iteration 2000 times, one call at a
 time (µs, `time.ticks_us`): a whole iteration (`Firmware.step`: one COMMAND
-parsed, the gate, the sensor's burst decoded, the fusion, an ORIENT16 frame, a
-STATUS every tenth), and its parts apart. Writes
+parsed, the gate, the sensor's burst decoded, the lever arm, the fusion, an
+ORIENT16 frame, a STATUS every tenth), its parts apart, and the collection of
+ten iterations' garbage that `Firmware.run` makes in the slack of every tenth
+(the interpreter's heap is a Pico's, 192 KB). Writes
 bench/results/firmware_cost.json: per part the median over the runs of each
 run's median and p99, and the RP2040 estimate of an iteration.
 
@@ -41,7 +43,13 @@ BUDGET_US = 0.5 * 5000  # half of a 200 Hz period
 
 def one_run() -> dict[str, dict[str, float]]:
     done = subprocess.run(
-        [interpreter("micropython"), str(ROOT / "firmware" / "bench_parts.py")],
+        # a Pico's heap (about 190 KB): a collection sweeps all of it
+        [
+            interpreter("micropython"),
+            "-X",
+            "heapsize=192K",
+            str(ROOT / "firmware" / "bench_parts.py"),
+        ],
         capture_output=True,
         text=True,
         check=True,
@@ -61,6 +69,7 @@ def main() -> None:
     ratios = [BOARD_S[k] / ref[k] for k in BOARD_S]
     factor = statistics.mean(ratios)
     bus = parts["bus"]["median_us"]  # the stand-in bus: C and the transfer on the board
+    collect = parts["collect"]["median_us"]  # in the slack of every tenth iteration
     per_iter = parts["iteration"]["median_us"] - bus  # Firmware.step, all of it
     per_iter_p99 = parts["iteration"]["p99_us"] - bus
 
@@ -79,8 +88,11 @@ def main() -> None:
             "median": board_us(per_iter, factor),
             "median_at_the_worse_ratio": board_us(per_iter, max(ratios)),
             "p99": board_us(per_iter_p99, factor),
+            "collection": round(collect * factor, 1),
+            "collecting_iteration": board_us(per_iter + collect, factor),
             "i2c_us": round(I2C_US, 1),
             "budget_us": BUDGET_US,
+            "period_us": 2 * BUDGET_US,
         },
         "estimate_basis": "the cited benchmark's add loops, RP2040 at 125 MHz against this "
         "machine in the same run (github.com/shaoziyang/micropython_benchmarks); "

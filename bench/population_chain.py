@@ -400,7 +400,7 @@ def chain(
     restarts: int,
     maxiter: int,
     seeds: int = 1,
-    imu: dict[str, float] | None = None,
+    imu: dict[str, float | bool] | None = None,
     modes: tuple[str, ...] = ("pid",),
 ) -> dict[str, Any]:
     """The chain on drawn stand ``seed`` in ``modes``; ``imu``: [sim.imu] keys
@@ -419,7 +419,7 @@ def chain_on(
     modes: tuple[str, ...] = ("pid",),
     flights: tuple[Any, Any] | None = None,
     twin: bool = True,
-    imu: dict[str, float] | None = None,
+    imu: dict[str, float | bool] | None = None,
 ) -> dict[str, Any]:
     """The chain on the stand of ``stand_toml`` (its [serial] and [sim]): the
     experiments and identify once, then per mode of ``modes`` the tune (seed 1;
@@ -512,6 +512,11 @@ def add_budget(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--maxiter", type=int, default=MAXITER)
 
 
+def imu_value(text: str) -> float | bool:
+    """A --imu value: true or false (lever_arm), else a number."""
+    return text == "true" if text in ("true", "false") else float(text)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--first", type=int, default=0)
@@ -523,7 +528,8 @@ def main() -> None:
     )  # fmt: skip
     ap.add_argument(
         "--imu", nargs="*", default=[], metavar="KEY=VALUE",
-        help="change every IMU device's [sim.imu] KEY (e.g. radius_m=0: on the bearing)",
+        help="change every IMU device's [sim.imu] KEY (radius_m=0: on the bearing; "
+        "lever_arm=true: the device compensates its sensor's own motion)",
     )  # fmt: skip
     ap.add_argument(
         "--modes", nargs="+", default=["pid"], choices=["pid", "trajectory"],
@@ -540,7 +546,7 @@ def main() -> None:
         write(args.out, results, parts[0]["budget"], parts[0].get("imu_changed", {}))
         return
 
-    imu = {k: float(v) for k, v in (kv.split("=", 1) for kv in args.imu)}
+    imu = {k: imu_value(v) for k, v in (kv.split("=", 1) for kv in args.imu)}
 
     def one(seed: int) -> dict[str, Any]:
         seeds = 3 if seed in args.seeds_on else 1
@@ -551,7 +557,10 @@ def main() -> None:
 
 
 def write(
-    out: Path, results: list[dict[str, Any]], budget: dict[str, int], imu: dict[str, float]
+    out: Path,
+    results: list[dict[str, Any]],
+    budget: dict[str, int],
+    imu: dict[str, float | bool],
 ) -> None:
     doc = {
         "machine": platform.platform(),

@@ -4,6 +4,7 @@
 # The parts are timed from functions at module level: the same calls made from
 # a closure took twice as long in the unix port (a benchmark's artefact).
 
+import gc
 import json
 import time
 
@@ -125,6 +126,16 @@ def iteration(k):
     fw.step(time.ticks_us())
 
 
+def collect_after_ten():
+    """A collection of ten iterations' garbage (what Firmware.run collects in
+    its slack every ten), timed alone."""
+    for _ in range(10):
+        fw.step(time.ticks_us())
+    t0 = time.ticks_us()
+    gc.collect()
+    return time.ticks_diff(time.ticks_us(), t0)
+
+
 def add_test(p):  # the cited benchmark's loop, as it is written there
     for _i in range(p[0]):
         C = p[1] + p[2]  # noqa: F841
@@ -155,6 +166,7 @@ def main():
         "gate": timed(gate_step),
         "sensor": timed(sensor),
         "bus": timed(bus),
+        "collect": stats([collect_after_ten() for _ in range(N // 10)]),
     }
     assert fw.frames_sent > N and fw.fault is None
     parts["reference_s"] = {
@@ -164,4 +176,5 @@ def main():
     print(json.dumps(parts))
 
 
-main()
+if __name__ == "__main__":
+    main()

@@ -19,6 +19,7 @@ from hostload import busy
 from rigd.devicecheck import procedure
 from rigd.devicecheck.checks import DRIFT_CHECK as DRIFT
 from rigd.devicecheck.checks import WATCHDOG_CHECK
+from rigd.devicecheck.rate import RATE_CHECK, REST_CHECK
 from rigd.devicecheck.session import Session
 
 
@@ -112,6 +113,26 @@ def test_a_slow_watchdog_fails_however_late_the_host_read(tmp_path: Path) -> Non
     )
     wd = stalled_at_the_watchdog("--config", str(cfg))
     assert not wd["passed"], wd
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("flags", [("--send-rate",), ("--firmware", "--send-rate")])
+def test_a_device_that_sends_its_rate_passes_with_the_rate_judged(flags: tuple[str, ...]) -> None:
+    """`rigd sim` and the reference firmware, with the rate in their frames: the
+    rate's two checks are there and pass on their own (not as a warning); the beam
+    turns in the check's own phases (3 % lifts the seed's beam to about 18°).
+    Measured: scale +0.999 both, direction 1.0–1.2° off (median)."""
+    code, results = check(*flags)
+    assert failed(results) == [] and code == 0, results
+    judged = {r["name"]: r for r in results if r["name"] in (RATE_CHECK, REST_CHECK)}
+    assert len(judged) == 2 and all(r["passed"] for r in judged.values()), judged
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("scale", ["-1", "0.5"])
+def test_a_rate_of_the_wrong_sign_or_scale_fails_naming_the_check(scale: str) -> None:
+    code, results = check("--send-rate", "--rate-scale", scale)
+    assert code == 1 and failed(results) == [RATE_CHECK], results
 
 
 @pytest.mark.realtime

@@ -16,7 +16,7 @@ IDENTITY = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
 
 def encoder_at_seq(seq: int):  # type: ignore[no-untyped-def]
     enc = proto.Encoder()
-    for t in (proto.ORIENT8, proto.ORIENT16, proto.STATUS):
+    for t in (proto.ORIENT8, proto.ORIENT16, proto.STATUS, proto.ORIENT8_RATE, proto.ORIENT16_RATE):
         enc._seq[t] = seq
     return enc
 
@@ -31,6 +31,10 @@ def test_crc_check_value() -> None:
         ("ORIENT8, seq 7", lambda: encoder_at_seq(7).orientation(proto.ORIENT8, 10**6, IDENTITY)),
         ("ORIENT16, seq 7", lambda: encoder_at_seq(7).orientation(proto.ORIENT16, 10**6, IDENTITY)),
         ("STATUS, seq 3", lambda: encoder_at_seq(3).status(proto.FLAG_ARMED, 1234)),
+        (
+            "ORIENT8 with rate, seq 7",
+            lambda: encoder_at_seq(7).orientation(proto.ORIENT8, 10**6, IDENTITY, (0.0, 0.0, 0.5)),
+        ),
     ],
 )
 def test_the_documents_worked_examples_are_what_the_firmware_sends(caption, frame) -> None:  # type: ignore[no-untyped-def]

@@ -38,6 +38,8 @@ def test_frame_sizes_match_the_spec_table() -> None:
         FrameType.ORIENT8: 19,
         FrameType.ORIENT16: 28,
         FrameType.STATUS: 9,
+        FrameType.ORIENT8_RATE: 25,
+        FrameType.ORIENT16_RATE: 34,
         FrameType.COMMAND: 9,
     }
 
@@ -54,6 +56,12 @@ def test_worked_examples_from_the_protocol_doc() -> None:
     assert frame == doc_example("ORIENT16, seq 7") and len(frame) == 28
     assert encode_status(3, 0x01, 1234) == doc_example("STATUS, seq 3")
     assert encode_command(9, 2500, True) == doc_example("COMMAND, seq 9")
+    ident8 = [127, 0, 0, 0, 127, 0, 0, 0, 127]
+    with_rate = doc_example("ORIENT8 with rate, seq 7")
+    assert encode_orientation(7, 1_000_000, ident8, FrameType.ORIENT8, (0, 0, 250)) == with_rate
+    (frame,) = Decoder().feed(with_rate)
+    assert isinstance(frame, Orientation) and frame.frame_type is FrameType.ORIENT8
+    assert frame.rate_rad_s() == (0.0, 0.0, 0.5) and frame.wire_type is FrameType.ORIENT8_RATE
 
 
 def test_round_trip_each_type() -> None:
@@ -109,6 +117,13 @@ frame_st = st.one_of(
         st.integers(0, 2**32 - 1),
         st.lists(st.integers(-32768, 32767), min_size=9, max_size=9),
     ),
+    st.builds(
+        lambda s, t, r, w: encode_orientation(s, t, r, FrameType.ORIENT8, w),
+        st.integers(0, 255),
+        st.integers(0, 2**32 - 1),
+        orient_raw8,
+        st.tuples(*[st.integers(-32768, 32767)] * 3),
+    ),
     st.builds(encode_status, st.integers(0, 255), st.integers(0, 255), st.integers(0, 65535)),
 )
 
@@ -137,16 +152,7 @@ def test_arbitrary_bytes_never_raise(data: bytes, cuts: list[int]) -> None:
     """Any bytes in any chunks: no exception, and every byte is accounted for."""
     frames, dec = feed_chunked(data, cuts)
     s = dec.stats
-    used = sum(
-        frame_size(
-            0x01
-            if isinstance(f, Orientation) and f.frame_type == 1
-            else 0x02
-            if isinstance(f, Orientation)
-            else 0x03
-        )
-        for f in frames
-    )
+    used = sum(frame_size(f.wire_type if isinstance(f, Orientation) else 0x03) for f in frames)
     assert s.bytes_in == len(data)
     assert used + s.skipped_bytes + dec.pending == len(data)
 

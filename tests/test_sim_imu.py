@@ -116,7 +116,7 @@ def test_the_fusion_integrates_the_gyro_and_the_gate_keeps_a_swing_out() -> None
     assert np.allclose(np.array(matrix_of(f2.q)), start, atol=1e-12) and f2.rejected == 1
 
 
-def _hold_error_deg(radius_m: float, **sim: object) -> float:
+def _hold_error_deg(radius_m: float, lever_arm: bool = False, **sim: object) -> float:
     """A virtual run of a hold at 90° then a step to 120°, device = "imu": the worst
     angle between the device's "up" (its matrix's third row) and the true one, in
     RUN, after the lift."""
@@ -124,7 +124,7 @@ def _hold_error_deg(radius_m: float, **sim: object) -> float:
     cfg = RigConfig.model_validate(
         {
             "control": {"profile": prof},
-            "sim": {"device": "imu", "imu": {"radius_m": radius_m}, **sim},
+            "sim": {"device": "imu", "imu": {"radius_m": radius_m, "lever_arm": lever_arm}, **sim},
         }
     )
     rig = VirtualRig(cfg, 9.0)
@@ -146,6 +146,15 @@ def test_the_device_makes_its_attitude_from_the_sensor_and_it_is_not_the_truth()
     out, beside the motor where the seed puts it, its own motion pulls it further off."""
     near, far = _hold_error_deg(0.05), _hold_error_deg(0.24)
     assert near < 1.5 and far > near
+
+
+def test_a_device_that_knows_its_sensors_position_takes_the_beams_motion_out() -> None:
+    """[sim.imu] lever_arm: the device takes α × r + ω × (ω × r) out of its
+    accelerometer before the fusion. 0.24 m out, its "up" keeps within 0.45° of
+    the truth through the same hold and step (1.25° without), as close as on the
+    bearing's neighbour at 0.05 m (0.72° without, 0.45° with)."""
+    far, compensated = _hold_error_deg(0.24), _hold_error_deg(0.24, lever_arm=True)
+    assert compensated < 0.6 < far, (compensated, far)
 
 
 def _fusion_lag_s(dlpf_hz: float) -> float:

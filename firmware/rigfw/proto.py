@@ -12,9 +12,15 @@ SYNC = b"\xa5\x5a"
 ORIENT8 = 0x01
 ORIENT16 = 0x02
 STATUS = 0x03
+# ORIENT8 and ORIENT16 with the gyro's rate (bias removed) after the matrix,
+# three int16 in units of 1/500 rad/s about the sensor's x, y, z
+ORIENT8_RATE = 0x11
+ORIENT16_RATE = 0x12
+WITH_RATE = {ORIENT8: ORIENT8_RATE, ORIENT16: ORIENT16_RATE}
+RATE_SCALE = 500
 COMMAND = 0x81
 # The type fixes the body's length: there is no length byte.
-BODY_LEN = {ORIENT8: 13, ORIENT16: 22, STATUS: 3, COMMAND: 3}
+BODY_LEN = {ORIENT8: 13, ORIENT16: 22, STATUS: 3, ORIENT8_RATE: 19, ORIENT16_RATE: 28, COMMAND: 3}
 _COMMAND_LEN = 9  # sync, type, seq, body, CRC
 
 FLAG_ARMED = 0x01
@@ -60,7 +66,7 @@ class Encoder:
     a type (each wraps at 256)."""
 
     def __init__(self):
-        self._seq = {ORIENT8: 0, ORIENT16: 0, STATUS: 0}
+        self._seq = {ORIENT8: 0, ORIENT16: 0, STATUS: 0, ORIENT8_RATE: 0, ORIENT16_RATE: 0}
         self._buf = {t: bytearray(6 + BODY_LEN[t]) for t in self._seq}
         self._vals = [0] * 9
         for t, buf in self._buf.items():
@@ -76,17 +82,26 @@ class Encoder:
         return buf
 
     @micropython.native
-    def orientation(self, ftype, t_us, m):
+    def orientation(self, ftype, t_us, m, rate=None):
         """ORIENT8 or ORIENT16: ``t_us`` (wrapped to 32 bits) and the matrix ``m``,
-        nine floats row-major, each rounded to the type's scale and clamped."""
-        buf, vals = self._buf[ftype], self._vals
+        nine floats row-major, each rounded to the type's scale and clamped; with
+        ``rate`` (rad/s about x, y, z) the same type with the rate."""
+        wire = ftype if rate is None else WITH_RATE[ftype]
+        buf, vals = self._buf[wire], self._vals
         scale, limit = SCALE[ftype], LIMIT[ftype]
         for k in range(9):
             v = round(m[k] * scale)
             vals[k] = limit if v > limit else (-limit if v < -limit else v)
         fmt = "<I9b" if ftype == ORIENT8 else "<I9h"
         struct.pack_into(fmt, buf, 4, t_us & 0xFFFFFFFF, *vals)
-        return self._finish(ftype)
+        if rate is not None:
+            at = 4 + BODY_LEN[ftype]
+            for k in range(3):
+                v = round(rate[k] * RATE_SCALE)
+                struct.pack_into(
+                    "<h", buf, at + 2 * k, 32767 if v > 32767 else (-32768 if v < -32768 else v)
+                )
+        return self._finish(wire)
 
     @micropython.native
     def status(self, flags, throttle_applied):

@@ -16,8 +16,12 @@ MICROPYTHON = sys.implementation.name == "micropython"
 def firmware_settings(params, beam):
     """The firmware's own settings from the board's parameters: the lever arm as
     the builder measured it (``lever_arm``: true, the default, the board's true
-    position; false, none), the acceleration gate (``accel_gate_g``, None: none)."""
-    out = {"gate_g": params.get("accel_gate_g", GATE_G)}
+    position; false, none), the acceleration gate (``accel_gate_g``, None: none),
+    whether the frames carry the gyro's rate (``send_rate``)."""
+    out = {
+        "gate_g": params.get("accel_gate_g", GATE_G),
+        "send_rate": params.get("send_rate", False),
+    }
     for key in ("gyro_fs", "accel_fs"):  # the MPU6050's ranges, if not the firmware's own
         if key in params:
             out[key] = params[key]

@@ -40,6 +40,7 @@ _FAULT_FLAGS: dict[str, tuple[str, type, str]] = {
     "--shake-deg": ("shake_deg", float, "how far it shakes, deg"),
     "--push-rate": ("push_deg_s", float, "how fast the hand pushes, deg/s"),
     "--push-for": ("push_for_s", float, "the hand lets go after SECONDS (default: to the stop)"),
+    "--rate-scale": ("rate_scale", float, "broken firmware: the rate sent times K (−1: sign)"),
 }
 
 
@@ -64,6 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="PPM",
         help="the MCU's clock runs PPM fast (negative: slow) against the host's (sim.clock_ppm)",
+    )
+    p.add_argument(
+        "--send-rate",
+        action="store_true",
+        help="each orientation frame carries the gyro's rate (sim.send_rate)",
     )
     p.add_argument(
         "--firmware",
@@ -152,8 +158,13 @@ def main(argv: Sequence[str]) -> int:
             if args.print_stand:
                 print(stand.toml(), end="")
                 return 0
+        updates: dict[str, Any] = {}
         if args.clock_ppm is not None:
-            sim_cfg = cfg.sim.model_copy(update={"clock_ppm": args.clock_ppm})
+            updates["clock_ppm"] = args.clock_ppm
+        if args.send_rate:
+            updates["send_rate"] = True
+        if updates:
+            sim_cfg = cfg.sim.model_copy(update=updates)
             cfg = cfg.model_copy(update={"sim": SimConfig.model_validate(sim_cfg.model_dump())})
         plan = _fault_plan(args)
         faults = FaultPlan.model_validate(plan)

@@ -69,6 +69,10 @@ class ImuConfig(_Section):
     fusion_kp: float = Field(1.0, ge=0.0, le=100.0)
     fusion_ki: float = Field(0.0, ge=0.0, le=10.0)
     accel_gate_g: float = Field(0.1, ge=0.0, le=10.0)
+    # The device knows where its sensor is and takes the beam's own acceleration
+    # there, α × r + ω × (ω × r), out of the accelerometer before the fusion (the
+    # reference firmware's sensor_pos_m; PX4's EKF2_IMU_POS)
+    lever_arm: bool = False
 
 
 class TimingConfig(_Section):
@@ -101,6 +105,8 @@ class SimConfig(_Section):
     mounting_seed: int | None = Field(7, description="random sensor mounting; none = aligned")
     seed: int = Field(1, ge=0)
     watchdog_ms: float = Field(100.0, ge=10.0, le=10_000.0)
+    # each orientation frame carries the gyro's rate (types 0x11, 0x12; docs/protocol.md)
+    send_rate: bool = False
     clock_ppm: float = Field(
         0.0, ge=-10_000.0, le=10_000.0, description="the MCU's crystal against the host's clock"
     )

@@ -23,6 +23,8 @@ class FrameType(IntEnum):
     ORIENT8 = 0x01
     ORIENT16 = 0x02
     STATUS = 0x03
+    ORIENT8_RATE = 0x11  # ORIENT8 and the gyro's rate (optional, docs/protocol.md)
+    ORIENT16_RATE = 0x12
     COMMAND = 0x81
 
     @classmethod
@@ -38,18 +40,32 @@ class FrameType(IntEnum):
         """As ``serial.frame_type`` spells it."""
         return self.name.lower()
 
+    @property
+    def with_rate(self) -> FrameType:
+        """The wire type of this orientation frame with the rate in it."""
+        return FrameType(int(self) | _RATE_BIT)
+
+
+_RATE_BIT: Final = 0x10  # an orientation type with this bit carries the rate
+
 
 BODY_LEN: Final[dict[int, int]] = {
     FrameType.ORIENT8: 4 + 9,
     FrameType.ORIENT16: 4 + 18,
     FrameType.STATUS: 1 + 2,
+    FrameType.ORIENT8_RATE: 4 + 9 + 6,
+    FrameType.ORIENT16_RATE: 4 + 18 + 6,
     FrameType.COMMAND: 2 + 1,
 }
-MCU_TO_PC: Final = frozenset({FrameType.ORIENT8, FrameType.ORIENT16, FrameType.STATUS})
+ORIENTATION_TYPES: Final = frozenset(
+    {FrameType.ORIENT8, FrameType.ORIENT16, FrameType.ORIENT8_RATE, FrameType.ORIENT16_RATE}
+)
+MCU_TO_PC: Final = ORIENTATION_TYPES | {FrameType.STATUS}
 PC_TO_MCU: Final = frozenset({FrameType.COMMAND})
 
 ORIENT8_SCALE: Final = 127.0
 ORIENT16_SCALE: Final = 16384.0
+RATE_SCALE: Final = 500.0  # LSB per rad/s: 2 mrad/s a count, ±65.5 rad/s
 THROTTLE_FULL: Final = 10000
 
 STATUS_ARMED: Final = 0x01
@@ -60,6 +76,7 @@ COMMAND_ARM: Final = 0x01
 
 _ORIENT8 = struct.Struct("<I9b")
 _ORIENT16 = struct.Struct("<I9h")
+_RATE = struct.Struct("<3h")
 _STATUS = struct.Struct("<BH")
 _COMMAND = struct.Struct("<HB")
 
@@ -76,12 +93,26 @@ def frame_size(frame_type: int) -> int:
 
 @dataclass(frozen=True, slots=True)
 class Orientation:
-    """An orientation frame: MCU time and the raw matrix elements, row-major."""
+    """An orientation frame: MCU time and the raw matrix elements, row-major;
+    ``frame_type`` the matrix's resolution (ORIENT8 or ORIENT16), and
+    ``rate_raw`` the gyro's rate in RATE_SCALE counts about the sensor's axes
+    when the device sent it (types 0x11, 0x12)."""
 
     seq: int
     t_us: int
     raw: tuple[int, ...]
     frame_type: FrameType
+    rate_raw: tuple[int, int, int] | None = None
+
+    @property
+    def wire_type(self) -> FrameType:
+        """The type byte it came with."""
+        return self.frame_type if self.rate_raw is None else self.frame_type.with_rate
+
+    def rate_rad_s(self) -> tuple[float, float, float] | None:
+        """The device's rate about its sensor's x, y, z (rad/s), if it sent one."""
+        r = self.rate_raw
+        return None if r is None else (r[0] / RATE_SCALE, r[1] / RATE_SCALE, r[2] / RATE_SCALE)
 
     @property
     def scale(self) -> float:
@@ -144,23 +175,48 @@ def encode_status(seq: int, flags: int, throttle_applied: int) -> bytes:
     return _pack(FrameType.STATUS, seq, _STATUS.pack(flags & 0xFF, throttle_applied))
 
 
-def encode_orientation(seq: int, t_us: int, raw: Iterable[int], frame_type: FrameType) -> bytes:
+def encode_orientation(
+    seq: int,
+    t_us: int,
+    raw: Iterable[int],
+    frame_type: FrameType,
+    rate_raw: Iterable[int] | None = None,
+) -> bytes:
+    """An ORIENT8 or ORIENT16 frame; with ``rate_raw`` (RATE_SCALE counts, x y z)
+    the same with the rate (0x11, 0x12)."""
     packer = _ORIENT8 if frame_type is FrameType.ORIENT8 else _ORIENT16
-    return _pack(frame_type, seq, packer.pack(t_us & 0xFFFFFFFF, *raw))
+    body = packer.pack(t_us & 0xFFFFFFFF, *raw)
+    if rate_raw is None:
+        return _pack(frame_type, seq, body)
+    return _pack(frame_type.with_rate, seq, body + _RATE.pack(*rate_raw))
+
+
+def rate_counts(rate_rad_s: Iterable[float]) -> tuple[int, int, int]:
+    """A rate (rad/s, x y z) as the wire carries it: rounded, clamped to int16."""
+    x, y, z = (max(-32768, min(32767, round(w * RATE_SCALE))) for w in rate_rad_s)
+    return x, y, z
 
 
 def _parse(frame_type: int, seq: int, body: bytes) -> Frame:
-    if frame_type == FrameType.ORIENT8:
-        t_us, *raw8 = _ORIENT8.unpack(body)
-        return Orientation(seq, t_us, tuple(raw8), FrameType.ORIENT8)
-    if frame_type == FrameType.ORIENT16:
-        t_us, *raw16 = _ORIENT16.unpack(body)
-        return Orientation(seq, t_us, tuple(raw16), FrameType.ORIENT16)
+    if frame_type in _ORIENT_PARSERS:
+        base, packer = _ORIENT_PARSERS[frame_type]
+        t_us, *raw = packer.unpack_from(body)
+        rate = _RATE.unpack_from(body, packer.size) if frame_type & _RATE_BIT else None
+        return Orientation(seq, t_us, tuple(raw), base, rate)
     if frame_type == FrameType.STATUS:
         flags, applied = _STATUS.unpack(body)
         return Status(seq, flags, applied)
     throttle, cflags = _COMMAND.unpack(body)
     return Command(seq, throttle, bool(cflags & COMMAND_ARM))
+
+
+# wire type → (the matrix's resolution, its body's layout)
+_ORIENT_PARSERS: Final[dict[int, tuple[FrameType, struct.Struct]]] = {
+    FrameType.ORIENT8: (FrameType.ORIENT8, _ORIENT8),
+    FrameType.ORIENT16: (FrameType.ORIENT16, _ORIENT16),
+    FrameType.ORIENT8_RATE: (FrameType.ORIENT8, _ORIENT8),
+    FrameType.ORIENT16_RATE: (FrameType.ORIENT16, _ORIENT16),
+}
 
 
 @dataclass(slots=True)
@@ -252,7 +308,7 @@ def _intact(buf: bytearray, start: int, end: int) -> bool:
 
 
 _CRC: Final = struct.Struct("<H")
-_ORIENTATION_SIZES: Final = {int(t): frame_size(t) for t in (FrameType.ORIENT8, FrameType.ORIENT16)}
+_ORIENTATION_SIZES: Final = {int(t): frame_size(t) for t in ORIENTATION_TYPES}
 
 
 class FrameSpotter:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 from rigd.core.protocol import Status
 from rigd.devicecheck import checks
+from rigd.devicecheck import rate as rate_checks
 from rigd.devicecheck.checks import Check
 from rigd.devicecheck.session import Session
 
@@ -49,10 +50,11 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     out += _arm_and_echo(session, "re-arm at throttle 0 after the watchdog")
     progress("ARM clear")
     out.append(_disarm(session))
-    progress("the MCU clock (listening again)")
+    progress("the MCU clock (listening again; swing the beam by hand now, for the rate)")
     session.mark("clock")
     session.run(CLOCK_LISTEN_S)
     out += checks.frame_timing(rec)
+    out += rate_checks.checks(rec, t0 + LISTEN_S)
     out += checks.link_integrity(rec, session.decoder.stats)
     out.append(checks.status_consistent(rec))
     out.append(checks.device_overruns(rec))

@@ -17,7 +17,7 @@ import numpy as np
 from rigd.config import ImuConfig
 from rigd.core.orientation import Mat3
 from rigd.sim.fusion import Mahony, matrix_of, quat_of
-from rigd.sim.imu import Imu, Rows, Vec, rows_of, t_apply
+from rigd.sim.imu import G_M_S2, Imu, Rows, Vec, cross, rows_of, t_apply
 
 BOOT_SAMPLES = 200  # the bias measured at boot over this many samples
 
@@ -44,6 +44,11 @@ class ImuAttitude:
         self.q_before = self.fusion.q  # at the tick before (a frame sampled between)
         self.accel_g: Vec = (0.0, 0.0, 1.0)
         self.gyro_rad_s: Vec = (0.0, 0.0, 0.0)
+        # the sensor's position from the bearing in its own axes, for the lever arm
+        self.r_sensor: Vec | None = (
+            t_apply(rows_of(mount), self.imu.r_rest) if cfg.lever_arm else None
+        )
+        self._w_before: Vec | None = None
 
     def tick(self, stand: Rows, theta: float, omega: float, alpha: float, thrust: float) -> None:
         """One sample and one fusion step; ``stand`` is the stand's rotation in the
@@ -53,7 +58,30 @@ class ImuAttitude:
         b = self.bias_estimate
         self.q_before = self.fusion.q
         self.accel_g, self.gyro_rad_s = accel, gyro
-        self.fusion.update((gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2]), accel, self.dt_s)
+        w = (gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2])
+        if self.r_sensor is not None:
+            accel = self._compensated(accel, w)
+        self.fusion.update(w, accel, self.dt_s)
+
+    def _compensated(self, accel: Vec, w: Vec) -> Vec:
+        """The accelerometer less the sensor's own acceleration on the turning beam,
+        α × r + ω × (ω × r), from the measured rate (α: its change since the last
+        sample), in g."""
+        r = self.r_sensor
+        assert r is not None
+        last, self._w_before = self._w_before, w
+        if last is None:
+            return accel
+        k = 1.0 / self.dt_s
+        alpha = ((w[0] - last[0]) * k, (w[1] - last[1]) * k, (w[2] - last[2]) * k)
+        a1, a2 = cross(alpha, r), cross(w, cross(w, r))
+        return tuple(accel[i] - (a1[i] + a2[i]) / G_M_S2 for i in range(3))  # type: ignore[return-value]
+
+    def rate(self) -> Vec:
+        """The last sample's rate, its bias estimate removed (rad/s, sensor axes):
+        what the fusion integrated, as the device sends it."""
+        g, b = self.gyro_rad_s, self.bias_estimate
+        return (g[0] - b[0], g[1] - b[1], g[2] - b[2])
 
     def matrix(self, share: float = 1.0) -> Mat3:
         """The fusion's sensor → world, as the device sends it: ``share`` of the way

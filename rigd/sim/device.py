@@ -29,6 +29,7 @@ from rigd.core.protocol import (
     FrameType,
     encode_orientation,
     encode_status,
+    rate_counts,
 )
 from rigd.sim.attitude import ImuAttitude
 from rigd.sim.faults import FaultPlan
@@ -96,6 +97,7 @@ class SimDevice:
         self.soft = SoftLoop(cfg.timing, np.random.default_rng(cfg.seed + 0x50F7))
         self._frame_at_ns = self.soft.sample_ns(self._next_frame_ns)
         self._theta_before = 0.0  # the beam at the tick before (a sample between ticks)
+        self._omega_before = 0.0
         self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
         self._stuck: list[int] | None = None  # the raw matrix of a stuck sensor
@@ -165,6 +167,7 @@ class SimDevice:
             self.armed, self.throttle, self.watchdog_flag = False, 0, True
         self.plant.gravity_scale = math.cos(f.tip_rad(t_s))
         omega_before, self._theta_before = self.plant.s.omega, self.plant.s.theta
+        self._omega_before = omega_before
         self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
         if f.pushing(t_s):
             self._push()
@@ -313,4 +316,23 @@ class SimDevice:
         if f.active(f.stick_at_s, t_s):  # the content sticks; the timestamps do not
             self._stuck = self._stuck or raw
             raw = self._stuck
-        return encode_orientation(seq, at_ns // 1000, raw, self.frame_type)
+        rate = self._rate_counts(share) if self.cfg.send_rate else None
+        return encode_orientation(seq, at_ns // 1000, raw, self.frame_type, rate)
+
+    def _rate_counts(self, share: float) -> tuple[int, int, int]:
+        """The rate the frame carries (sensor axes): the IMU's, bias estimate
+        removed; the ideal device's, the beam's own about the bearing plus the
+        gyro's white noise through its filter (the heading drift is the fusion's,
+        not a motion a gyro sees)."""
+        if self.imu is not None:
+            w = self.imu.rate()
+        else:
+            omega = self.plant.s.omega
+            if share < 1.0:
+                omega = self._omega_before + share * (omega - self._omega_before)
+            a = self.mount.T @ self.axis_world * omega
+            sigma = math.radians(self.cfg.imu.gyro_noise_dps_rthz) * math.sqrt(self.cfg.imu.dlpf_hz)
+            n = self.rng.normal(scale=sigma, size=3)
+            w = (float(a[0] + n[0]), float(a[1] + n[1]), float(a[2] + n[2]))
+        k = self.faults.rate_scale
+        return rate_counts((w[0] * k, w[1] * k, w[2] * k))

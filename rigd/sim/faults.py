@@ -37,6 +37,9 @@ class FaultPlan(BaseModel):
     # Broken firmware, for `rigd device-check` to catch (it breaks the device rules)
     no_watchdog: bool = Field(False, description="the device never cuts the motor by itself")
     arm_any_throttle: bool = Field(False, description="ARM is honoured at any throttle")
+    rate_scale: float = Field(
+        1.0, ge=-10.0, le=10.0, description="the rate it sends, times this (−1: the wrong sign)"
+    )
 
     def tip_rad(self, t_s: float) -> float:
         if self.tip_at_s is None or t_s < self.tip_at_s:

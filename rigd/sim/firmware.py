@@ -78,6 +78,7 @@ def beam_params(cfg: SimConfig, frame_type: FrameType) -> dict[str, Any]:
         "prop_hz": imu.prop_hz,
         "seed": cfg.mounting_seed if cfg.mounting_seed is not None else cfg.seed,
         "rate_hz": round(cfg.frame_rate_hz),
+        "send_rate": cfg.send_rate,
         "frame_type": frame_type.config_name,
     }
 
