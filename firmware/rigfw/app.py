@@ -23,11 +23,13 @@ RATE_HZ = 200
 STATUS_HZ = 20
 MAX_DT_S = 0.05  # a longer gap between sensor reads is not integrated as one step
 CLIP_SHARE = 0.98  # a gyro axis this near its full scale has clipped
-# An iteration allocates about 5 KB (every float is a heap object under
-# MicroPython: some 300 of them); ten are 50 KB of a Pico's 190 KB heap, a third
-# of what is free, and a collection of a heap that holds little else takes about
-# 20 µs in the unix port (1.6 ms at the RP2040's estimated ratio), which fits the
-# slack of a 200 Hz period (bench/firmware_gc.py).
+# An iteration allocates about 5.5 KB (every float is a heap object under
+# MicroPython: some 300 of them); ten are 55 KB of a Pico's 190 KB heap, and a
+# collection of a heap that holds little else takes about 25 µs in the unix port
+# (2.2 ms by bench/firmware_cost.py's RP2040 estimate), which fits the slack of
+# a 200 Hz period beside a 2.7 ms iteration (bench/firmware_gc.py). The longest
+# collection seen decides whether the slack holds one: a host's stall inside one
+# (not a board's) postpones the later ones, at most to the twentieth iteration.
 COLLECT_EVERY = 10
 COLLECT_MARGIN_US = 200  # the slack left after a collection, for the wake-up
 
