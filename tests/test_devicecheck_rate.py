@@ -58,6 +58,7 @@ def test_the_right_rate_passes_both_checks() -> None:
         (lambda w: 0.5 * w, "half the scale (°/s read as rad/s would be 57×)"),
         (lambda w: np.array([-w[0], w[1], w[2]]), "one axis the wrong way"),
         (lambda w: np.array([w[2], w[1], w[0]]), "two axes swapped"),
+        (lambda w: 0.0 * w, "no rate at all"),
     ],
 )
 def test_a_broken_rate_fails_the_rotation_check(broken: object, why: str) -> None:

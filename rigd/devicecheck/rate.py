@@ -84,7 +84,11 @@ def _against_matrices(frames: list[Orientation]) -> Check:
     mat = np.array([p[0] for p in pairs])
     dev = np.array([p[1] for p in pairs])
     scale = float(np.sum(dev * mat) / np.sum(mat * mat))
-    cos = np.sum(dev * mat, axis=1) / (np.linalg.norm(dev, axis=1) * np.linalg.norm(mat, axis=1))
+    norms = np.linalg.norm(dev, axis=1) * np.linalg.norm(mat, axis=1)
+    # a window whose rate is nil has no direction: as far off as can be
+    cos = np.divide(
+        np.sum(dev * mat, axis=1), norms, out=np.full(len(pairs), -1.0), where=norms > 0
+    )
     off_deg = math.degrees(float(np.arccos(np.clip(np.median(cos), -1.0, 1.0))))
     ok = abs(scale - 1.0) <= SCALE_TOL and off_deg <= DIRECTION_TOL_DEG
     figure = f"scale {scale:+.3f}, direction {off_deg:.1f}° off (median), {len(pairs)} turns"
