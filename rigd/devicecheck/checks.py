@@ -68,7 +68,7 @@ def frame_timing(rec: Recording) -> list[Check]:
     if len(rec.frames) < 10:
         return [Check("orientation frames", f"{len(rec.frames)} frames", "≥ 10", False)]
     host = np.array([t for t, _ in rec.frames])
-    mcu_us = np.unwrap(np.array([f.t_us for _, f in rec.frames], dtype=float), period=2.0**32)
+    mcu_us = clock.mcu_seconds([f.t_us for _, f in rec.frames]) * 1e6
     d = np.diff(mcu_us)
     period_us = float(np.median(d))
     rate = 1e6 / period_us if period_us > 0 else 0.0
@@ -195,8 +195,7 @@ def host_lateness_s(rec: Recording, last_command_s: float, off_index: int) -> fl
     if not rec.frames or off_index >= len(rec.status_frames_before):
         return 0.0
     host = np.array([t for t, _ in rec.frames])
-    mcu_s = np.unwrap(np.array([f.t_us for _, f in rec.frames], dtype=float), period=2.0**32) * 1e-6
-    delay = host - mcu_s
+    delay = host - clock.mcu_seconds([f.t_us for _, f in rec.frames])
     before = (host >= last_command_s - FLOOR_WINDOW_S) & (host <= last_command_s)
     if not before.any():
         return 0.0

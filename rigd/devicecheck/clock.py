@@ -19,6 +19,11 @@ STOP_S = 0.010
 STOP_WINDOW_S = 0.5  # the floor before and after a gap: long enough to reach it
 
 
+def mcu_seconds(t_us: Sequence[int]) -> np.ndarray:
+    """The frames' MCU times (``t_us``, wrapping at 2³²) as one rising count, in s."""
+    return np.asarray(np.unwrap(np.asarray(t_us, dtype=float), period=2.0**32) * 1e-6)
+
+
 def floor_slope(x: np.ndarray, y: np.ndarray, starts: Sequence[int] = ()) -> float:
     """The slope of the delay's floor, one offset per segment (``starts``: the index
     where each segment after the first begins, x in order).

@@ -5,6 +5,7 @@ listens again, so that the MCU clock's drift is read over the whole check."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 from rigd.core.protocol import Status
 from rigd.devicecheck import checks
@@ -45,7 +46,7 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     progress("the watchdog")
     at_watchdog = len(out)
     trial = _watchdog(session)
-    out.append(trial[2])
+    out.append(trial.flag)
     out.append(_refused(session, "after the watchdog, a throttle without re-arm is ignored"))
     out += _arm_and_echo(session, "re-arm at throttle 0 after the watchdog")
     progress("ARM clear")
@@ -59,7 +60,7 @@ def run(session: Session, progress: Callable[[str], None] = lambda _: None) -> l
     out.append(checks.status_consistent(rec))
     out.append(checks.device_overruns(rec))
     # judged last: the frame that followed the trip's STATUS has been read by now
-    last_cmd, off = trial[0], trial[1]
+    last_cmd, off = trial.last_command_s, trial.off_index
     off_at = rec.status[off][0] if off is not None else None
     late = checks.host_lateness_s(rec, last_cmd, off) if off is not None else 0.0
     out.insert(at_watchdog, checks.watchdog(last_cmd, off_at, status_period, late))
@@ -73,10 +74,16 @@ def _refused(session: Session, name: str) -> Check:
     return checks.never_armed(name, session.rec.status_since(t + 0.05))
 
 
-def _watchdog(session: Session) -> tuple[float, int | None, Check]:
-    """Armed at 3 %, the commands stop: until a STATUS says the motor is off. The
-    last command's time, the index of that STATUS (None: it never came) and the
-    flag's check."""
+class _WatchdogTrial(NamedTuple):
+    last_command_s: float
+    off_index: int | None  # the STATUS that said the motor is off (None: none came)
+    flag: Check  # the watchdog flag's check
+
+
+def _watchdog(session: Session) -> _WatchdogTrial:
+    """Armed at 3 %, the commands stop: until a STATUS says the motor is off. Its
+    time is judged after the last listen (the frame after that STATUS is read by
+    then); the flag's check now."""
     rec = session.rec
     session.mark("watchdog")
     last_cmd = rec.sent[-1][0]
@@ -85,7 +92,7 @@ def _watchdog(session: Session) -> tuple[float, int | None, Check]:
     off = next((k for k in after if _off(rec.status[k][1])), None) if cut else None
     flagged = any(rec.status[k][1].watchdog for k in after)
     flag = Check("watchdog flag in STATUS", "set" if flagged else "not set", "set", flagged)
-    return last_cmd, off, flag
+    return _WatchdogTrial(last_cmd, off, flag)
 
 
 def _disarm(session: Session) -> Check:

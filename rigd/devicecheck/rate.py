@@ -13,6 +13,7 @@ import numpy as np
 from rigd.core.orientation import rotation_angle, rotation_axis
 from rigd.core.protocol import Orientation
 from rigd.devicecheck.checks import Check
+from rigd.devicecheck.clock import mcu_seconds
 from rigd.devicecheck.session import Recording
 
 WINDOW_FRAMES = 10  # 50 ms at 200 Hz: ORIENT8's steps are small against the turn
@@ -54,7 +55,7 @@ def _at_rest(rec: Recording, rest_end_s: float) -> Check:
 def turns(frames: list[Orientation]) -> list[tuple[np.ndarray, np.ndarray]]:
     """For each window of WINDOW_FRAMES that turned more than MOVING_RAD: (the
     matrices' rotation vector, the rate integrated), both in the sensor's axes."""
-    t = np.unwrap(np.array([f.t_us for f in frames], dtype=float), period=2.0**32) * 1e-6
+    t = mcu_seconds([f.t_us for f in frames])
     mats = [np.array(f.matrix(), dtype=np.float64) for f in frames]
     rates = np.array([f.rate_rad_s() for f in frames], dtype=np.float64)
     out = []
