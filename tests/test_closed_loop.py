@@ -230,7 +230,7 @@ def test_frame_type_other_than_configured_is_a_notice() -> None:
     cfg = RigConfig.model_validate({"serial": {"frame_type": "orient8"}})
     sink = MemorySink()
     runner = VirtualRig(cfg, 8.0, sink=sink, device=SimDevice(cfg.sim, FrameType.ORIENT16)).run()
-    notices = [e for e in sink.events if e["kind"] == "notice"]
+    notices = [e for e in sink.events if e["kind"] == "notice" and "rate" not in e["message"]]
     assert len(notices) == 1 and "ORIENT16" in notices[0]["message"]
     assert runner.cycle.snapshot.fault is None and runner.state is State.DONE
 

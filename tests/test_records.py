@@ -90,15 +90,30 @@ def test_a_run_s_log_validates_against_the_schemas_it_carries(logged: Path) -> N
 def test_each_record_has_exactly_the_fields_of_its_type() -> None:
     sink = MemorySink()
     run_virtual(CFG, 12.0, TIP, sink)
-    # omega_ref is the trajectory mode's, log_dropped the MCAP sinks' own (pydantic
-    # reads NotRequired; under PEP 563 the class's own __required_keys__ cannot)
+    # omega_ref is the trajectory mode's, theta_matrix and omega_fit a gyro's,
+    # log_dropped the MCAP sinks' own (pydantic reads NotRequired; under PEP 563
+    # the class's own __required_keys__ cannot)
     cycle_keys = set(TypeAdapter(CycleRecord).json_schema()["required"])
-    assert set(typing.get_type_hints(CycleRecord)) - cycle_keys == {"omega_ref"}
+    gyro_keys = {"theta_matrix", "omega_fit"}
+    assert set(typing.get_type_hints(CycleRecord)) - cycle_keys == {"omega_ref", *gyro_keys}
     assert all(set(c) == cycle_keys for c in sink.cycles)
     required = set(TypeAdapter(StatsRecord).json_schema()["required"])
     assert all(set(s) == required for s in sink.stats_records)
     for event in sink.events:
         assert set(event) == KEYS[event["kind"]], event
+
+
+def test_a_gyro_runs_cycles_carry_both_estimates_and_validate() -> None:
+    """Flying on the device's gyro, each calibrated cycle adds the matrix's angle and
+    the fit's rate, and the record still meets the channel's schema."""
+    cfg = RigConfig.model_validate({"sim": {"send_rate": True}})
+    sink = MemorySink()
+    run_virtual(cfg, 6.0, None, sink)
+    cycle_keys = set(TypeAdapter(CycleRecord).json_schema()["required"])
+    flown = [c for c in sink.cycles if c["state"] == "RUN"]
+    assert flown and all(set(c) == cycle_keys | {"theta_matrix", "omega_fit"} for c in flown)
+    schema = channels()["/rigd/cycle"]
+    jsonschema.validate(orjson.loads(McapFile.encode("/rigd/cycle", flown[-1])), schema)
 
 
 def test_a_record_with_a_field_its_type_lacks_fails_the_schema() -> None:

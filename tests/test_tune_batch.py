@@ -242,6 +242,43 @@ def test_batch_predicts_the_daemons_trajectory_step() -> None:
     assert b["overshoot_pct"] == pytest.approx(d["overshoot_pct"], abs=0.5)
 
 
+@pytest.mark.parametrize("mode", ["pid", "trajectory"])
+def test_batch_predicts_the_daemons_step_on_the_gyro(mode: str) -> None:
+    """A device that sends its rate (`[sim] send_rate`, the cycle flying on the
+    gyro and the fused angle): the tune's batch simulates that estimator, and
+    predicts the daemon's 0→90° from rest within 10 % (rise, settling, peak), its
+    overshoot within 0.5 points. (With the fit's estimator it predicted the
+    trajectory mode's settling 4 % long and its peak 0.6° high.)"""
+    from rigd.cli.tune import loop_of, plant_of
+    from rigd.core.experiments import StepFromRest
+    from rigd.core.sink import MemorySink
+    from rigd.tune.tuner import PARAMS, PARAMS_TRAJECTORY, step_metrics
+
+    model = ModelConfig.of_plant(RigConfig().sim.plant).model_dump()
+    cfg = RigConfig.model_validate(
+        {"control": {"mode": mode}, "model": model, "sim": {"send_rate": True}}
+    )
+    sink = MemorySink()
+    exp = StepFromRest(90.0, hold_s=2.0, max_wait_s=40.0)
+    run_virtual(cfg, None, None, sink, experiment=exp)
+    assert exp.stepped_at is not None
+    flown = [c for c in sink.cycles if c["t"] >= exp.stepped_at and c["state"] == "RUN"]
+    assert all("omega_fit" in c for c in flown)  # the gyro flew
+    daemon = StepTracker(flown[0]["t"], flown[0]["theta"], math.pi / 2)
+    for c in flown:
+        daemon.add(c["t"], c["theta"])
+    plant, loop = plant_of(cfg, False, "model"), loop_of(cfg)
+    assert loop.gyro
+    trajectory = cfg.control.trajectory if mode == "trajectory" else None
+    section = trajectory or cfg.control
+    names = PARAMS_TRAJECTORY if trajectory else PARAMS
+    gains = {name: float(getattr(section, name)) for name in names}
+    d, b = daemon.metrics(), step_metrics(gains, plant, loop, 90.0, trajectory=trajectory)
+    for key in ("rise_time_s", "settling_time_s", "peak_deg"):
+        assert b[key] == pytest.approx(d[key], rel=0.10), (key, b[key], d[key])
+    assert b["overshoot_pct"] == pytest.approx(d["overshoot_pct"], abs=0.5)
+
+
 @pytest.mark.long(57)
 def test_the_trajectory_modes_tune_meets_its_goals_and_is_no_lottery() -> None:
     """`rigd tune` in the trajectory mode (4 restarts, about 90 s on 2 cores) on the

@@ -98,6 +98,10 @@ def loop_of(cfg: RigConfig) -> LoopSpec:
         quant_rad=quant,
         noise_rad=cfg.sim.noise,
         rate_window=cfg.control.rate_window_frames,
+        # the device the sim describes sends its rate (or the config insists on it)
+        gyro=cfg.control.rate_source == "gyro"
+        or (cfg.control.rate_source == "auto" and cfg.sim.send_rate),
+        fusion_tau_s=cfg.control.fusion_tau_s,
         # the frame-synchronised loop answers each frame at once (frame → command
         # about 0.13 ms); a fixed-rate one up to a period late. The locked loop
         # answers at once too, but runs as a fixed one until it has locked (and

@@ -190,6 +190,14 @@ class ControlConfig(_Section):
     ks: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward gain on sin(setpoint)")
     d_filter_hz: float = Field(20.0, gt=0.0, le=1000.0)
     rate_window_frames: int = Field(4, ge=2, le=100, description="cycles in the rate fit")
+    rate_source: Literal["auto", "fit", "gyro"] = Field(
+        "auto",
+        description="the rate and angle: auto, the device's gyro where its frames carry "
+        "one, else the fit; fit: always the fit; gyro: refuse to arm without one",
+    )
+    fusion_tau_s: float = Field(
+        0.5, gt=0.0, le=60.0, description="with the gyro: how slowly the matrices' angle corrects"
+    )
     i_limit: float = Field(0.5, ge=0.0, le=1.0, description="|I term| bound, throttle units")
     i_band_deg: float = Field(180.0, gt=0.0, le=180.0, description="beyond it, I bleeds to 0")
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)

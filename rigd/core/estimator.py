@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigd.config import CalibrationConfig, SafetyConfig
+from rigd.core.fusion import AngleFusion, axis_rate
 from rigd.core.orientation import (
     AxisCalibration,
     Mat3,
@@ -103,9 +104,12 @@ class Estimate:
     t_us: int = 0
     arrival_ns: int = 0
     rows: list[list[float]] | None = None  # the matrix as it arrived, row-major
-    theta: float = math.nan
-    omega: float = 0.0
+    theta: float = math.nan  # the angle the cycle flies on: the matrix's, or fused
+    omega: float = 0.0  # the rate it flies on: the fit's, or the gyro's
     tilt: float = math.nan
+    theta_matrix: float = math.nan  # the matrix's own angle (the fit's input)
+    omega_fit: float = 0.0  # the fit's rate, whichever flies
+    gyro: bool = False  # the latest frame's rate is the one flown (and theta fused)
 
     @property
     def matrix(self) -> Mat3 | None:
@@ -117,9 +121,12 @@ class Estimate:
 class FrameTracker:
     """Validates frames and keeps the running estimate and the monitor counters."""
 
-    def __init__(self, cfg: SafetyConfig) -> None:
+    def __init__(self, cfg: SafetyConfig, fusion: AngleFusion | None = None) -> None:
         self.cfg = cfg
         self.est = Estimate()
+        # With a fusion, a frame's rate (where it carries one) is the rate flown
+        # and fused into the angle; without, any rate is ignored.
+        self.fusion = fusion
         self.calibration: AxisCalibration | None = None
         self.valid_frames = 0
         self.invalid_frames = 0
@@ -130,6 +137,7 @@ class FrameTracker:
         self._last_raw: tuple[int, ...] | None = None
         self._raw_since_ns = 0
         self.stalls: deque[tuple[int, int]] = deque(maxlen=64)  # host stalls (start, end)
+        self._rate: tuple[float, float, float] | None = None  # the latest frame's, flown
 
     def feed(self, frame: Orientation, arrival_ns: int) -> bool:
         """Take one orientation frame; True when it is a valid rotation."""
@@ -151,15 +159,27 @@ class FrameTracker:
         est.seq, est.t_us, est.arrival_ns, est.rows = frame.seq, frame.t_us, arrival_ns, rows
         while self.stalls and self.stalls[0][1] <= arrival_ns:
             self.stalls.popleft()  # stalls before this frame no longer matter
+        self._rate = None if self.fusion is None else frame.rate_rad_s()
         if self.calibration is not None:
             self._update_angle(rows[2])
+            self._debounce_tilt()
         return True
 
     def _update_angle(self, up: Sequence[float]) -> None:
-        est, cal = self.est, self.calibration
+        est, cal, fusion, rate = self.est, self.calibration, self.fusion, self._rate
         assert cal is not None
-        est.theta = beam_angle(up, cal)
+        est.theta = est.theta_matrix = beam_angle(up, cal)
         est.tilt = axis_tilt(up, cal)
+        est.gyro = rate is not None
+        if fusion is not None:
+            if rate is None:
+                fusion.reset()  # a frame without: from the matrices again when one comes
+            else:
+                est.omega = axis_rate(rate, cal.axis_sensor_tuple)
+                est.theta = fusion.update(est.t_us, est.theta_matrix, est.omega)
+
+    def _debounce_tilt(self) -> None:
+        est = self.est
         # Debounce: the median of the last few frames must exceed the tolerance,
         # so one glitch cannot trip it and quantisation noise cannot hide a lean.
         recent = self.tilt_recent
@@ -171,10 +191,11 @@ class FrameTracker:
 
     def set_calibration(self, cal: AxisCalibration) -> None:
         self.calibration = cal
+        if self.fusion is not None:
+            self.fusion.reset()
         rows = self.est.rows
-        if rows is not None:
-            self.est.theta = beam_angle(rows[2], cal)
-            self.est.tilt = axis_tilt(rows[2], cal)
+        if rows is not None:  # this frame's angle, and rate: a PID seeded now starts on it
+            self._update_angle(rows[2])
 
     def age_ns(self, now_ns: int) -> int:
         """Frame age, less the time the host itself was stalled since that frame

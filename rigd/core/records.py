@@ -37,7 +37,20 @@ class CycleRecord(TypedDict):
     frame_us: Annotated[int, Field(description="MCU time of the frame, µs (uint32)")]
     frame_age: Annotated[float, Field(description="s, less host stalls")]
     theta: Radians
-    omega: Annotated[float | None, Field(description="rad/s")]
+    omega: Annotated[
+        float | None, Field(description="rad/s: the fit's, or the gyro's about the axis")
+    ]
+    theta_matrix: NotRequired[
+        Annotated[
+            float | None,
+            Field(description="rad: the matrix's own angle, where theta is fused with the gyro"),
+        ]
+    ]
+    omega_fit: NotRequired[
+        Annotated[
+            float | None, Field(description="rad/s: the fit's rate, where omega is the gyro's")
+        ]
+    ]
     tilt: Annotated[float | None, Field(description="axis vs horizontal, rad")]
     setpoint: Annotated[
         float | None,

@@ -93,6 +93,7 @@ class RefusalCode(StrEnum):
     IRREGULAR_MOTION = "irregular_motion"
     SWING_TOO_WIDE = "swing_too_wide"
     FRAME_TYPE_CHANGED = "frame_type_changed"
+    NO_RATE = "no_rate"
     LATCHED = "latched"
 
 

@@ -40,9 +40,22 @@ from rigd.recording.schemas import channels
 
 CYCLE, PREVIEW = "/rigd/cycle", "/rigd/preview"
 _SECONDS = ("t", "frame_age", "late", "frame_age_max", "late_max")  # kept to the microsecond
-_ANGLES = ("theta", "setpoint", "theta_min", "theta_max")  # 6 significant digits
+_ANGLES = ("theta", "theta_matrix", "setpoint", "theta_min", "theta_max")  # 6 significant digits
 # 5 significant digits
-_DERIVED = ("omega", "omega_ref", "tilt", "error", "p", "i", "d", "ff", "u", "u_min", "u_max")
+_DERIVED = (
+    "omega",
+    "omega_fit",
+    "omega_ref",
+    "tilt",
+    "error",
+    "p",
+    "i",
+    "d",
+    "ff",
+    "u",
+    "u_min",
+    "u_max",
+)
 
 
 def compact_cycle(record: CycleRecord) -> dict[str, Any]:

@@ -4,7 +4,8 @@ Every array has one entry per simulated loop (a candidate gain set, or a
 candidate on a perturbed model), so one Python step advances them all. The
 loop reproduces what the daemon does (``rigd.core.pid`` and ``rigd.core.estimator``):
 frames at the frame rate, quantised and noisy, used a frame late; the rate a
-least-squares slope over the last frames; derivative on measurement through a
+least-squares slope over the last frames, or (``LoopSpec.gyro``) the device's
+gyro with the angle fused with it (``rigd.core.fusion``); derivative on measurement through a
 first-order filter; conditional integration that bleeds toward zero outside a band,
 and an integrator limit; the output clamped to [0, 1]; the setpoint ramped. The
 plant is the seed's beam with a first-order motor: RK4 over each loop period,
@@ -22,6 +23,9 @@ import numpy as np
 import numpy.typing as npt
 
 from rigd.core.beam import Beam, step
+from rigd.core.protocol import RATE_SCALE
+
+RATE_STEP = 1.0 / RATE_SCALE  # rad/s: one count of the frames' rate
 
 Arr = npt.NDArray[np.float64]
 
@@ -59,6 +63,11 @@ class LoopSpec:
     quant_rad: float = 1.0 / 127.0  # ORIENT8: one step of a matrix element
     noise_rad: float = 0.002
     rate_window: int = 4
+    # The device sends its gyro's rate and the cycle flies on it (control.rate_source):
+    # the rate the frame's own, in RATE_SCALE counts; the angle a complementary
+    # filter of the matrices' and the rate's, with time constant fusion_tau_s.
+    gyro: bool = False
+    fusion_tau_s: float = 0.5
     # How old the newest frame is when a cycle uses it, in frame periods. A fixed-rate
     # loop runs at a phase to the frames that nothing sets, anywhere from 0 to 1
     # period plus the transport; the tune takes the worst (with half a period, by
@@ -119,12 +128,25 @@ def step_plant(
     return step(beam, theta, omega, u_m, u, decay_half, dt, np.sin)
 
 
+def fusion_gain(loop: LoopSpec) -> float:
+    """The complementary filter's weight on each frame's matrix angle
+    (rigd.core.fusion: dt / (τ + dt))."""
+    dt = 1.0 / loop.frame_rate_hz
+    return dt / (loop.fusion_tau_s + dt)
+
+
 def output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr:
     """The standard deviation of the PID's output that the sensor's noise and
     quantisation cause (independent frames; the D term's share through the rate
-    fit's weights and the filter's noise gain α/(2 − α))."""
+    fit's weights and the filter's noise gain α/(2 − α)). With the gyro, the angle's
+    noise through the fusion's low-pass, the rate's the gyro's counts'."""
     sigma_theta = np.sqrt(loop.noise_rad**2 + loop.quant_rad**2 / 12.0)
-    sigma_rate = sigma_theta * np.sqrt(np.sum(slope_w**2) * alpha / (2.0 - alpha))
+    if loop.gyro:
+        k = fusion_gain(loop)
+        sigma_theta = sigma_theta * np.sqrt(k / (2.0 - k))
+        sigma_rate = RATE_STEP / np.sqrt(12.0) * np.sqrt(alpha / (2.0 - alpha))
+    else:
+        sigma_rate = sigma_theta * np.sqrt(np.sum(slope_w**2) * alpha / (2.0 - alpha))
     return np.asarray(np.hypot(gains.kp * sigma_theta, gains.kd * sigma_rate), dtype=np.float64)
 
 

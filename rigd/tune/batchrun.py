@@ -22,6 +22,7 @@ import numpy.typing as npt
 
 from rigd.core.beam import Beam, lag_terms, lagged, throttle_for
 from rigd.tune.batch import (
+    RATE_STEP,
     Arr,
     BeamModel,
     Gains,
@@ -29,6 +30,7 @@ from rigd.tune.batch import (
     RefTrace,
     Trace,
     expected_clip,
+    fusion_gain,
     output_noise,
     per_inertia,
     sense,
@@ -49,8 +51,12 @@ class _LoopState:
     rate_f: Arr
     sp: Arr
     window: Arr  # (w + delay, N): the angle each of the last periods saw, oldest first
-    latest: Arr  # the latest frame's angle
+    latest: Arr  # the latest frame's angle (with the gyro: fused)
     sensed: Arr  # the angle the device's sensor reports (the beam's, lagged)
+    rates: Arr  # (w + delay, N): with the gyro, the rate each of the last periods saw
+    latest_rate: Arr  # the latest frame's gyro rate
+    sensed_rate: Arr  # the rate the device's gyro reports (the beam's, lagged)
+    fused: Arr  # with the gyro: the fused angle, as of the latest frame
 
 
 class BatchRun:
@@ -92,7 +98,12 @@ class BatchRun:
             np.full((w + loop.delay_frames, *n), theta0),
             np.full(n, theta0),
             np.full(n, theta0),
+            np.zeros((w + loop.delay_frames, *n)),
+            np.zeros(n),
+            np.zeros(n),
+            np.full(n, theta0),
         )
+        self.fusion_k = fusion_gain(loop)
         rate = loop.setpoint_rate_rad_s if setpoint_rate is None else setpoint_rate
         self.ramp = np.broadcast_to(rate, n) * self.dt_loop
         self.gains = _per_loop(gains, n)
@@ -166,9 +177,12 @@ class BatchRun:
         meas = seen[-1]
         # element-wise, not a matrix product: a loop's result must not depend on how
         # many others share its batch (BLAS may block a product by its size)
-        rate = self.slope_w[0] * seen[0]
-        for i in range(1, w):
-            rate += self.slope_w[i] * seen[i]
+        if self.loop.gyro:  # the frame's own rate, as old as its angle
+            rate = s.rates[w - 1].copy()
+        else:
+            rate = self.slope_w[0] * seen[0]
+            for i in range(1, w):
+                rate += self.slope_w[i] * seen[i]
         if self.reference is None:
             s.sp = s.sp + _clip(target - s.sp, -self.ramp, self.ramp)
             ff = g.ks * np.sin(s.sp)
@@ -202,20 +216,39 @@ class BatchRun:
         s, loop = self.s, self.loop
         dt = self.dt_loop / loop.substeps
         for _ in range(loop.substeps):
-            before = s.theta
+            before, omega_before = s.theta, s.omega
             s.theta, s.omega, s.u_m = step_plant(
                 self.plant, s.theta, s.omega, s.u_m, u, self.decay_half, dt
             )
             if self.lag is not None:
                 s.sensed = lagged(s.sensed, before, s.theta, *self.lag)
+                if loop.gyro:  # the same sensor's low-pass on the gyro
+                    s.sensed_rate = lagged(s.sensed_rate, omega_before, s.omega, *self.lag)
         self.frame_clock += loop.frame_rate_hz / loop.rate_hz
         if self.frame_clock >= 1.0 - 1e-9:  # a new frame this period (the newest of any)
             self.frame_clock -= int(self.frame_clock + 1e-9)
             exact = self.exact if self.has_exact else None
             true = s.theta if self.lag is None else s.sensed
             s.latest = sense(true, loop, self.rng, self.noise_block, exact)
+            if loop.gyro:
+                self._fuse(s.omega if self.lag is None else s.sensed_rate, exact)
         s.window[:-1] = s.window[1:]  # the oldest period out (numpy copies the overlap)
         s.window[-1] = s.latest
+        if loop.gyro:
+            s.rates[:-1] = s.rates[1:]
+            s.rates[-1] = s.latest_rate
+
+    def _fuse(self, rate_true: Arr, exact: Arr | None) -> None:
+        """The frame's gyro rate (in the frame's counts; exact where ``exact``) and
+        the fused angle, as rigd.core.fusion makes it from the matrix's (s.latest)."""
+        s = self.s
+        rate = np.round(rate_true / RATE_STEP) * RATE_STEP
+        if exact is not None:
+            rate = np.where(exact, rate_true, rate)
+        dt = 1.0 / self.loop.frame_rate_hz
+        predicted = s.fused + 0.5 * (s.latest_rate + rate) * dt
+        s.fused = predicted + self.fusion_k * (s.latest - predicted)
+        s.latest, s.latest_rate = s.fused, rate
 
 
 def _clip(x: Arr, lo: Arr | float, hi: Arr | float) -> Arr:

@@ -31,7 +31,7 @@ def reference_trace(
     steps = round(duration_s * loop.rate_hz)
     ref = Reference(dyn, cfg)
     ref.start(theta0, 0.0, 0.0)
-    seen = LaggedRate(loop.rate_window)
+    seen = LaggedRate(1 if loop.gyro else loop.rate_window)  # the gyro's rate: no lag
     theta, omega, ff = np.empty(steps), np.empty(steps), np.empty(steps)
     aimed: float | None = None
     for k in range(steps):

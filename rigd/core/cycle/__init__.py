@@ -245,6 +245,9 @@ class ControlCycle:
             "state": self._seq.state.value,
             "late": inp.late_ns / NS,
         }
+        if est.gyro:  # the gyro flown: what the matrices alone said, beside it
+            record["theta_matrix"] = _finite(est.theta_matrix)
+            record["omega_fit"] = _finite(est.omega_fit)
         if ctl.omega_ref is not None and setpoint is not None:
             record["omega_ref"] = ctl.omega_ref  # the trajectory mode's (setpoint: θ_ref)
         return record

@@ -192,15 +192,19 @@ class Controller:
         ref = self.reference
         assert ref is not None
         if not self._ref_live:
-            # from where the beam is (bumpless: the PID seeded on entering RUN)
-            omega = est.omega if self._from_lift else self._ramp_rate
+            # from where the beam is (bumpless: the PID seeded on entering RUN); the
+            # gyro's rate is the beam's, rest or not
+            omega = est.omega if self._from_lift or est.gyro else self._ramp_rate
             ref.start(est.theta, omega, self.u)
             ref.aim(target)
             self._omega_ref_seen.clear()
             self._ref_live, self._from_lift = True, False
         # The beam now against the reference now; then the reference steps on.
         self._theta_ref = ref.theta
-        self.omega_ref = self._omega_ref_seen.push(ref.omega)
+        # the fit lags the beam by half its window, and sees the reference as it was;
+        # the gyro's rate is the sample's own
+        lagged = self._omega_ref_seen.push(ref.omega)
+        self.omega_ref = ref.omega if est.gyro else lagged
         point = ref.step(dt_s)
         self.ramp.reset(self._theta_ref)  # a hand-back to the ramp starts here
         # The pilot commands a throttle (its model has the curve); the PID adds thrust.

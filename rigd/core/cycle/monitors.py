@@ -96,9 +96,18 @@ class Monitors:
 
     def _frame_type(self, inp: CycleInput, u: float) -> Refusal | None:
         """Before the first arm, the device changed its orientation frame type: the
-        calibration's frames were another resolution; start over with the new one."""
+        calibration's frames were another resolution; start over with the new one.
+        And a config that flies on the gyro waits for a device that sends its rate."""
         change = self.per.take_type_change()
-        if change is None or self.seq.armed_once:
+        if self.seq.armed_once:
+            return None
+        if self.per.rate_source == "gyro" and self.per.sends_rate is False:
+            return Refusal(
+                RefusalCode.NO_RATE,
+                "control.rate_source = gyro, but the device sends no rate",
+                {"frame_type": self.per.frame_type.upper()},
+            )
+        if change is None:
             return None
         was, now = change
         values: dict[str, float | int | str] = {"was": was, "now": now}

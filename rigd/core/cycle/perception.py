@@ -14,6 +14,7 @@ from collections.abc import Iterator, Sequence
 from rigd.config import RigConfig
 from rigd.core.estimator import AxisResult, Calibrator, FrameTracker, slope
 from rigd.core.framelock import FrameLock
+from rigd.core.fusion import AngleFusion
 from rigd.core.protocol import Decoder, FrameType, Orientation, Status
 from rigd.core.records import CalibrationEvent, LogEvent
 from rigd.units import NS
@@ -23,7 +24,11 @@ class Perception:
     def __init__(self, cfg: RigConfig) -> None:
         self.period_ns = cfg.loop.period_ns
         self.decoder = Decoder()
-        self.tracker = FrameTracker(cfg.safety)
+        c = cfg.control
+        self.rate_source = c.rate_source
+        fusion = None if c.rate_source == "fit" else AngleFusion(c.fusion_tau_s)
+        self.tracker = FrameTracker(cfg.safety, fusion)
+        self.sends_rate: bool | None = None  # whether the frames carry a rate (None: no frame)
         # The rate (the D term's, and the logged omega): a least-squares slope through
         # the angle as each cycle saw it, not through the frames. Differencing two
         # ORIENT8 frames would turn one quantisation step into ±1.6 rad/s at 200 Hz,
@@ -66,6 +71,8 @@ class Perception:
                 if isinstance(frame, Orientation):
                     if frame.frame_type is not self._seen_type:
                         self._new_frame_type(frame, arrival_ns, cycle_index, events)
+                    if (frame.rate_raw is not None) is not self.sends_rate:
+                        self._rate_seen(frame, arrival_ns, cycle_index, events)
                     if self.tracker.feed(frame, arrival_ns):
                         self.lock.feed(arrival_ns, frame.t_us, frame.seq)
                         yield arrival_ns
@@ -96,6 +103,31 @@ class Perception:
         )
         self.frame_type = seen
 
+    def _rate_seen(
+        self, frame: Orientation, arrival_ns: int, cycle_index: int, events: list[LogEvent]
+    ) -> None:
+        """The frames began (or stopped) carrying the gyro's rate: one line says
+        which rate the cycle flies on from here."""
+        was, self.sends_rate = self.sends_rate, frame.rate_raw is not None
+        if was is None and not self.sends_rate and self.rate_source == "fit":
+            return  # nothing to say: as every run before the rate
+        if self.sends_rate:
+            flown = "the fit's (control.rate_source = fit)"
+            if self.rate_source != "fit":
+                flown = "the gyro's, and the angle fused with it"
+            message = f"device sends its rate: the cycle flies on {flown}"
+        else:
+            message = "device sends no rate: the cycle flies on the fit's"
+            if was:
+                message = "device stopped sending its rate: the cycle flies on the fit's"
+        note: LogEvent = {
+            "t": arrival_ns / NS,
+            "kind": "notice",
+            "cycle": cycle_index,
+            "message": message,
+        }
+        events.append(note)
+
     def take_type_change(self) -> tuple[str, str] | None:
         """A change of the frames' type since last asked: (was, now)."""
         change, self._type_change = self._type_change, None
@@ -106,7 +138,9 @@ class Perception:
         self.calibrator.reset()
         tracker = self.tracker
         tracker.calibration = None
-        tracker.est.theta = tracker.est.tilt = math.nan
+        tracker.est.theta = tracker.est.tilt = tracker.est.theta_matrix = math.nan
+        if tracker.fusion is not None:
+            tracker.fusion.reset()
         tracker.tilt_recent.clear()
         tracker.tilt_over = False
         self._cycle_angles.clear()
@@ -155,10 +189,13 @@ class Perception:
         return self.calibrator.lift_angle(m) if m is not None else 0.0
 
     def fit_rate(self, t_ns: int) -> None:
+        """The fit's rate, through the matrices' own angle; flown unless the gyro is."""
         est = self.tracker.est
-        if self.tracker.calibration is not None and math.isfinite(est.theta):
-            self._cycle_angles.append((t_ns / NS, est.theta))
-            est.omega = slope(self._cycle_angles)
+        if self.tracker.calibration is not None and math.isfinite(est.theta_matrix):
+            self._cycle_angles.append((t_ns / NS, est.theta_matrix))
+            est.omega_fit = slope(self._cycle_angles)
+            if not est.gyro:
+                est.omega = est.omega_fit
 
     def armed_since(self, since_ns: int) -> bool:
         """A STATUS that arrived since ``since_ns`` reports the motor armed."""
