@@ -37,6 +37,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "both (the default)": ("orient16", {}),
     "both, ±500 °/s and ±4 g": ("orient16", {"gyro_fs": 1, "accel_fs": 1}),
     "both, on ORIENT8": ("orient8", {}),
+    "both, the rate sent and flown": ("orient16", {"send_rate": True}),
+    "both, on ORIENT8, the rate sent and flown": ("orient8", {"send_rate": True}),
 }
 
 

@@ -23,6 +23,7 @@ import json
 import math
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -60,9 +61,11 @@ def _config(base: str, source: str, seed: int, tmp: Path, extra: str = "") -> Pa
 
 def _tuned_gains(toml: Path) -> str:
     """`rigd tune --write` on a copy: its [control.trajectory] gains, as TOML lines."""
-    r = rigd("tune", "--config", str(toml), "--write", timeout=1800, preexec=lambda: None)
+    cmd = [sys.executable, "-m", "rigd", "tune", "--config", str(toml), "--write"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    section = re.search(r"(?ms)^\[control\.trajectory\]\n(.*?)(?=^\[|\Z)", toml.read_text())
+    print(r.stdout, flush=True)
+    section = re.search(r"(?ms)^\[control\.trajectory\][^\n]*\n(.*?)(?=^\[|\Z)", toml.read_text())
     assert section is not None
     return section.group(1)
 
@@ -160,7 +163,7 @@ def main() -> None:
                 toml = _config("sim-trajectory.toml", source, seed, tmp)
                 if extra[source]:  # the tuned section replaces the shipped one
                     text = re.sub(
-                        r"(?ms)^\[control\.trajectory\]\n.*?(?=^\[|\Z)", "", toml.read_text()
+                        r"(?ms)^\[control\.trajectory\][^\n]*\n.*?(?=^\[|\Z)", "", toml.read_text()
                     )
                     toml.write_text(text + extra[source])
                 steps.append(

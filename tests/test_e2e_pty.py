@@ -175,10 +175,13 @@ def test_device_unplugged_latches_link_lost_and_keeps_logging(tmp_path: Path) ->
     assert log.events[-1]["kind"] == "end"
 
 
-def test_replay_verify_reproduces_a_real_pty_run(tmp_path: Path) -> None:
+@pytest.mark.parametrize("rate", [[], ["--send-rate"]], ids=["fit", "gyro"])
+def test_replay_verify_reproduces_a_real_pty_run(tmp_path: Path, rate: list[str]) -> None:
     """A tip-over run of the real daemon over a real pty, re-executed from its log:
-    every command and state reproduced exactly."""
-    faulted_run(tmp_path, ["--tip-at", "6"], 10, "axis_tilt")  # after the lift
+    every command and state reproduced exactly; with a device that sends its rate,
+    the gyro's rate and the fused angle too (the run flew on them)."""
+    log, _, _ = faulted_run(tmp_path, ["--tip-at", "6", *rate], 10, "axis_tilt")  # after the lift
+    assert any("omega_fit" in c for c in log.cycles) is bool(rate)
     r = subprocess.run(
         [*RIGD, "replay", str(only_log(tmp_path)), "--verify"],
         capture_output=True,

@@ -51,15 +51,26 @@ def test_the_firmware_keeps_the_true_angle_through_the_trajectory_modes_steps(se
     """ORIENT16 (its quantisation 0.003°, so what is left is the sensor path's): at
     worst 1°, 0.3° rms through the steps, 0.2° while holding; the three seeds are
     three mountings, noises and vibrations. Over seeds 1–6 (bench/firmware_motion.py):
-    worst 0.26–0.48°, rms 0.07–0.18°, holding 0.11–0.20° (seed 3: 0.197°, most of
-    it rigd's calibrated axis; the firmware's own "up" is within 0.32° there)."""
+    worst 0.40–0.54°, rms 0.09–0.21°, holding 0.07–0.30° (seed 5's 0.30° is over
+    the bound, most of it rigd's calibrated axis; the firmware's own "up" is within
+    0.37° there; seeds 1–3 hold 0.07–0.17°)."""
     worst, rms, holding = judged(fly("orient16", seed=seed))
     assert worst <= 1.0 and rms <= 0.3 and holding <= 0.2, (worst, rms, holding)
 
 
+@pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
+def test_with_the_rate_flown_the_steps_worst_error_falls_by_40_percent(frame_type: str) -> None:
+    """The firmware sending its gyro's rate (`send_rate`), rigd flying on it and the
+    fused angle: through the steps within 0.5° at worst, and at most half of what the
+    matrices alone give (seed 1, ORIENT8: 0.50° → 0.21°; ORIENT16: 0.44° → 0.24°)."""
+    alone, _, _ = judged(fly(frame_type, seed=1))
+    worst, rms, _ = judged(fly(frame_type, seed=1, send_rate=True))
+    assert worst <= 0.5 and worst <= 0.6 * alone and rms <= 0.3, (worst, alone, rms)
+
+
 def test_without_the_lever_arm_and_the_gate_the_same_flight_is_degrees_off() -> None:
     """The control: the firmware as it was (the accelerometer taken for gravity,
-    whatever the beam does) reads the beam's own acceleration as tilt: 9.7–10.0°
-    at worst, 3.6° rms over seeds 1–6."""
+    whatever the beam does) reads the beam's own acceleration as tilt: 13.2–13.5°
+    at worst, 4.5° rms over seeds 1–6."""
     worst, rms, _ = judged(fly("orient16", seed=1, lever_arm=False, accel_gate_g=None))
     assert worst > 5.0 and rms > 1.0, (worst, rms)

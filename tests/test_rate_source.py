@@ -14,11 +14,12 @@ import pytest
 
 from rigd.config import RigConfig
 from rigd.core.fusion import MAX_GAP_S, AngleFusion
-from rigd.core.safety import RefusalCode, State
+from rigd.core.safety import FaultCode, RefusalCode, State
 from rigd.core.sink import MemorySink
 from rigd.recording.mcapfile import McapSink, run_metadata
 from rigd.replay.verify import verify
 from rigd.sim.device import SimDevice
+from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_766_100_000 * 10**9
@@ -26,8 +27,9 @@ PERIOD_S = 0.005
 
 
 def test_the_fusion_integrates_the_rate_between_frames() -> None:
-    """A steady turn whose matrices agree: the fused angle is the integral (the
-    trapezoid of the two frames' rates), and nothing for the matrices to correct."""
+    """A steady turn whose matrices agree: the fused angle is the integral (each
+    frame's rate, the interval's, times the interval), and nothing for the
+    matrices to correct."""
     f = AngleFusion(0.5)
     assert f.update(0, 0.1, 2.0) == 0.1  # the first frame: the matrices' angle
     for k in range(1, 101):
@@ -52,7 +54,7 @@ def test_a_gap_or_a_wrapped_clock_is_not_integrated_across() -> None:
     assert f.update(gap_us, 1.0, 50.0) == 1.0  # restarted from the matrices
     # the uint32 clock wraps: 5 ms, not −71 minutes
     f.update(2**32 - 2500, 1.0, 0.0)
-    assert f.update(2500, 1.0, 2.0) == pytest.approx(1.0 + 0.5 * 2.0 * 0.005, abs=1e-3)
+    assert f.update(2500, 1.0, 2.0) == pytest.approx(1.0 + 2.0 * 0.005, abs=2e-4)
 
 
 def _flight(source: str, frame_type: str = "orient8", seconds: float = 9.0, **sim: object):
@@ -66,13 +68,13 @@ def _flight(source: str, frame_type: str = "orient8", seconds: float = 9.0, **si
         }
     )
     sink = MemorySink()
-    truth: list[tuple[float, float]] = []
+    truth: list[tuple[float, float, float]] = []
     run_virtual(
         cfg,
         seconds,
         None,
         sink,
-        each_cycle=lambda d: truth.append((d.plant.s.theta, d.plant.s.omega)),
+        each_cycle=lambda d: truth.append((d.plant.s.theta, d.plant.s.omega, d.device_ns / 1e3)),
     )
     return sink, np.array(truth)
 
@@ -81,11 +83,17 @@ def _column(cycles: list[dict], key: str) -> np.ndarray:
     return np.array([np.nan if c.get(key) is None else c[key] for c in cycles])
 
 
-def _lag_periods(t: np.ndarray, seen: np.ndarray, truth: np.ndarray) -> float:
-    """The delay (in loop periods, to a tenth) that best lines ``seen`` up with the
-    true rate: where the shifted truth's squared difference is least."""
+def _lag_periods(t_us: np.ndarray, seen: np.ndarray, truth: np.ndarray) -> float:
+    """The delay (in loop periods, to a tenth) that best lines ``seen``, each the
+    estimate as of its frame's sample (``t_us``, the device's clock), up with the
+    true rate (``truth``: rows of θ, ω, device µs): where the shifted truth's
+    squared difference is least. The frame's own age when the cycle reads it
+    (transport, the cycle's phase) is the same for either source, and not counted."""
     lags = np.arange(0.0, 4.01, 0.1)
-    err = [np.mean((seen - np.interp(t - lag * PERIOD_S, t, truth)) ** 2) for lag in lags]
+    err = [
+        np.mean((seen - np.interp(t_us - lag * PERIOD_S * 1e6, truth[:, 2], truth[:, 1])) ** 2)
+        for lag in lags
+    ]
     return float(lags[int(np.argmin(err))])
 
 
@@ -117,16 +125,15 @@ def test_the_gyros_rate_lags_the_beam_by_less_than_a_period_in_the_climb(
     flights: dict[str, tuple[MemorySink, np.ndarray]],
 ) -> None:
     """Through the climb to 90° (the first second of RUN): the cycle's rate against
-    the beam's true rate, at the cycle's time. The fit's is late by 1.5 periods of
-    its window and the frame's delay; the gyro's by the frame's delay alone."""
+    the beam's true rate, from the sample of the frame it came with. The fit's is
+    late by its window's 1.5 periods; the gyro's by half a frame (the mean over the
+    interval before the sample, docs/protocol.md). Measured: 1.4 and 0.5."""
     lag = {}
     for source, (sink, truth) in flights.items():
-        run = np.array([k for k, c in enumerate(sink.cycles) if c["state"] == "RUN"][:200])
-        t = _column([sink.cycles[k] for k in run], "t")
-        seen = _column([sink.cycles[k] for k in run], "omega")
-        lag[source] = _lag_periods(t, seen, truth[run, 1])
+        run = [sink.cycles[k] for k, c in enumerate(sink.cycles) if c["state"] == "RUN"][:200]
+        lag[source] = _lag_periods(_column(run, "frame_us"), _column(run, "omega"), truth)
     assert lag["gyro"] <= 1.0, lag
-    assert lag["fit"] >= lag["gyro"] + 1.0, lag
+    assert lag["fit"] >= lag["gyro"] + 0.5, lag
 
 
 def test_a_gyro_run_logs_both_estimates() -> None:
@@ -186,3 +193,19 @@ def test_the_device_changing_to_frames_without_a_rate_falls_back_to_the_fit() ->
     assert dropped and runner.cycle.snapshot.fault is None
     last = sink.cycles[-1]
     assert "theta_matrix" not in last
+
+
+@pytest.mark.parametrize("scale", [-1.0, 0.5])
+def test_a_gyro_of_the_wrong_sign_or_scale_faults_rate_mismatch(scale: float) -> None:
+    """A device whose rate is of the wrong sign (or half its scale), flown anyway: the
+    fused angle parts from the matrices' own, and past 5° the rig faults with both
+    angles; the motor is off in the same cycle."""
+    cfg = RigConfig.model_validate({"sim": {"send_rate": True}})
+    sink = MemorySink()
+    run_virtual(cfg, 8.0, FaultPlan(rate_scale=scale), sink)
+    faults = [e for e in sink.events if e["kind"] == "fault"]
+    assert [f["code"] for f in faults] == [FaultCode.RATE_MISMATCH], faults
+    values = faults[0]["values"]
+    assert abs(values["fused_deg"] - values["matrix_deg"]) > 5.0
+    at = faults[0]["cycle"]
+    assert sink.cycles[at]["u"] == 0.0 and not sink.cycles[at]["arm"]

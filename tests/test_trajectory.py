@@ -161,8 +161,8 @@ def test_a_push_while_holding_is_no_worse_in_the_trajectory_mode(tmp_path: Path)
     feedback gains, over five noise seeds: holding, the reference is at rest on
     the target and its feed-forward is the hover throttle, so the PID meets the
     push as in the pid mode. One run's recovery time is a threshold crossing
-    through ORIENT8's steps, chaotic in the last bits (seed 1: 1.295 s in the pid
-    mode, 1.430 s in this one, from states equal to 1e-5); their medians over the
+    through ORIENT8's steps, chaotic in the last bits (seed 4: 1.020 s in the pid
+    mode, 0.890 s in this one, from states equal to 1e-5); their medians over the
     seeds may differ by the noise (10 %), the peaks by 1 %."""
     seeds = range(1, 6)
     pid = [_push_hold(tmp_path, "pid", s) for s in seeds]

@@ -130,6 +130,9 @@ class SafetyConfig(_Section):
     tilt_tol_deg: float = Field(8.0, gt=0.0, le=45.0)
     tilt_debounce_frames: int = Field(3, ge=1, le=49, description="median over this many")
     max_angle_deg: float = Field(170.0, gt=0.0, le=179.0)
+    rate_mismatch_deg: float = Field(
+        5.0, gt=0.0, le=90.0, description="with the gyro: fused angle vs the matrices'"
+    )
     stale_ms: float = Field(100.0, ge=5.0, le=5000.0)
     frozen_frames: int = Field(20, ge=2, le=10_000, description="MCU clock not advancing")
     frozen_content_s: float = Field(2.0, ge=0.0, le=60.0, description="identical bytes; 0 = off")

@@ -1,8 +1,9 @@
 """The beam's angle and rate from a device that sends its gyro's rate.
 
-The rate is the gyro's about the calibrated bearing axis: the sample the matrix
-came from, with no fit (docs/protocol.md, "The rate"). The angle is a
-complementary filter of the two: the rate integrated between frames, pulled
+The rate is the gyro's about the calibrated bearing axis, with no fit: the
+device's mean rate over the interval since its previous frame, the rate that
+carried that frame's matrix to this one's (docs/protocol.md, "The rate"). The
+angle is a complementary filter of the two: the rate integrated between frames, pulled
 toward the matrices' angle with time constant ``tau_s``. So the matrices set the
 angle at low frequencies (no drift from a bias left in the gyro) and the gyro at
 high ones (ORIENT8's 0.45° steps, and the matrix's own noise, never reach the
@@ -48,7 +49,6 @@ class AngleFusion:
         self.theta_rad = math.nan
         self.innovation_rad = 0.0  # the matrices' angle less the prediction, last frame
         self._t_us: int | None = None
-        self._omega = 0.0
 
     def reset(self) -> None:
         """Forget the past: the next frame's matrices set the angle."""
@@ -56,15 +56,18 @@ class AngleFusion:
 
     def update(self, t_us: int, theta_matrix_rad: float, omega_rad_s: float) -> float:
         """One frame: its MCU time, the angle of its matrix, the rate about the axis.
-        The rate is integrated by the trapezoid between this frame and the last, both
-        samples of the same gyro, so a steady acceleration adds no lag."""
+        The rate is the interval's since the last frame, so the angle moves by it
+        times the interval: the turn the device's own matrices made. (A trapezoid of
+        two frames' rates would take the rate for the sample's: on the reference
+        firmware, whose matrix integrates each reading over the interval before it,
+        that put the fused angle 1.2° behind its matrices in a 900 °/s step.)"""
         last = self._t_us
         dt_s = math.inf if last is None else ((t_us - last) % US_WRAP) / 1e6
-        self._t_us, omega_before, self._omega = t_us, self._omega, omega_rad_s
+        self._t_us = t_us
         if dt_s > MAX_GAP_S or not math.isfinite(self.theta_rad):
             self.theta_rad, self.innovation_rad = theta_matrix_rad, 0.0
             return self.theta_rad
-        predicted = self.theta_rad + 0.5 * (omega_before + omega_rad_s) * dt_s
+        predicted = self.theta_rad + omega_rad_s * dt_s
         self.innovation_rad = _wrapped(theta_matrix_rad - predicted)
         gain = dt_s / (self.tau_s + dt_s)  # 0 for a repeated t_us: nothing new
         self.theta_rad = _wrapped(predicted + gain * self.innovation_rad)

@@ -69,6 +69,7 @@ class FaultCode(StrEnum):
     DEVICE_SENSOR = "device_sensor_fault"
     DEVICE_DISARMED = "device_disarmed"
     DEADLINES = "missed_deadlines"
+    RATE_MISMATCH = "rate_mismatch"  # the gyro's rate integrated parts from the matrices
 
 
 @dataclass(frozen=True, slots=True)

@@ -251,6 +251,11 @@ def _capture_gains(dyn: Dynamics, target: float, pole_rad_s: float) -> tuple[flo
     return k_theta, k_omega, k_u
 
 
+# The gyro's rate (docs/protocol.md) is its mean over the interval before the frame:
+# it lags the beam as a two-point slope does, half a period.
+GYRO_WINDOW = 2
+
+
 class LaggedRate:
     """The reference's rate as the measured rate sees it. The rate is a
     least-squares slope over the last ``window`` frames: it lags the beam by half

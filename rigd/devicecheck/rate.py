@@ -66,8 +66,8 @@ def turns(frames: list[Orientation]) -> list[tuple[np.ndarray, np.ndarray]]:
         if axis is None or angle < MOVING_RAD:
             continue
         dt = np.diff(t[a : b + 1])
-        # each frame's rate held from it to the next: the sample its matrix ends
-        integrated = (rates[a:b] * dt[:, None]).sum(axis=0)
+        # each frame's rate is the mean over the interval before it (docs/protocol.md)
+        integrated = (rates[a + 1 : b + 1] * dt[:, None]).sum(axis=0)
         out.append((axis * angle, integrated))
     return out
 

@@ -49,6 +49,7 @@ class ImuAttitude:
             t_apply(rows_of(mount), self.imu.r_rest) if cfg.lever_arm else None
         )
         self._w_before: Vec | None = None
+        self._w_sum, self._w_count = [0.0, 0.0, 0.0], 0  # the rates since the last frame
 
     def tick(self, stand: Rows, theta: float, omega: float, alpha: float, thrust: float) -> None:
         """One sample and one fusion step; ``stand`` is the stand's rotation in the
@@ -59,6 +60,9 @@ class ImuAttitude:
         self.q_before = self.fusion.q
         self.accel_g, self.gyro_rad_s = accel, gyro
         w = (gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2])
+        ws = self._w_sum
+        ws[0], ws[1], ws[2] = ws[0] + w[0], ws[1] + w[1], ws[2] + w[2]
+        self._w_count += 1
         if self.r_sensor is not None:
             accel = self._compensated(accel, w)
         self.fusion.update(w, accel, self.dt_s)
@@ -78,10 +82,16 @@ class ImuAttitude:
         return tuple(accel[i] - (a1[i] + a2[i]) / G_M_S2 for i in range(3))  # type: ignore[return-value]
 
     def rate(self) -> Vec:
-        """The last sample's rate, its bias estimate removed (rad/s, sensor axes):
-        what the fusion integrated, as the device sends it."""
-        g, b = self.gyro_rad_s, self.bias_estimate
-        return (g[0] - b[0], g[1] - b[1], g[2] - b[2])
+        """The mean rate since the last frame, its bias estimate removed (rad/s,
+        sensor axes): what the fusion integrated over the frame's interval, as the
+        device sends it (a device fusing faster than it sends averages, as PX4's
+        delta angles do); the last sample's if none came since."""
+        n, ws = self._w_count, self._w_sum
+        if n == 0:
+            g, b = self.gyro_rad_s, self.bias_estimate
+            return (g[0] - b[0], g[1] - b[1], g[2] - b[2])
+        self._w_sum, self._w_count = [0.0, 0.0, 0.0], 0
+        return (ws[0] / n, ws[1] / n, ws[2] / n)
 
     def matrix(self, share: float = 1.0) -> Mat3:
         """The fusion's sensor → world, as the device sends it: ``share`` of the way

@@ -97,7 +97,7 @@ class SimDevice:
         self.soft = SoftLoop(cfg.timing, np.random.default_rng(cfg.seed + 0x50F7))
         self._frame_at_ns = self.soft.sample_ns(self._next_frame_ns)
         self._theta_before = 0.0  # the beam at the tick before (a sample between ticks)
-        self._omega_before = 0.0
+        self._rate_from: tuple[float, int] | None = None  # (θ, device ns) at the last frame
         self._next_status_ns = round(NS / cfg.status_rate_hz)
         self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
         self._stuck: list[int] | None = None  # the raw matrix of a stuck sensor
@@ -167,7 +167,6 @@ class SimDevice:
             self.armed, self.throttle, self.watchdog_flag = False, 0, True
         self.plant.gravity_scale = math.cos(f.tip_rad(t_s))
         omega_before, self._theta_before = self.plant.s.omega, self.plant.s.theta
-        self._omega_before = omega_before
         self.plant.step(self.throttle / THROTTLE_FULL if self.armed else 0.0, STEP_NS / NS)
         if f.pushing(t_s):
             self._push()
@@ -198,10 +197,12 @@ class SimDevice:
                 self._emit(out, frame, self._host_ns(at))
 
     def _push(self) -> None:
-        """A hand moves the beam up at a fixed rate, whatever the thrust, to the stop."""
+        """A hand moves the beam up at a fixed rate, whatever the thrust, to the stop:
+        from where the tick began (the plant's own step already moved it; adding the
+        hand's on top flew it at twice its rate, while the gyro read the hand's)."""
         s, stop = self.plant.s, math.radians(self.cfg.plant.stop_deg)
         rate = math.radians(self.faults.push_deg_s)
-        s.theta = min(stop, s.theta + rate * STEP_NS / NS)
+        s.theta = min(stop, self._theta_before + rate * STEP_NS / NS)
         s.omega = rate if s.theta < stop else 0.0
 
     def _emit(self, out: list[tuple[int, bytes]], frame: bytes, sent_ns: int | None = None) -> None:
@@ -281,6 +282,11 @@ class SimDevice:
             rows, s.theta, s.omega, alpha, curve(self.cfg.plant.thrust_k or None, s.u_motor)
         )
 
+    @property
+    def device_ns(self) -> int:
+        """The device's own clock (its frames' ``t_us`` is this in µs, wrapped)."""
+        return self._dev_ns
+
     def true_matrix(self, t_s: float, theta: float | None = None) -> Mat3:
         """Sensor→world rotation at time ``t_s`` (the beam at ``theta``, else where it
         is): the true attitude, with the ideal device's heading drift."""
@@ -316,20 +322,22 @@ class SimDevice:
         if f.active(f.stick_at_s, t_s):  # the content sticks; the timestamps do not
             self._stuck = self._stuck or raw
             raw = self._stuck
-        rate = self._rate_counts(share) if self.cfg.send_rate else None
+        rate = self._rate_counts(theta, at_ns) if self.cfg.send_rate else None
         return encode_orientation(seq, at_ns // 1000, raw, self.frame_type, rate)
 
-    def _rate_counts(self, share: float) -> tuple[int, int, int]:
-        """The rate the frame carries (sensor axes): the IMU's, bias estimate
-        removed; the ideal device's, the beam's own about the bearing plus the
-        gyro's white noise through its filter (the heading drift is the fusion's,
-        not a motion a gyro sees)."""
+    def _rate_counts(self, theta: float, at_ns: int) -> tuple[int, int, int]:
+        """The rate the frame carries (sensor axes), the mean over the interval since
+        the last frame (docs/protocol.md): the IMU's, its bias estimate removed; the
+        ideal device's, the beam's own turn about the bearing over the interval plus
+        the gyro's white noise through its filter (the heading drift is the
+        fusion's, not a motion a gyro sees)."""
+        last, self._rate_from = self._rate_from, (theta, at_ns)
         if self.imu is not None:
             w = self.imu.rate()
         else:
-            omega = self.plant.s.omega
-            if share < 1.0:
-                omega = self._omega_before + share * (omega - self._omega_before)
+            omega = 0.0
+            if last is not None and at_ns > last[1]:
+                omega = (theta - last[0]) / ((at_ns - last[1]) / NS)
             a = self.mount.T @ self.axis_world * omega
             sigma = math.radians(self.cfg.imu.gyro_noise_dps_rthz) * math.sqrt(self.cfg.imu.dlpf_hz)
             n = self.rng.normal(scale=sigma, size=3)

@@ -55,7 +55,7 @@ class _LoopState:
     sensed: Arr  # the angle the device's sensor reports (the beam's, lagged)
     rates: Arr  # (w + delay, N): with the gyro, the rate each of the last periods saw
     latest_rate: Arr  # the latest frame's gyro rate
-    sensed_rate: Arr  # the rate the device's gyro reports (the beam's, lagged)
+    frame_true: Arr  # with the gyro: the sensed angle at the latest frame
     fused: Arr  # with the gyro: the fused angle, as of the latest frame
 
 
@@ -100,7 +100,7 @@ class BatchRun:
             np.full(n, theta0),
             np.zeros((w + loop.delay_frames, *n)),
             np.zeros(n),
-            np.zeros(n),
+            np.full(n, theta0),
             np.full(n, theta0),
         )
         self.fusion_k = fusion_gain(loop)
@@ -216,14 +216,12 @@ class BatchRun:
         s, loop = self.s, self.loop
         dt = self.dt_loop / loop.substeps
         for _ in range(loop.substeps):
-            before, omega_before = s.theta, s.omega
+            before = s.theta
             s.theta, s.omega, s.u_m = step_plant(
                 self.plant, s.theta, s.omega, s.u_m, u, self.decay_half, dt
             )
             if self.lag is not None:
                 s.sensed = lagged(s.sensed, before, s.theta, *self.lag)
-                if loop.gyro:  # the same sensor's low-pass on the gyro
-                    s.sensed_rate = lagged(s.sensed_rate, omega_before, s.omega, *self.lag)
         self.frame_clock += loop.frame_rate_hz / loop.rate_hz
         if self.frame_clock >= 1.0 - 1e-9:  # a new frame this period (the newest of any)
             self.frame_clock -= int(self.frame_clock + 1e-9)
@@ -231,22 +229,25 @@ class BatchRun:
             true = s.theta if self.lag is None else s.sensed
             s.latest = sense(true, loop, self.rng, self.noise_block, exact)
             if loop.gyro:
-                self._fuse(s.omega if self.lag is None else s.sensed_rate, exact)
+                self._fuse(true, exact)
         s.window[:-1] = s.window[1:]  # the oldest period out (numpy copies the overlap)
         s.window[-1] = s.latest
         if loop.gyro:
             s.rates[:-1] = s.rates[1:]
             s.rates[-1] = s.latest_rate
 
-    def _fuse(self, rate_true: Arr, exact: Arr | None) -> None:
-        """The frame's gyro rate (in the frame's counts; exact where ``exact``) and
-        the fused angle, as rigd.core.fusion makes it from the matrix's (s.latest)."""
+    def _fuse(self, true: Arr, exact: Arr | None) -> None:
+        """The frame's gyro rate, the sensed angle's mean rate since the last frame (in
+        the frame's counts; exact where ``exact``), and the fused angle, as
+        rigd.core.fusion makes it from the matrix's (s.latest)."""
         s = self.s
+        dt = 1.0 / self.loop.frame_rate_hz
+        rate_true = (true - s.frame_true) / dt
+        s.frame_true = true
         rate = np.round(rate_true / RATE_STEP) * RATE_STEP
         if exact is not None:
             rate = np.where(exact, rate_true, rate)
-        dt = 1.0 / self.loop.frame_rate_hz
-        predicted = s.fused + 0.5 * (s.latest_rate + rate) * dt
+        predicted = s.fused + rate * dt
         s.fused = predicted + self.fusion_k * (s.latest - predicted)
         s.latest, s.latest_rate = s.fused, rate
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from rigd.config import TrajectoryConfig
 from rigd.core.beam import curve
-from rigd.core.trajectory import Dynamics, LaggedRate, Reference
+from rigd.core.trajectory import GYRO_WINDOW, Dynamics, LaggedRate, Reference
 from rigd.tune.batch import Arr, LoopSpec, RefTrace
 
 
@@ -31,7 +31,7 @@ def reference_trace(
     steps = round(duration_s * loop.rate_hz)
     ref = Reference(dyn, cfg)
     ref.start(theta0, 0.0, 0.0)
-    seen = LaggedRate(1 if loop.gyro else loop.rate_window)  # the gyro's rate: no lag
+    seen = LaggedRate(GYRO_WINDOW if loop.gyro else loop.rate_window)
     theta, omega, ff = np.empty(steps), np.empty(steps), np.empty(steps)
     aimed: float | None = None
     for k in range(steps):

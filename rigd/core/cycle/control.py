@@ -19,7 +19,7 @@ from rigd.core.records import SetpointEvent
 from rigd.core.restbrake import RestBrake
 from rigd.core.safety import State
 from rigd.core.setpoint import Ramp, SetpointProfile
-from rigd.core.trajectory import Dynamics, LaggedRate, Reference
+from rigd.core.trajectory import GYRO_WINDOW, Dynamics, LaggedRate, Reference
 from rigd.units import NS
 
 
@@ -38,6 +38,8 @@ class Controller:
         self._tracking = False  # the reference is flying this cycle (RUN, not resting)
         self._ref_live = False  # the reference's state is the beam's (started since)
         self._omega_ref_seen = LaggedRate(c.rate_window_frames)
+        # the gyro's rate is the mean over the frame's interval: half a period late
+        self._omega_ref_gyro = LaggedRate(GYRO_WINDOW)
         self.omega_ref: float | None = None
         self._theta_ref = 0.0
         # Where a reference starts: out of the lift, the beam's own rate (it is
@@ -198,13 +200,14 @@ class Controller:
             ref.start(est.theta, omega, self.u)
             ref.aim(target)
             self._omega_ref_seen.clear()
+            self._omega_ref_gyro.clear()
             self._ref_live, self._from_lift = True, False
         # The beam now against the reference now; then the reference steps on.
         self._theta_ref = ref.theta
         # the fit lags the beam by half its window, and sees the reference as it was;
-        # the gyro's rate is the sample's own
-        lagged = self._omega_ref_seen.push(ref.omega)
-        self.omega_ref = ref.omega if est.gyro else lagged
+        # the gyro's rate by half a period (the interval's mean)
+        fit, gyro = self._omega_ref_seen.push(ref.omega), self._omega_ref_gyro.push(ref.omega)
+        self.omega_ref = gyro if est.gyro else fit
         point = ref.step(dt_s)
         self.ramp.reset(self._theta_ref)  # a hand-back to the ramp starts here
         # The pilot commands a throttle (its model has the curve); the PID adds thrust.

@@ -212,14 +212,33 @@ class Monitors:
                     "median_of_frames": cfg.tilt_debounce_frames,
                 },
             )
-        theta_deg = math.degrees(t.est.theta)
+        # the limit on the matrices' own angle: the measurement, whatever the fusion says
+        theta_deg = math.degrees(t.est.theta_matrix)
         if abs(theta_deg) > cfg.max_angle_deg:
             return Fault(
                 FaultCode.OVER_ANGLE,
                 "beam angle beyond the maximum",
                 {"theta_deg": round(theta_deg, 3), "max_deg": cfg.max_angle_deg},
             )
-        return None
+        return self._rate_mismatch(t.est.theta, t.est.theta_matrix) if t.est.gyro else None
+
+    def _rate_mismatch(self, fused_rad: float, matrix_rad: float) -> Fault | None:
+        """The angle flown (the gyro's rate integrated, pulled toward the matrices')
+        far from the matrices' own: a rate of the wrong sign or scale, or one about
+        other axes, which would fly the PID on a beam that is not there."""
+        apart_deg = math.degrees(abs(fused_rad - matrix_rad))
+        limit_deg = self.safety.rate_mismatch_deg
+        if apart_deg <= limit_deg:
+            return None
+        return Fault(
+            FaultCode.RATE_MISMATCH,
+            "the gyro's rate disagrees with the matrices",
+            {
+                "fused_deg": round(math.degrees(fused_rad), 3),
+                "matrix_deg": round(math.degrees(matrix_rad), 3),
+                "limit_deg": limit_deg,
+            },
+        )
 
     def _deadlines(self, inp: CycleInput, u: float) -> Fault | None:
         if self.per.late_streak < self.safety.late_streak:
