@@ -1,7 +1,9 @@
 """How long one cycle takes, on the in-process simulated rig: warm, and cold.
 
 Plain command, not a test: `python bench/cycle_cost.py` (`--modes`: only the
-pid mode against the trajectory mode, on the same steps, into the same file). Prints the median and
+pid mode against the trajectory mode, on the same steps, into the same file;
+`--rate`: only a device sending its rate, flown on the fit against the gyro).
+Prints the median and
 p99 of `Runner.tick` (the whole cycle: command, record, hand-off to an
 in-memory sink) over a 20 s run (4000 cycles), for five repeats, and writes
 bench/results/cycle_cost.json.
@@ -107,14 +109,38 @@ def modes() -> dict[str, object]:
     }
 
 
+def _rate_config(source: str) -> RigConfig:
+    sections = {"control": {"profile": STEPS, "rate_source": source}, "sim": {"send_rate": True}}
+    return RigConfig.model_validate(sections)
+
+
+def rate_sources() -> dict[str, object]:
+    """The same device (sending its rate) flown on the fit and on the gyro, the pid
+    mode, the same steps, interleaved 5 times."""
+    runs: dict[str, list[dict[str, float]]] = {"fit": [], "gyro": []}
+    for _ in range(5):
+        for source in runs:
+            runs[source].append(_stats(one_run(20.0, _rate_config(source))))
+    med = {m: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for m, rs in runs.items()}
+    return {
+        "what": "Runner.tick, warm, 4000 cycles with a step every 2 s (90/30 deg), a device "
+        "sending its rate flown on the fit and on the gyro, 5 runs interleaved",
+        "median_of_runs": med,
+        "ratio_p50": med["gyro"]["p50_us"] / med["fit"]["p50_us"],
+        "ratio_p99": med["gyro"]["p99_us"] / med["fit"]["p99_us"],
+        "runs": runs,
+    }
+
+
 def main() -> None:
     out = Path(__file__).parent / "results" / "cycle_cost.json"
-    if "--modes" in sys.argv:  # only the modes' comparison, into the same file
-        result = json.loads(out.read_text())
-        result["modes"] = modes()
-        out.write_text(json.dumps(result, indent=2) + "\n")
-        print(json.dumps({k: v for k, v in result["modes"].items() if k != "runs"}, indent=2))
-        return
+    for flag, key, part in (("--modes", "modes", modes), ("--rate", "rate", rate_sources)):
+        if flag in sys.argv:  # only this comparison, into the same file
+            result = json.loads(out.read_text())
+            result[key] = part()
+            out.write_text(json.dumps(result, indent=2) + "\n")
+            print(json.dumps({k: v for k, v in result[key].items() if k != "runs"}, indent=2))
+            return
     runs = [_stats(one_run()) for _ in range(5)]
     period_s = 1.0 / RigConfig().loop.rate_hz
     pairs = []
@@ -135,6 +161,7 @@ def main() -> None:
         },
     }
     result["modes"] = modes()
+    result["rate"] = rate_sources()
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result["median_of_runs"], indent=2))
     print(json.dumps({k: v for k, v in result["command_warm_cold"].items() if k != "pairs"}))
