@@ -209,3 +209,16 @@ def test_a_gyro_of_the_wrong_sign_or_scale_faults_rate_mismatch(scale: float) ->
     assert abs(values["fused_deg"] - values["matrix_deg"]) > 5.0
     at = faults[0]["cycle"]
     assert sink.cycles[at]["u"] == 0.0 and not sink.cycles[at]["arm"]
+
+
+@pytest.mark.parametrize("plan", [FaultPlan(freeze_at_s=5.0), FaultPlan(stick_at_s=5.0)])
+def test_a_frozen_or_stuck_gyro_device_faults_frozen_and_keeps_its_rate(plan: FaultPlan) -> None:
+    """A sensor that freezes (or sticks) repeats its whole reading, the gyro's rate
+    too: the frames keep their rate (no fallback to the fit, no notice of it), and
+    the rig faults `frozen_sensor` as a device without a rate does."""
+    cfg = RigConfig.model_validate({"sim": {"send_rate": True}})
+    sink = MemorySink()
+    run_virtual(cfg, 12.0, plan, sink)
+    assert [e["code"] for e in sink.events if e["kind"] == "fault"] == [FaultCode.FROZEN]
+    notices = [e["message"] for e in sink.events if e["kind"] == "notice"]
+    assert not any("stopped" in m for m in notices), notices

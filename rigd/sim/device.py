@@ -39,6 +39,7 @@ from rigd.sim.timing import SoftLoop
 from rigd.units import NS
 
 STEP_NS = 1_000_000  # plant integration step: 1 kHz
+RateCounts = tuple[int, int, int]  # a frame's rate, RATE_SCALE counts about x, y, z
 UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -99,8 +100,9 @@ class SimDevice:
         self._theta_before = 0.0  # the beam at the tick before (a sample between ticks)
         self._rate_from: tuple[float, int] | None = None  # (θ, device ns) at the last frame
         self._next_status_ns = round(NS / cfg.status_rate_hz)
-        self._frozen: tuple[int, list[int]] | None = None  # (t_us, raw) of a frozen sensor
-        self._stuck: list[int] | None = None  # the raw matrix of a stuck sensor
+        # (t_us, raw, rate) of a frozen sensor; (raw, rate) of a stuck one
+        self._frozen: tuple[int, list[int], RateCounts | None] | None = None
+        self._stuck: tuple[list[int], RateCounts | None] | None = None
         self._invalid_left = self.faults.invalid_frames
         # Every frame as it was before any corruption, and the true beam angle at each
         # orientation frame (MCU µs, degrees), when a test asks for them.
@@ -308,7 +310,8 @@ class SimDevice:
         if self.trace is not None:
             self.trace.append((at_ns // 1000, math.degrees(theta)))
         if self._frozen is not None:  # the link still works; clock and content do not
-            return encode_orientation(seq, self._frozen[0], self._frozen[1], self.frame_type)
+            t_us, raw, rate = self._frozen
+            return encode_orientation(seq, t_us, raw, self.frame_type, rate)
         m = self.true_matrix(t_s, theta) if self.imu is None else self.imu.matrix(share)
         if f.active(f.invalid_at_s, t_s) and self._invalid_left > 0:
             self._invalid_left -= 1
@@ -317,15 +320,15 @@ class SimDevice:
             m = m + self.rng.normal(scale=self.cfg.noise, size=(3, 3))
         scale, lim = (127.0, 127) if self.frame_type is FrameType.ORIENT8 else (16384.0, 32767)
         raw = np.clip(np.rint(m * scale), -lim, lim).astype(int).ravel().tolist()
-        if f.active(f.freeze_at_s, t_s):
-            self._frozen = (at_ns // 1000, raw)
-        if f.active(f.stick_at_s, t_s):  # the content sticks; the timestamps do not
-            self._stuck = self._stuck or raw
-            raw = self._stuck
         rate = self._rate_counts(theta, at_ns) if self.cfg.send_rate else None
+        if f.active(f.freeze_at_s, t_s):  # the whole reading freezes, the gyro's too
+            self._frozen = (at_ns // 1000, raw, rate)
+        if f.active(f.stick_at_s, t_s):  # the content sticks; the timestamps do not
+            self._stuck = self._stuck or (raw, rate)
+            raw, rate = self._stuck
         return encode_orientation(seq, at_ns // 1000, raw, self.frame_type, rate)
 
-    def _rate_counts(self, theta: float, at_ns: int) -> tuple[int, int, int]:
+    def _rate_counts(self, theta: float, at_ns: int) -> RateCounts:
         """The rate the frame carries (sensor axes), the mean over the interval since
         the last frame (docs/protocol.md): the IMU's, its bias estimate removed; the
         ideal device's, the beam's own turn about the bearing over the interval plus
