@@ -92,21 +92,30 @@ def _stats(costs: list[float]) -> dict[str, float]:
     }
 
 
-def modes() -> dict[str, object]:
-    """The pid and the trajectory mode, the same steps, interleaved 5 times."""
-    runs: dict[str, list[dict[str, float]]] = {"pid": [], "trajectory": []}
+def _interleaved(configs: dict[str, RigConfig], what: str) -> dict[str, object]:
+    """Each config's run, interleaved 5 times; medians and the second's ratio to the first."""
+    runs: dict[str, list[dict[str, float]]] = {name: [] for name in configs}
     for _ in range(5):
-        for mode in runs:
-            runs[mode].append(_stats(one_run(20.0, _mode_config(mode))))
+        for name, cfg in configs.items():
+            runs[name].append(_stats(one_run(20.0, cfg)))
     med = {m: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for m, rs in runs.items()}
+    first, second = (med[name] for name in configs)
     return {
-        "what": "Runner.tick, warm, 4000 cycles with a step every 2 s (90/30 deg), "
-        "each mode 5 runs interleaved",
+        "what": what,
         "median_of_runs": med,
-        "ratio_p50": med["trajectory"]["p50_us"] / med["pid"]["p50_us"],
-        "ratio_p99": med["trajectory"]["p99_us"] / med["pid"]["p99_us"],
+        "ratio_p50": second["p50_us"] / first["p50_us"],
+        "ratio_p99": second["p99_us"] / first["p99_us"],
         "runs": runs,
     }
+
+
+def modes() -> dict[str, object]:
+    """The pid and the trajectory mode, the same steps, interleaved 5 times."""
+    return _interleaved(
+        {mode: _mode_config(mode) for mode in ("pid", "trajectory")},
+        "Runner.tick, warm, 4000 cycles with a step every 2 s (90/30 deg), "
+        "each mode 5 runs interleaved",
+    )
 
 
 def _rate_config(source: str) -> RigConfig:
@@ -117,19 +126,11 @@ def _rate_config(source: str) -> RigConfig:
 def rate_sources() -> dict[str, object]:
     """The same device (sending its rate) flown on the fit and on the gyro, the pid
     mode, the same steps, interleaved 5 times."""
-    runs: dict[str, list[dict[str, float]]] = {"fit": [], "gyro": []}
-    for _ in range(5):
-        for source in runs:
-            runs[source].append(_stats(one_run(20.0, _rate_config(source))))
-    med = {m: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for m, rs in runs.items()}
-    return {
-        "what": "Runner.tick, warm, 4000 cycles with a step every 2 s (90/30 deg), a device "
+    return _interleaved(
+        {source: _rate_config(source) for source in ("fit", "gyro")},
+        "Runner.tick, warm, 4000 cycles with a step every 2 s (90/30 deg), a device "
         "sending its rate flown on the fit and on the gyro, 5 runs interleaved",
-        "median_of_runs": med,
-        "ratio_p50": med["gyro"]["p50_us"] / med["fit"]["p50_us"],
-        "ratio_p99": med["gyro"]["p99_us"] / med["fit"]["p99_us"],
-        "runs": runs,
-    }
+    )
 
 
 def main() -> None:
