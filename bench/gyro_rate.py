@@ -33,14 +33,14 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(HERE))
 
+from population_pty import fly_step  # noqa: E402
 from ptykit import device, rigd, sim  # noqa: E402
 
 from logcheck import only_log, read_log, read_trace  # noqa: E402
-from rigd.replay.steps import StepTracker  # noqa: E402
+from rigd.replay.disturbances import DisturbanceTracker  # noqa: E402
 
-BAND_DEG = 0.02 * 90.0  # the hold's 2 % band (rigd.replay.disturbances)
-QUIET_S = 0.5  # back inside for this long: recovered
 PUSH = ["--push-at", "8", "--push-for", "0.1"]
 
 
@@ -82,48 +82,21 @@ def _fly(toml: Path, kind: str, sim_flags: list[str], daemon_args: list[str]) ->
     return {"exit": r.returncode, "log": log, "true": read_trace(trace)}
 
 
-def _step(run: dict[str, Any]) -> dict[str, Any]:
-    """The 0→90° step on the true angle, from the step's frame to the landing."""
-    log = run["log"]
-    stepped = [
-        e for e in log.events if e["kind"] == "setpoint" and abs(e["target"] - math.pi / 2) < 1e-9
-    ]
-    t_step = stepped[0]["t"]
-    frame_us = next(c["frame_us"] for c in log.cycles if c["t"] >= t_step)
-    end_us = [c["frame_us"] for c in log.cycles if c["state"] == "RUN"][-1]
-    true = [(t, deg) for t, deg in run["true"] if frame_us <= t <= end_us]
-    tracker = StepTracker(true[0][0] / 1e6, math.radians(true[0][1]), math.pi / 2)
-    for t_us, deg in true:
-        tracker.add(t_us / 1e6, math.radians(deg))
-    m = tracker.metrics()
-    out = {k: m[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct")}
-    out["faults"] = [e["code"] for e in log.faults()]
-    return out
-
-
 def _push(run: dict[str, Any]) -> dict[str, Any]:
-    """The push on the true angle, as rigd.replay.disturbances measures one: from the
-    first sample out of the 2 % band to the first of a return that stays in for
-    QUIET_S; its peak the largest deviation from 90°."""
-    held = [(t / 1e6, deg - 90.0) for t, deg in run["true"] if t / 1e6 > 7.0]
-    out_at = next(t for t, dev in held if abs(dev) > BAND_DEG)
-    peak, back_at, last_out = 0.0, None, out_at
-    for t, dev in held:
-        if t < out_at:
-            continue
-        peak = dev if abs(dev) > abs(peak) else peak
-        if abs(dev) > BAND_DEG:
-            last_out, back_at = t, None
-        elif back_at is None:
-            back_at = t
-        elif t - back_at >= QUIET_S:
+    """The push on the true angle, as `rigd replay` measures a disturbance while
+    holding 90° (rigd.replay.disturbances), from 7 s of the device's time on."""
+    tracker = DisturbanceTracker()
+    for t_us, deg in run["true"]:
+        if t_us / 1e6 > 7.0:
+            tracker.add(t_us / 1e6, math.radians(deg), math.pi / 2, True, math.pi / 2)
+        if tracker.found:
             break
-    assert back_at is not None, "never back in the band"
+    (d,) = tracker.found
+    assert d["recovery_s"] is not None, "never back in the band"
     return {
-        "peak_deg": round(peak, 3),
-        "recovery_s": round(back_at - out_at, 4),
+        "peak_deg": round(d["peak_deviation_deg"], 3),
+        "recovery_s": round(d["recovery_s"], 4),
         "faults": [e["code"] for e in run["log"].faults()],
-        "last_out_s": round(last_out - out_at, 4),
     }
 
 
@@ -166,9 +139,8 @@ def main() -> None:
                         r"(?ms)^\[control\.trajectory\][^\n]*\n.*?(?=^\[|\Z)", "", toml.read_text()
                     )
                     toml.write_text(text + extra[source])
-                steps.append(
-                    {"seed": seed, **_step(_fly(toml, "experiment step-from-rest", [], []))}
-                )
+                step = fly_step(toml)  # population_pty's: the step on the true angle
+                steps.append({"seed": seed, **step["flown"], "faults": step["faults"]})
                 toml = _config("sim-tuned.toml", source, seed, tmp)
                 run = _fly(toml, "", PUSH, ["--duration", "14"])
                 pushes.append({"seed": seed, **_push(run)})

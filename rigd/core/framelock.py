@@ -26,10 +26,10 @@ import math
 from collections import deque
 from typing import NamedTuple
 
+from rigd.core.protocol import US_WRAP, us_elapsed
 from rigd.core.records import LockStats
 from rigd.units import NS
 
-_U32 = 1 << 32
 MAX_COAST_PERIODS = 50  # the longest gap in the frames coasted over, not restarted on
 LOCK_AFTER = 50  # frames within the tolerance before the lock is trusted
 UNLOCK_AFTER = 20  # consecutive frames off the prediction that unlock it
@@ -122,11 +122,11 @@ class FrameLock:
         time the frame was due at) moves on by as many. 0 or too many: restart."""
         nominal_us = self.nominal_ns / 1000
         if seq is None or self._last_seq is None:
-            periods = round(((t_us - self._due_us) % _U32) / nominal_us)
+            periods = round(us_elapsed(t_us, self._due_us) / nominal_us)
         else:
             periods = (seq - self._last_seq) % 256
-        self._due_us = (self._due_us + periods * nominal_us) % _U32
-        late_us = (t_us - self._due_us + _U32 // 2) % _U32 - _U32 // 2
+        self._due_us = (self._due_us + periods * nominal_us) % US_WRAP
+        late_us = us_elapsed(t_us + US_WRAP // 2, self._due_us) - US_WRAP // 2
         if abs(late_us) > MAX_LATE_US:  # not this run's device (a reboot, garbage)
             return 0
         if late_us < 0:  # sooner than the schedule: the schedule was late-biased

@@ -18,7 +18,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-US_WRAP = 1 << 32  # the frames' t_us is a uint32 count of µs
+from rigd.core.protocol import us_elapsed
+
 # A gap longer than this between two frames (a stall, the device restarting) is
 # not integrated across: the angle restarts from the matrices'.
 MAX_GAP_S = 0.1
@@ -34,6 +35,12 @@ def axis_rate(rate_rad_s: Sequence[float], axis_sensor: Sequence[float]) -> floa
         + rate_rad_s[1] * axis_sensor[1]
         + rate_rad_s[2] * axis_sensor[2]
     )
+
+
+def correction_gain(dt_s: float, tau_s: float) -> float:
+    """The weight of a frame's matrix angle ``dt_s`` after the last: a first-order
+    pull toward it with time constant ``tau_s`` (0 for a repeated t_us)."""
+    return dt_s / (tau_s + dt_s)
 
 
 def _wrapped(angle_rad: float) -> float:
@@ -62,13 +69,13 @@ class AngleFusion:
         firmware, whose matrix integrates each reading over the interval before it,
         that put the fused angle 1.2° behind its matrices in a 900 °/s step.)"""
         last = self._t_us
-        dt_s = math.inf if last is None else ((t_us - last) % US_WRAP) / 1e6
+        dt_s = math.inf if last is None else us_elapsed(t_us, last) / 1e6
         self._t_us = t_us
         if dt_s > MAX_GAP_S or not math.isfinite(self.theta_rad):
             self.theta_rad, self.innovation_rad = theta_matrix_rad, 0.0
             return self.theta_rad
         predicted = self.theta_rad + omega_rad_s * dt_s
         self.innovation_rad = _wrapped(theta_matrix_rad - predicted)
-        gain = dt_s / (self.tau_s + dt_s)  # 0 for a repeated t_us: nothing new
+        gain = correction_gain(dt_s, self.tau_s)
         self.theta_rad = _wrapped(predicted + gain * self.innovation_rad)
         return self.theta_rad

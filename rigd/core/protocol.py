@@ -65,6 +65,14 @@ PC_TO_MCU: Final = frozenset({FrameType.COMMAND})
 
 ORIENT8_SCALE: Final = 127.0
 ORIENT16_SCALE: Final = 16384.0
+US_WRAP: Final = 1 << 32  # the frames' t_us: a uint32 count of µs, wrapping every 71.6 min
+
+
+def us_elapsed(t_us: float, since_us: float) -> float:
+    """µs from ``since_us`` to ``t_us`` on the device's wrapping clock (0 … 2³²)."""
+    return (t_us - since_us) % US_WRAP
+
+
 RATE_SCALE: Final = 500.0  # LSB per rad/s: 2 mrad/s a count, ±65.5 rad/s
 THROTTLE_FULL: Final = 10000
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import orjson
 
+from rigd.core.protocol import us_elapsed
 from rigd.identify.freeswing import Swing
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
@@ -15,7 +16,7 @@ def _unwrapped_s(mcu_us: int, previous_s: float | None) -> float:
     if previous_s is None:
         return mcu_us * 1e-6
     prev_us = round(previous_s * 1e6)
-    return (prev_us + ((mcu_us - prev_us) & 0xFFFFFFFF)) * 1e-6
+    return (prev_us + us_elapsed(mcu_us, prev_us)) * 1e-6
 
 
 def free_swing(path: Source) -> Swing:

@@ -29,6 +29,7 @@ from scipy.optimize import least_squares
 
 from rigd.config import ModelConfig
 from rigd.core.beam import lag_terms, lagged
+from rigd.devicecheck.clock import mcu_seconds
 from rigd.identify._errors import inflation
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.mcapscan import McapScan
@@ -107,9 +108,7 @@ def _frame_clock(cycles: list[dict[str, Any]]) -> float:
             c["t_frame"] = c["t"] - c["frame_age"]
         return 0.0
     arrival = np.array([c["t"] - c["frame_age"] for c in have])
-    mcu_us = np.array([c["frame_us"] for c in have], dtype=np.float64)
-    wraps = np.cumsum(np.r_[0.0, np.diff(mcu_us) < -(2.0**31)])  # a uint32 µs counter
-    mcu_s = (mcu_us + wraps * 2.0**32) * 1e-6
+    mcu_s = mcu_seconds([c["frame_us"] for c in have])
     drift, offset = np.polyfit(mcu_s - mcu_s[0], arrival, 1)
     wait = arrival - (offset + drift * (mcu_s - mcu_s[0]))
     earliest, latest = np.quantile(wait, [0.01, 0.99])

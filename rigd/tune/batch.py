@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rigd.core.beam import Beam, step
+from rigd.core.fusion import correction_gain
 from rigd.core.protocol import RATE_SCALE
 
 RATE_STEP = 1.0 / RATE_SCALE  # rad/s: one count of the frames' rate
@@ -129,10 +130,9 @@ def step_plant(
 
 
 def fusion_gain(loop: LoopSpec) -> float:
-    """The complementary filter's weight on each frame's matrix angle
-    (rigd.core.fusion: dt / (τ + dt))."""
-    dt = 1.0 / loop.frame_rate_hz
-    return dt / (loop.fusion_tau_s + dt)
+    """The complementary filter's weight on each frame's matrix angle, frames
+    1/frame_rate_hz apart (rigd.core.fusion)."""
+    return correction_gain(1.0 / loop.frame_rate_hz, loop.fusion_tau_s)
 
 
 def output_noise(gains: Gains, loop: LoopSpec, slope_w: Arr, alpha: Arr) -> Arr:

@@ -56,7 +56,6 @@ class _LoopState:
     rates: Arr  # (w + delay, N): with the gyro, the rate each of the last periods saw
     latest_rate: Arr  # the latest frame's gyro rate
     frame_true: Arr  # with the gyro: the sensed angle at the latest frame
-    fused: Arr  # with the gyro: the fused angle, as of the latest frame
 
 
 class BatchRun:
@@ -100,7 +99,6 @@ class BatchRun:
             np.full(n, theta0),
             np.zeros((w + loop.delay_frames, *n)),
             np.zeros(n),
-            np.full(n, theta0),
             np.full(n, theta0),
         )
         self.fusion_k = fusion_gain(loop)
@@ -227,19 +225,18 @@ class BatchRun:
             self.frame_clock -= int(self.frame_clock + 1e-9)
             exact = self.exact if self.has_exact else None
             true = s.theta if self.lag is None else s.sensed
-            s.latest = sense(true, loop, self.rng, self.noise_block, exact)
-            if loop.gyro:
-                self._fuse(true, exact)
+            matrix = sense(true, loop, self.rng, self.noise_block, exact)
+            s.latest = self._fused(true, matrix, exact) if loop.gyro else matrix
         s.window[:-1] = s.window[1:]  # the oldest period out (numpy copies the overlap)
         s.window[-1] = s.latest
         if loop.gyro:
             s.rates[:-1] = s.rates[1:]
             s.rates[-1] = s.latest_rate
 
-    def _fuse(self, true: Arr, exact: Arr | None) -> None:
+    def _fused(self, true: Arr, matrix: Arr, exact: Arr | None) -> Arr:
         """The frame's gyro rate, the sensed angle's mean rate since the last frame (in
-        the frame's counts; exact where ``exact``), and the fused angle, as
-        rigd.core.fusion makes it from the matrix's (s.latest)."""
+        the frame's counts; exact where ``exact``), kept; and the fused angle, as
+        rigd.core.fusion makes it from the last (s.latest) and the matrix's."""
         s = self.s
         dt = 1.0 / self.loop.frame_rate_hz
         rate_true = (true - s.frame_true) / dt
@@ -247,9 +244,9 @@ class BatchRun:
         rate = np.round(rate_true / RATE_STEP) * RATE_STEP
         if exact is not None:
             rate = np.where(exact, rate_true, rate)
-        predicted = s.fused + rate * dt
-        s.fused = predicted + self.fusion_k * (s.latest - predicted)
-        s.latest, s.latest_rate = s.fused, rate
+        s.latest_rate = rate
+        predicted = s.latest + rate * dt
+        return predicted + self.fusion_k * (matrix - predicted)
 
 
 def _clip(x: Arr, lo: Arr | float, hi: Arr | float) -> Arr:

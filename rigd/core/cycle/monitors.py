@@ -51,6 +51,7 @@ class Monitors:
             self._device,
             self._invalid,
             self._no_frames,
+            self._rate_source,
             self._frame_type,
             self._stale,
             self._frozen,
@@ -96,22 +97,25 @@ class Monitors:
 
     def _frame_type(self, inp: CycleInput, u: float) -> Refusal | None:
         """Before the first arm, the device changed its orientation frame type: the
-        calibration's frames were another resolution; start over with the new one.
-        And a config that flies on the gyro waits for a device that sends its rate."""
+        calibration's frames were another resolution; start over with the new one."""
         change = self.per.take_type_change()
-        if self.seq.armed_once:
-            return None
-        if self.per.rate_source == "gyro" and self.per.sends_rate is False:
-            return Refusal(
-                RefusalCode.NO_RATE,
-                "control.rate_source = gyro, but the device sends no rate",
-                {"frame_type": self.per.frame_type.upper()},
-            )
-        if change is None:
+        if change is None or self.seq.armed_once:
             return None
         was, now = change
         values: dict[str, float | int | str] = {"was": was, "now": now}
         return Refusal(RefusalCode.FRAME_TYPE_CHANGED, "the device changed its frame type", values)
+
+    def _rate_source(self, inp: CycleInput, u: float) -> Refusal | None:
+        """Before the first arm, a config that flies on the gyro waits for a device
+        that sends its rate."""
+        per = self.per
+        if self.seq.armed_once or per.rate_source != "gyro" or per.sends_rate is not False:
+            return None
+        return Refusal(
+            RefusalCode.NO_RATE,
+            "control.rate_source = gyro, but the device sends no rate",
+            {"frame_type": per.frame_type.upper()},
+        )
 
     def _device(self, inp: CycleInput, u: float) -> Fault | None:
         s = self.per.device_status
