@@ -48,8 +48,8 @@ def boot(imu: Imu) -> tuple[GyroBias, Mahony]:
     bias, fusion = GyroBias(), Mahony()
     while True:
         gyro, accel = imu.read(np.zeros(3))
-        if bias.add(*gyro):
-            fusion.align(*accel)
+        if bias.add(*gyro, *accel):
+            fusion.align(*bias.gravity)
             return bias, fusion
 
 
@@ -102,8 +102,9 @@ def test_the_bias_waits_for_the_sensor_to_be_still() -> None:
     bias = GyroBias(samples=50)
     rng = np.random.default_rng(0)
     for k in range(50):  # swinging: ±0.2 rad/s
-        assert not bias.add(0.2 * math.sin(k / 5), 0.0, 0.0)
+        assert not bias.add(0.2 * math.sin(k / 5), 0.0, 0.0, 0.0, 0.0, 9.8)
     assert bias.bias is None and bias.attempts == 1
-    done = [bias.add(*rng.normal(0.05, 0.001, 3)) for _ in range(50)]
+    done = [bias.add(*rng.normal(0.05, 0.001, 3), 0.1, 0.0, 9.8) for _ in range(50)]
     assert done[-1] and not any(done[:-1]) and bias.attempts == 2
     assert bias.bias == pytest.approx((0.05, 0.05, 0.05), abs=0.001)
+    assert bias.gravity == pytest.approx((0.1, 0.0, 9.8))

@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 
 import pytest
-from fwrig import Flight, Steps, fly_steps
+from fwrig import FirmwareDevice, Flight, Steps, fly_steps
 
 from conftest import ROOT
 from rigd.config import RigConfig, load
+from rigd.sim.virtual import frame_type_of
 
 TARGETS_DEG = [90.0, 30.0, 120.0]
 EACH_S = 2.0
@@ -46,23 +47,36 @@ def fly(frame_type: str, **board: object) -> Flight:
     return flight
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", range(1, 7))
 def test_the_firmware_keeps_the_true_angle_through_the_trajectory_modes_steps(seed: int) -> None:
     """ORIENT16 (its quantisation 0.003°, so what is left is the sensor path's): at
-    worst 1°, 0.3° rms through the steps, 0.2° while holding; the three seeds are
-    three mountings, noises and vibrations. Over seeds 1–6 (bench/firmware_motion.py):
-    worst 0.40–0.54°, rms 0.09–0.21°, holding 0.07–0.30° (seed 5's 0.30° is over
-    the bound, most of it rigd's calibrated axis; the firmware's own "up" is within
-    0.37° there; seeds 1–3 hold 0.07–0.17°)."""
+    worst 1°, 0.3° rms through the steps, 0.2° while holding; the six seeds are six
+    mountings, noises and vibrations (bench/firmware_motion.py: worst 0.37–0.45°,
+    rms 0.07–0.13°, holding 0.05–0.15°)."""
     worst, rms, holding = judged(fly("orient16", seed=seed))
     assert worst <= 1.0 and rms <= 0.3 and holding <= 0.2, (worst, rms, holding)
+
+
+def test_the_firmware_starts_from_gravitys_mean_over_its_still_boot() -> None:
+    """Its first frame's "up" within 0.03° of the true one on every mounting
+    (measured 0.003–0.019°). Aligned on the single reading that ended the gyro's
+    bias, it started 0.05–0.26° off (one accelerometer reading's noise) and took
+    the filter's seconds to pull it out, while rigd took its rest pose from those
+    frames: seed 5 then held 0.30°, 0.15° of it the rest pose's zero."""
+    cfg = tuned("orient16")
+    first = []
+    for seed in range(1, 7):
+        dev = FirmwareDevice(cfg.sim, frame_type_of(cfg), sensor_radius_m=0.24, seed=seed)
+        dev.advance(1_300_000_000)  # the bias's 1 s at rest, and the first frames
+        first.append(math.degrees(dev.up_error[min(dev.up_error)]))
+    assert max(first) <= 0.03, first
 
 
 @pytest.mark.parametrize("frame_type", ["orient8", "orient16"])
 def test_with_the_rate_flown_the_steps_worst_error_falls_by_40_percent(frame_type: str) -> None:
     """The firmware sending its gyro's rate (`send_rate`), rigd flying on it and the
     fused angle: through the steps within 0.5° at worst, and at most half of what the
-    matrices alone give (seed 1, ORIENT8: 0.50° → 0.21°; ORIENT16: 0.44° → 0.24°)."""
+    matrices alone give (seed 1, ORIENT8: 0.60° → 0.25°; ORIENT16: 0.38° → 0.22°)."""
     alone, _, _ = judged(fly(frame_type, seed=1))
     worst, rms, _ = judged(fly(frame_type, seed=1, send_rate=True))
     assert worst <= 0.5 and worst <= 0.6 * alone and rms <= 0.3, (worst, alone, rms)
@@ -70,7 +84,7 @@ def test_with_the_rate_flown_the_steps_worst_error_falls_by_40_percent(frame_typ
 
 def test_without_the_lever_arm_and_the_gate_the_same_flight_is_degrees_off() -> None:
     """The control: the firmware as it was (the accelerometer taken for gravity,
-    whatever the beam does) reads the beam's own acceleration as tilt: 13.2–13.5°
+    whatever the beam does) reads the beam's own acceleration as tilt: 13.3–13.4°
     at worst, 4.5° rms over seeds 1–6."""
     worst, rms, _ = judged(fly("orient16", seed=1, lever_arm=False, accel_gate_g=None))
     assert worst > 5.0 and rms > 1.0, (worst, rms)

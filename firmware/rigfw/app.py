@@ -159,10 +159,10 @@ class Firmware:
         ax, ay, az = self.imu.accel
         dt_s = self.hal.ticks_diff(now_us, self._last_read_us) * 1e-6
         self._last_read_us = now_us
-        if not self.bias.add(gx, gy, gz):
-            return False  # still measuring the gyro's bias at rest
+        if not self.bias.add(gx, gy, gz, ax, ay, az):
+            return False  # still measuring the gyro's bias (and gravity) at rest
         if not self.aligned:
-            self.fusion.align(ax, ay, az)
+            self.fusion.align(*self.bias.gravity)
             self.aligned = True
             return True
         bx, by, bz = self.bias.bias

@@ -28,12 +28,19 @@ RECOVERY_S = 1.0
 class GyroBias:
     """The gyro's offsets, measured at boot while the sensor is still: the mean
     of :data:`BIAS_SAMPLES` readings, accepted only if none of the axes moved
-    (standard deviation below :data:`STILL_RAD_S`); otherwise it starts over."""
+    (standard deviation below :data:`STILL_RAD_S`); otherwise it starts over.
+
+    Gravity is measured over the same still readings (``gravity``, their mean
+    specific force), for the attitude to start from: one reading's noise
+    (≈ 0.2° on the MPU6050 at its DLPF) would be the start's tilt error, and
+    the filter takes seconds (1/kp) to pull it out, while rigd takes its rest
+    pose as soon as the frames are still."""
 
     def __init__(self, samples=BIAS_SAMPLES, still_rad_s=STILL_RAD_S):
         self.samples = samples
         self.still_rad_s = still_rad_s
         self.bias = None  # (x, y, z) rad/s, once measured
+        self.gravity = None  # (x, y, z) the mean specific force then (any unit)
         self.attempts = 0
         self._reset()
 
@@ -41,14 +48,20 @@ class GyroBias:
         self._n = 0
         self._sum = [0.0, 0.0, 0.0]
         self._sq = [0.0, 0.0, 0.0]
+        self._accel = [0.0, 0.0, 0.0]
 
-    def add(self, gx, gy, gz):
-        """One reading (rad/s); True once the bias is known."""
+    def add(self, gx, gy, gz, ax, ay, az):
+        """One reading (gyro in rad/s, accelerometer in any unit); True once the
+        bias is known."""
         if self.bias is not None:
             return True
         for k, g in enumerate((gx, gy, gz)):
             self._sum[k] += g
             self._sq[k] += g * g
+        acc = self._accel
+        acc[0] += ax
+        acc[1] += ay
+        acc[2] += az
         self._n += 1
         if self._n < self.samples:
             return False
@@ -58,6 +71,8 @@ class GyroBias:
         self.attempts += 1
         if max(var) < self.still_rad_s * self.still_rad_s:
             self.bias = (mean[0], mean[1], mean[2])
+            acc = self._accel
+            self.gravity = (acc[0] / n, acc[1] / n, acc[2] / n)
             return True
         self._reset()  # it moved: measure again
         return False
