@@ -8,7 +8,9 @@ its gains for each source: config/sim-trajectory.toml's for the fit (`rigd tune`
 with the fit's estimator), and `rigd tune`'s with the gyro's estimator, tuned
 here (the tune simulates the estimator the run will have). The pid mode flies
 config/sim-tuned.toml's gains with both sources, and a push while holding 90°
-(`--push-at 8 --push-for 0.1`, 90°/s).
+(`--push-at 8 --push-for 0.1`, 90°/s). Each trajectory step is flown again
+with the fastest pilot (floor 0.02, capture 6 Hz, the gains unchanged): what
+settles the tune's step is its pilot's reference, not the rate.
 
     python bench/gyro_rate.py [--seeds 1 2 3] [--skip-tune]
 
@@ -42,6 +44,11 @@ from logcheck import only_log, read_log, read_trace  # noqa: E402
 from rigd.replay.disturbances import DisturbanceTracker  # noqa: E402
 
 PUSH = ["--push-at", "8", "--push-for", "0.1"]
+# The fastest pilot of docs/trajectory.md's table (its reference alone settles
+# 0→90° in 0.335 s on its model); the tune's, floor 0.035, settles in 0.385 s
+# on its own, whatever the rate, for its braking room against a stronger beam.
+FAST_PILOT = {"floor": "0.02", "capture_hz": "6.0"}
+SECTION = r"(?ms)^\[control\.trajectory\][^\n]*\n.*?(?=^\[|\Z)"
 
 
 def _config(base: str, source: str, seed: int, tmp: Path, extra: str = "") -> Path:
@@ -57,6 +64,16 @@ def _config(base: str, source: str, seed: int, tmp: Path, extra: str = "") -> Pa
     path = tmp / f"{Path(base).stem}-{source}-{seed}-{time.monotonic_ns()}.toml"
     path.write_text(text + extra)
     return path
+
+
+def _fast_pilot(toml: Path) -> Path:
+    """A copy of ``toml`` whose pilot is :data:`FAST_PILOT`, its gains unchanged."""
+    text = toml.read_text()
+    for key, value in FAST_PILOT.items():
+        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
+    fast = toml.with_name(toml.stem + "-fast.toml")
+    fast.write_text(text)
+    return fast
 
 
 def _tuned_gains(toml: Path) -> str:
@@ -131,22 +148,22 @@ def main() -> None:
         result["gyro_trajectory_gains"] = gyro_gains
         extra = {"fit": "", "gyro": "\n[control.trajectory]\n" + gyro_gains}
         for source in ("fit", "gyro"):
-            steps, pushes = [], []
+            steps, fast, pushes = [], [], []
             for seed in args.seeds:
                 toml = _config("sim-trajectory.toml", source, seed, tmp)
                 if extra[source]:  # the tuned section replaces the shipped one
-                    text = re.sub(
-                        r"(?ms)^\[control\.trajectory\][^\n]*\n.*?(?=^\[|\Z)", "", toml.read_text()
-                    )
-                    toml.write_text(text + extra[source])
+                    toml.write_text(re.sub(SECTION, "", toml.read_text()) + extra[source])
                 step = fly_step(toml)  # population_pty's: the step on the true angle
                 steps.append({"seed": seed, **step["flown"], "faults": step["faults"]})
+                step = fly_step(_fast_pilot(toml))
+                fast.append({"seed": seed, **step["flown"], "faults": step["faults"]})
                 toml = _config("sim-tuned.toml", source, seed, tmp)
                 run = _fly(toml, "", PUSH, ["--duration", "14"])
                 pushes.append({"seed": seed, **_push(run)})
                 print(source, seed, steps[-1], pushes[-1], flush=True)
             result[source] = {
                 "trajectory 0->90 from rest": {"runs": steps, "summary": _summary(steps)},
+                "trajectory 0->90, the fastest pilot": {"runs": fast, "summary": _summary(fast)},
                 "pid push at 90": {"runs": pushes, "summary": _summary(pushes)},
             }
     args.out.write_text(json.dumps(result, indent=2) + "\n")
