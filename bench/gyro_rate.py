@@ -41,7 +41,7 @@ from population_pty import fly_step  # noqa: E402
 from ptykit import device, rigd, sim  # noqa: E402
 
 from logcheck import only_log, read_log, read_trace  # noqa: E402
-from rigd.replay.disturbances import DisturbanceTracker  # noqa: E402
+from rigd.recording.disturbances import DisturbanceTracker  # noqa: E402
 
 PUSH = ["--push-at", "8", "--push-for", "0.1"]
 # The fastest pilot of docs/trajectory.md's table (its reference alone settles
@@ -101,7 +101,7 @@ def _fly(toml: Path, kind: str, sim_flags: list[str], daemon_args: list[str]) ->
 
 def _push(run: dict[str, Any]) -> dict[str, Any]:
     """The push on the true angle, as `rigd replay` measures a disturbance while
-    holding 90° (rigd.replay.disturbances), from 7 s of the device's time on."""
+    holding 90° (rigd.recording.disturbances), from 7 s of the device's time on."""
     tracker = DisturbanceTracker()
     for t_us, deg in run["true"]:
         if t_us / 1e6 > 7.0:

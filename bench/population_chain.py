@@ -64,7 +64,7 @@ from rigd.config.write import update_config  # noqa: E402
 from rigd.core.experiments import StepFromRest  # noqa: E402
 from rigd.core.sink import MemorySink  # noqa: E402
 from rigd.recording.mcapfile import McapSink, run_metadata  # noqa: E402
-from rigd.replay.steps import StepTracker  # noqa: E402
+from rigd.recording.steps import StepTracker  # noqa: E402
 from rigd.sim import population  # noqa: E402
 from rigd.sim.virtual import VirtualRig  # noqa: E402
 

@@ -33,7 +33,7 @@ from population_chain import add_budget, chain_on, judged, write_doc  # noqa: E4
 from ptykit import device, rigd, sim  # noqa: E402
 
 from logcheck import only_log, read_log, read_trace  # noqa: E402
-from rigd.replay.steps import StepTracker  # noqa: E402
+from rigd.recording.steps import StepTracker  # noqa: E402
 from rigd.sim import population  # noqa: E402
 
 

@@ -106,7 +106,10 @@ def test_each_part_validates_on_its_own_in_mcap_core(
     results = [json.loads(line) for line in r.stdout.splitlines()]
     assert [x["ok"] for x in results] == [True] * len(parts) + [False], results
     assert r.returncode == 1
-    assert all(x["metadata"] == ["rigd", "config"] and x["messages"] > 1000 for x in results[:-1])
+    assert all(
+        x["metadata"] == ["rigd", "config", "rigd.summary"] and x["messages"] > 1000
+        for x in results[:-1]
+    )
 
 
 def _without_files(d: dict[str, Any]) -> dict[str, Any]:

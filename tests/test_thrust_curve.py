@@ -17,7 +17,7 @@ from rigd.core.beam import curve, throttle_for
 from rigd.core.experiments import StepFromRest
 from rigd.core.sink import MemorySink
 from rigd.recording.mcapfile import McapSink, run_metadata
-from rigd.replay.steps import StepTracker
+from rigd.recording.steps import StepTracker
 from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9

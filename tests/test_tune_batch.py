@@ -14,8 +14,8 @@ from rigd.config import ModelConfig, RigConfig, load
 from rigd.core.experiments import StepFromRest
 from rigd.core.pid import Pid, PidGains
 from rigd.recording.mcapfile import McapSink, run_metadata
+from rigd.recording.steps import StepTracker
 from rigd.replay.report import to_dict
-from rigd.replay.steps import StepTracker
 from rigd.replay.summary import summarize_run
 from rigd.sim.virtual import run_virtual
 from rigd.tune.batch import BeamModel, Gains, LoopSpec

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -204,13 +205,24 @@ def _ctl_path(cfg: RigConfig, where: str) -> Path | None:
     return path
 
 
+def _rig_name(args: argparse.Namespace) -> str:
+    """The stand's name for its logs when ``[log] rig`` is empty: ``--rig``'s, else
+    the config file's (rigd@NAME.service reads /etc/rigd/NAME.toml)."""
+    if getattr(args, "rig", None):
+        return str(args.rig)
+    stem = Path(args.config).stem if args.config else ""
+    return re.sub(r"[^A-Za-z0-9_]", "_", stem)[:64]
+
+
 def _open_log(
     cfg: RigConfig, args: argparse.Namespace, port: str, wall0: int, where: str
 ) -> ProcessMcapSink:
     try:
         return ProcessMcapSink(
             log_path(cfg.log.dir, wall0 / 1e9),
-            run_metadata(cfg, port, wall0, args.duration, getattr(args, "kind", "")),
+            run_metadata(
+                cfg, port, wall0, args.duration, getattr(args, "kind", ""), _rig_name(args)
+            ),
             wall0,
             cfg.log.chunk_kib,
             cfg.log.flush_s,

@@ -17,7 +17,7 @@ from rigd.cli.run import _run
 from rigd.cli.run import build_parser as run_parser
 from rigd.config import RigConfig
 from rigd.core.tuneflight import Envelope, FlightPlan, TuneFlight
-from rigd.replay.steps import StepTracker
+from rigd.recording.steps import StepTracker
 from rigd.runtime.diagnostics import configure
 from rigd.tune.batch import Arr, LoopSpec
 from rigd.tune.tuner import Plant, Scenario, flight_prediction

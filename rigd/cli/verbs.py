@@ -22,6 +22,7 @@ VERBS: dict[str, Verb] = {
     "run": Verb("run", "fly the beam: calibrate, climb, hold, log to MCAP (the default)"),
     "sim": Verb("sim", "the simulated rig on a pseudo-terminal"),
     "replay": Verb("replay", "explain a run, re-execute it (--verify), salvage a cut log"),
+    "runs": Verb("runs", "every run in the log directories, newest first, one line each"),
     "export": Verb("export", "a run's cycles and events as Parquet or CSV tables"),
     "experiment": Verb("experiment", "fly an identification run (free-swing, steps, ...)"),
     "identify": Verb("identify", "the beam's physics from an experiment's log"),

@@ -82,6 +82,12 @@ class LoopConfig(_Section):
 
 class LogConfig(_Section):
     dir: str = Field("logs", min_length=1)
+    # A lab lists the runs of all its stands together (rigd runs --rig NAME).
+    rig: str = Field(
+        "",
+        pattern=r"^[A-Za-z0-9_]{0,64}$",
+        description="the stand's name in its logs (empty: the config file's name, as rigd@NAME)",
+    )
     chunk_kib: int = Field(128, ge=16, le=4096, description="MCAP chunk size")
     flush_s: float = Field(1.0, gt=0.0, le=10.0, description="bounds the log lost in a crash")
     # 15 rather than zstd's default 3: 1 s chunks are small (13 B/cycle less at

@@ -2,7 +2,8 @@
 
 :class:`McapFile` is the file: channels, metadata, encoding (orjson, cycle
 values to the precision they have), zstd chunks, one flush about once a second
-so that a crash loses at most about a second of log. Two sinks own one:
+so that a crash loses at most about a second of log, and as each part closes
+the run's summary (:mod:`rigd.recording.digest`). Two sinks own one:
 
 - :class:`McapSink`, a writer thread in this process, for offline runs. The
   control path only appends to a bounded deque (no lock, no wake-up, never a
@@ -34,6 +35,7 @@ from rigd import __version__
 from rigd.config import RigConfig
 from rigd.core.records import CycleRecord, LogEvent, StatsRecord
 from rigd.errors import LogError
+from rigd.recording.digest import SUMMARY, RunDigest
 from rigd.recording.parts import NO_SPLIT, Split, part_metadata, part_path
 from rigd.recording.preview import Preview
 from rigd.recording.schemas import channels
@@ -82,13 +84,20 @@ def compact_cycle(record: CycleRecord) -> dict[str, Any]:
 
 
 def run_metadata(
-    cfg: RigConfig, port: str, wall0_ns: int, duration_s: float | None, experiment: str = ""
+    cfg: RigConfig,
+    port: str,
+    wall0_ns: int,
+    duration_s: float | None,
+    experiment: str = "",
+    rig: str = "",
 ) -> dict[str, dict[str, str]]:
-    """The MCAP metadata of a run: who wrote it, when, on what, with which config,
-    and which ``rigd experiment`` it was (empty for an ordinary run)."""
+    """The MCAP metadata of a run: who wrote it, when, on what stand (``[log] rig``,
+    else ``rig``), with which config, and which ``rigd experiment`` it was (empty
+    for an ordinary run)."""
     return {
         "rigd": {
             "version": __version__,
+            "rig": cfg.log.rig or rig,
             "start_wall_ns": str(wall0_ns),
             "start_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(wall0_ns / 1e9)),
             "port": port,
@@ -166,6 +175,7 @@ class McapFile:
         self._part_t0_ns: int | None = None
         self._part_due = False
         self._preview = Preview()
+        self._digest = RunDigest(metadata)  # the run's summary, into each part as it closes
         # Each message as written, also to the live view (rigd run --live).
         self.on_message: Callable[[str, int, bytes], None] | None = None
 
@@ -241,6 +251,7 @@ class McapFile:
         self._seq[topic] = seq + 1
         data = self.encode(topic, payload)
         self._writer.add_message(self._channels[topic], log_time, data, log_time, sequence=seq)
+        self._digest.add(topic, data)
         if self.on_message is not None:
             self.on_message(topic, log_time, data)
 
@@ -263,6 +274,8 @@ class McapFile:
 
     def _finish_part(self) -> None:
         try:
+            files = [part_path(self.path, n).name for n in range(self.part + 1)]
+            self._writer.add_metadata(SUMMARY, self._digest.record(files))
             self._writer.finish()
         finally:
             self._file.close()

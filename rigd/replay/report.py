@@ -7,8 +7,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from rigd.config import RigConfig
+from rigd.recording.digest import ending
+from rigd.recording.histogram import Histogram
 from rigd.replay.summary import Summary
-from rigd.runtime.timing import Histogram
 
 
 def _q(h: Histogram) -> dict[str, float | None]:
@@ -16,20 +17,10 @@ def _q(h: Histogram) -> dict[str, float | None]:
 
 
 def how_it_ended(s: Summary) -> str:
-    rep = s.report
-    if s.end is None:
-        cut = "" if s.t_last is None else f" after t = {s.t_last:.3f} s"
-        return f"log cut{cut} ({rep.end}): the process did not finish (killed?)"
-    if s.end.get("fault"):
-        f = s.faults[-1] if s.faults else {"code": s.end["fault"], "message": ""}
-        return f"FAULT {f['code']}: {f.get('message', '')}"
     last = s.transitions[-1] if s.transitions else None
     cause = last.get("event") if last is not None and last["kind"] == "state" else None
-    if cause == "kill":
-        return f"disarmed at once (second signal, {s.end.get('stop_reason')})"
-    reason = s.end.get("stop_reason") or "end of the bounded run"
-    landed = cause == "landed"
-    return f"clean stop ({reason}){', landed and disarmed' if landed else ', disarmed'}"
+    fault = s.faults[-1] if s.faults else None
+    return ending(s.end, fault, cause, s.t_last, s.report.end)
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:

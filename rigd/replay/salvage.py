@@ -1,4 +1,6 @@
-"""Rewrite the intact part of a log (a killed run's, say) as a complete, indexed MCAP."""
+"""Rewrite the intact part of a log (a killed run's, say) as a complete, indexed MCAP,
+with the run's summary of what it holds (rigd.recording.digest) that the cut
+file lacked."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 from rigd import __version__
+from rigd.recording.digest import SUMMARY, RunDigest
 from rigd.replay.mcapscan import McapScan, ScanReport
 
 
@@ -18,6 +21,8 @@ def salvage(src: Path, dst: Path, metadata: dict[str, dict[str, str]] | None = N
         pass
     meta = dict(first.report.metadata)
     meta.update(metadata or {})
+    meta.pop(SUMMARY, None)  # an earlier part's, or a stale one: this file's is made below
+    digest = RunDigest(meta)
     scan = McapScan(src)
     with dst.open("wb") as fh:
         writer = Writer(
@@ -38,6 +43,8 @@ def salvage(src: Path, dst: Path, metadata: dict[str, dict[str, str]] | None = N
             n = seq.get(cid, 0)
             seq[cid] = n + 1
             writer.add_message(cid, log_time, data, log_time, sequence=n)
+            digest.add(topic, data)
+        writer.add_metadata(SUMMARY, digest.record([dst.name]))
         writer.finish()
     return scan.report
 

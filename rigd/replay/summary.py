@@ -26,12 +26,10 @@ from rigd.core.records import (
     StateEvent,
     StatsRecord,
 )
-from rigd.replay.disturbances import DisturbanceTracker
+from rigd.recording.histogram import Histogram
+from rigd.recording.runsteps import StepSegmenter
 from rigd.replay.mcapscan import McapScan, ScanReport
-from rigd.replay.steps import StepTracker
-from rigd.runtime.timing import Histogram
 
-MIN_STEP_RAD = math.radians(0.5)
 MAX_PLOTTED_STEPS = 12  # steps whose samples are kept for the step panel (all get metrics)
 SAMPLES_PER_PLOTTED_STEP = 5000
 
@@ -90,9 +88,7 @@ class Summarizer:
     def __init__(self, report: ScanReport) -> None:
         self.s = Summary(report)
         self._recent: deque[CycleRecord] = deque(maxlen=10)
-        self._step: StepTracker | None = None
-        self._last_step: StepTracker | None = None  # the step that reached the hold
-        self._disturbances = DisturbanceTracker()
+        self._steps = StepSegmenter()  # the log's own run summary segments the same
         self._series: list[tuple[float, float]] | None = None
         self._period = 0.005
         self._i_limit = math.inf
@@ -123,10 +119,9 @@ class Summarizer:
             handler = self._handlers.get(topic)
             if handler is not None:
                 handler(orjson.loads(data))
-        self._close_step()
+        self.s.disturbances = self._steps.close()
+        self.s.steps = self._steps.steps
         self._close_state()
-        self._disturbances.close()
-        self.s.disturbances = self._disturbances.found
         return self.s
 
     # -- per message ------------------------------------------------------------
@@ -153,16 +148,8 @@ class Summarizer:
             if tilt is not None:
                 s.max_tilt_deg = max(s.max_tilt_deg, abs(math.degrees(tilt)))
         self._recent.append(c)
-        step = self._step if self._step is not None else self._last_step
-        sp = c["setpoint"]  # logged to 6 digits, the step's target exact
-        reached = step is not None and sp is not None and abs(step.target - sp) < 1e-5
-        size = step.y_final if reached and step is not None else None
-        pushed = self._disturbances.add(t, theta, c["setpoint"], state == "RUN", size)
-        if self._step is not None:
-            if flying and theta is not None and not pushed:
-                self._add_to_step(t, theta)
-            else:  # landed, lost, or its hold disturbed: the step's response is over
-                self._close_step()
+        if self._steps.cycle(c) and theta is not None:
+            self._sample(t, theta)
         pid = (c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"])
         s.series.add((t, theta, *pid, c["frame_age"], c["late"], state))
 
@@ -203,34 +190,21 @@ class Summarizer:
         return clamped
 
     def _start_step(self, ev: SetpointEvent) -> None:
-        """A new target: the step starts at the record of the cycle that set it."""
-        self._close_step()
-        last = self._recent[-1] if self._recent else None
-        if last is None or last["theta"] is None:
-            return
-        if abs(ev["target"] - last["theta"]) < MIN_STEP_RAD:
-            return
-        self._step = StepTracker(
-            last["t"], last["theta"], ev["target"], landing=last["state"] == "LANDING"
-        )
+        """A new target: a step, if it is one, with its samples kept for the plot."""
         self._series = None
+        if not self._steps.setpoint(ev):
+            return
         if len(self.s.step_series) < MAX_PLOTTED_STEPS:  # bounded memory on long logs
             self._series = []
             self.s.step_series.append(self._series)
-        self._add_to_step(last["t"], last["theta"])
+        last = self._recent[-1]
+        assert last["theta"] is not None
+        self._sample(last["t"], last["theta"])
 
-    def _add_to_step(self, t: float, theta: float) -> None:
-        step = self._step
-        assert step is not None
-        step.add(t, theta)
-        series = self._series
-        if series is not None and len(series) < SAMPLES_PER_PLOTTED_STEP:
+    def _sample(self, t: float, theta: float) -> None:
+        step, series = self._steps.current, self._series
+        if step is not None and series is not None and len(series) < SAMPLES_PER_PLOTTED_STEP:
             series.append((t - step.t0, theta))
-
-    def _close_step(self) -> None:
-        if self._step is not None:
-            self.s.steps.append(self._step.metrics())
-            self._last_step, self._step = self._step, None
 
     def _close_state(self) -> None:
         if self.s.states and self.s.t_last is not None:

@@ -1,4 +1,5 @@
-"""How well the loop keeps time: fixed-bin histograms and the daemon's per-cycle tally.
+"""How well the loop keeps time: the daemon's per-cycle tally, in fixed-bin histograms
+(:mod:`rigd.recording.histogram`, which the log's run summary shares).
 
 Pure: the daemon hands in the monotonic times it read, nothing here reads a
 clock. Memory stays fixed however long the run (10 µs bins up to 1 s).
@@ -9,42 +10,7 @@ from __future__ import annotations
 from typing import Protocol
 
 from rigd.core.records import LoopSummary
-
-BIN_S = 10e-6
-N_BINS = 100_000  # 10 µs bins up to 1 s; the last bin takes everything above
-
-
-class Histogram:
-    def __init__(self) -> None:
-        self.counts = [0] * (N_BINS + 1)
-        self.n = 0
-        self.max = 0.0
-
-    def add(self, x: float) -> None:
-        k = int(x / BIN_S)
-        self.counts[k if k < N_BINS else N_BINS] += 1
-        self.n += 1
-        if x > self.max:
-            self.max = x
-
-    def quantile(self, q: float) -> float | None:
-        if not self.n:
-            return None
-        rank, acc = q * self.n, 0
-        for k, c in enumerate(self.counts):
-            acc += c
-            if acc >= rank:
-                return min(self.max, (k + 1) * BIN_S)  # upper edge of the bin
-        return self.max
-
-    def summary_us(self) -> dict[str, float | None]:
-        """p50, p90, p99 and max in microseconds (upper bin edges)."""
-        out: dict[str, float | None] = {}
-        for name, q in (("p50", 0.5), ("p90", 0.9), ("p99", 0.99)):
-            v = self.quantile(q)
-            out[name] = None if v is None else round(v * 1e6, 1)
-        out["max"] = round(self.max * 1e6, 1) if self.n else None
-        return out
+from rigd.recording.histogram import Histogram
 
 
 class CycleObserver(Protocol):

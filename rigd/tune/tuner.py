@@ -22,7 +22,7 @@ import numpy as np
 
 from rigd.config import TrajectoryConfig
 from rigd.core.trajectory import Dynamics
-from rigd.replay.steps import StepTracker
+from rigd.recording.steps import StepTracker
 from rigd.tune.batch import Arr, BeamModel, Gains, LoopSpec, RefTrace
 from rigd.tune.batchrun import simulate
 from rigd.tune.reference import reference_trace

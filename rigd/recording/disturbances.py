@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from rigd.replay.steps import SETTLING
+from rigd.recording.steps import SETTLING
 
 QUIET_S = 0.5
 MIN_BAND_DEG = 1.0

@@ -1,0 +1,129 @@
+"""How fast `rigd runs` lists a lab's runs from the summaries their logs carry.
+
+Plain command, not a test: `python bench/runs_listing.py [--runs 300]` (about
+3 min). Makes ``--runs`` runs of three simulated rigs on the simulated clock
+(8 s each: calibration, the lift, a step to 90° and one to 60°), logged by the
+daemon's writer process; every fifth is tipped into FAULT, and every
+seventeenth has its writer killed by SIGKILL before the run ends (the whole
+service killed: the file cut at its last flush, with no summary). Then lists
+them: in process (``rigd.replay.runindex``) and as the command a user types
+(``rigd runs DIR DIR DIR``, the interpreter's start and imports included),
+median of 5 each; and the same for 1000 runs (the files copied under new
+names, as many bytes to seek through per run). Writes
+bench/results/runs_listing.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rigd.config import RigConfig
+from rigd.errors import LogError
+from rigd.recording.mcapfile import log_path, run_metadata
+from rigd.recording.writer import ProcessMcapSink
+from rigd.replay import runindex
+from rigd.sim.faults import FaultPlan
+from rigd.sim.virtual import run_virtual
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "bench" / "results" / "runs_listing.json"
+RIGS = ("alpha", "beta", "gamma")
+WALL0 = 1_765_500_000 * 10**9
+PROFILE = [{"t_s": 0.0, "setpoint_deg": 90.0}, {"t_s": 5.0, "setpoint_deg": 60.0}]
+
+
+def make_run(log_dir: Path, rig: str, k: int) -> str:
+    """One run; what was done to it ("clean", "faulted", "killed")."""
+    cfg = RigConfig.model_validate({"control": {"profile": PROFILE}, "log": {"rig": rig}})
+    wall0 = WALL0 + k * 600 * 10**9
+    path = log_path(log_dir, wall0 / 1e9)
+    sink = ProcessMcapSink(path, run_metadata(cfg, "virtual", wall0, 8.0), wall0, raw=False)
+    kind = "killed" if k % 17 == 16 else "faulted" if k % 5 == 4 else "clean"
+    faults = FaultPlan(tip_at_s=4.0) if kind == "faulted" else None
+    if kind == "killed":
+        real_close = sink.close
+
+        def killed_close() -> None:
+            os.kill(sink._proc.pid, signal.SIGKILL)  # the writer, before the end
+            sink._proc.wait()
+            with contextlib.suppress(LogError):  # the writer is gone, as the daemon says
+                real_close()
+
+        sink.close = killed_close  # type: ignore[method-assign]
+    run_virtual(cfg, 8.0, faults, sink)
+    return kind
+
+
+def timed(fn: object, repeats: int = 5) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()  # type: ignore[operator]
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def listing(dirs: list[Path]) -> dict[str, object]:
+    rows: list[runindex.Run] = []
+
+    def in_process() -> None:
+        rows[:] = runindex.runs(dirs)
+        for r in rows:
+            runindex.line(r)
+
+    cmd = [sys.executable, "-m", "rigd", "runs", *map(str, dirs)]
+    inproc = timed(in_process)
+    command = timed(lambda: subprocess.run(cmd, capture_output=True, check=True))
+    return {
+        "runs": len(rows),
+        "cut": sum(r.cut for r in rows),
+        "faulted": sum(r.faulted for r in rows),
+        "in_process_s": {"median": statistics.median(inproc), "all": inproc},
+        "command_s": {"median": statistics.median(command), "all": command},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=300)
+    args = ap.parse_args()
+    result: dict[str, object] = {"what": __doc__.split("\n\n")[0]}
+    with tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = Path(tmp_dir)
+        dirs = [tmp / rig for rig in RIGS]
+        t0 = time.monotonic()
+        kinds = [make_run(dirs[k % 3], RIGS[k % 3], k) for k in range(args.runs)]
+        result["made"] = {k: kinds.count(k) for k in ("clean", "faulted", "killed")}
+        result["make_s"] = round(time.monotonic() - t0, 1)
+        result["bytes_per_run"] = sum(p.stat().st_size for d in dirs for p in d.glob("*")) // len(
+            kinds
+        )
+        result[f"{args.runs} runs"] = listing(dirs)
+        more = [tmp / f"copy{n}" for n in range(3)]
+        files = sorted(p for x in dirs for p in x.glob("*.mcap"))
+        count = len(files)
+        for n, d in enumerate(more):  # 1000 in all: copies under later names
+            d.mkdir()
+            for k, src in enumerate(files):
+                if count >= 1000:
+                    break
+                shutil.copy(src, log_path(d, WALL0 / 1e9 + (n + 1) * 10**7 + k))
+                count += 1
+        result[f"{count} files"] = listing(dirs + more)
+    OUT.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""`rigd runs`: the runs of several rigs in their log directories, listed from
+the summaries their logs carry, filtered, and cut runs marked."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rigd.cli import main
+from rigd.config import RigConfig
+from rigd.recording.mcapfile import McapSink, log_path, run_metadata
+from rigd.recording.parts import Split, following_parts
+from rigd.replay.report import to_dict
+from rigd.replay.summary import summarize_run
+from rigd.sim.faults import FaultPlan
+from rigd.sim.virtual import run_virtual
+
+WALL0 = 1_765_500_000 * 10**9
+PROFILE = [{"t_s": 0.0, "setpoint_deg": 90.0}, {"t_s": 5.0, "setpoint_deg": 60.0}]
+RIGS = ("alpha", "beta", "gamma")
+
+
+def _flight(log_dir: Path, rig: str, k: int, tipped: bool, split: Split = Split()) -> Path:  # noqa: B008
+    cfg = RigConfig.model_validate({"control": {"profile": PROFILE}, "log": {"rig": rig}})
+    wall0 = WALL0 + k * 60 * 10**9
+    path = log_path(log_dir, wall0 / 1e9)
+    meta = run_metadata(cfg, "virtual", wall0, 8.0)
+    sink = McapSink(path, meta, wall0, block_when_full=True, raw=False, split=split)
+    run_virtual(cfg, 8.0, FaultPlan(tip_at_s=4.0) if tipped else None, sink)
+    return path
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """Three rigs, three runs each, one of each rig's tipped into FAULT, the
+    second split in parts; alpha's last cut short (the whole service killed),
+    and beta's last part of a split run cut after its first part."""
+    root = tmp_path_factory.mktemp("lab")
+    made: dict[str, object] = {"root": root, "runs": {}}
+    k = 0
+    for rig in RIGS:
+        d = root / rig
+        for n in range(3):
+            split = Split(s=3.0) if n == 1 else Split()
+            path = _flight(d, rig, k, tipped=n == 2, split=split)
+            made["runs"][path] = (rig, n == 2)  # type: ignore[index]
+            k += 1
+    cut = root / "alpha" / sorted(p.name for p in (root / "alpha").glob("*.mcap"))[-1]
+    cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
+    made["cut"] = cut
+    parts = sorted((root / "beta").glob("*_0*.mcap"))
+    parts[-1].write_bytes(parts[-1].read_bytes()[:5000])
+    made["cut_part"] = parts[-1]
+    return made
+
+
+def _listed(capsys: pytest.CaptureFixture[str], *args: str) -> list[dict[str, object]]:
+    assert main(["runs", *args, "--json"]) == 0
+    return [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+
+
+def test_every_run_once_newest_first_the_cut_ones_marked(
+    lab: dict[str, object], capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = lab["root"]
+    assert isinstance(root, Path)
+    rows = _listed(capsys, *(str(root / r) for r in RIGS))
+    assert len(rows) == 9  # a split run once, by its first file
+    starts = [r["start_s"] for r in rows]  # a run without a summary: its file name's
+    assert starts == sorted(starts, reverse=True)
+    cut = {Path(str(r["path"])).name for r in rows if r["cut"]}
+    # alpha's last (no summary at all) and beta's split run (its last part cut)
+    assert lab["cut"].name in cut and len(cut) == 2  # type: ignore[attr-defined]
+    by_path = {Path(str(r["path"])): r for r in rows}
+    for path, (rig, tipped) in lab["runs"].items():  # type: ignore[attr-defined]
+        row = by_path[path]
+        if path == lab["cut"]:
+            assert "rig" not in row  # nothing to say but its name
+            continue
+        assert row["rig"] == rig
+        if not row["cut"]:
+            assert row["faulted"] == tipped
+            replay = to_dict(summarize_run(following_parts(path)))
+            assert row["steps"] == replay["control"]["steps"]
+
+
+def test_faulted_runs_of_one_rig(
+    lab: dict[str, object], capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = lab["root"]
+    assert isinstance(root, Path)
+    rows = _listed(capsys, str(root / "alpha"), str(root / "beta"), "--faulted", "--rig", "beta")
+    expected = [p for p, (rig, tipped) in lab["runs"].items() if rig == "beta" and tipped]  # type: ignore[attr-defined]
+    assert [Path(str(r["path"])) for r in rows] == expected
+    assert all(r["faults"][0]["code"] == "axis_tilt" for r in rows)  # type: ignore[index]
+
+
+def test_the_lines_and_the_salvage_of_a_cut_run(
+    lab: dict[str, object], capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = lab["root"]
+    assert isinstance(root, Path)
+    assert main(["runs", str(root / "alpha")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    assert "CUT, no summary" in lines[0] and lab["cut"].name in lines[0]  # type: ignore[attr-defined]
+    assert all("alpha" in x and " ok " in x and "settles 1." in x for x in lines[1:])
+    assert main(["runs", str(root / "gamma")]) == 0
+    newest = capsys.readouterr().out.splitlines()[0]
+    assert "gamma" in newest and "FAULT axis_tilt" in newest and "CUT" not in newest
+    rows = _listed(capsys, str(root / "alpha"), "--salvage")
+    salvaged = rows[0]
+    assert salvaged["cut"] and salvaged["read_whole"] and salvaged["rig"] == "alpha"
+    assert salvaged["cycles"] > 0 and salvaged["steps"]
+
+
+def test_since_and_a_missing_directory(
+    lab: dict[str, object], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    root = lab["root"]
+    assert isinstance(root, Path)
+    since = "2025-12-12T00:47"  # WALL0 + 7 min: runs 7 and 8 (gamma's last two)
+    rows = _listed(capsys, *(str(root / r) for r in RIGS), "--since", since)
+    assert [r["rig"] for r in rows] == ["gamma", "gamma"]
+    assert main(["runs", str(tmp_path / "nowhere")]) == 2
+    assert "no such directory" in capsys.readouterr().err
+    assert main(["runs", str(root), "--since", "last tuesday"]) == 2
