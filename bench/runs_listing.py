@@ -9,7 +9,9 @@ service killed: the file cut at its last flush, with no summary). Then lists
 them: in process (``rigd.replay.runindex``) and as the command a user types
 (``rigd runs DIR DIR DIR``, the interpreter's start and imports included),
 median of 5 each; and the same for 1000 runs (the files copied under new
-names, as many bytes to seek through per run). Writes
+names, as many bytes to seek through per run). And what the summary costs the
+writer: one run's messages through the log file with its digest and without,
+interleaved, 5 each. Writes
 bench/results/runs_listing.json.
 """
 
@@ -28,11 +30,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import orjson
+
 from rigd.config import RigConfig
 from rigd.errors import LogError
-from rigd.recording.mcapfile import log_path, run_metadata
+from rigd.recording.mcapfile import McapFile, log_path, run_metadata
 from rigd.recording.writer import ProcessMcapSink
 from rigd.replay import runindex
+from rigd.replay.mcapscan import McapScan
 from rigd.sim.faults import FaultPlan
 from rigd.sim.virtual import run_virtual
 
@@ -94,6 +99,43 @@ def listing(dirs: list[Path]) -> dict[str, object]:
     }
 
 
+class _NoDigest:
+    """The digest left out, to measure what it costs the writer."""
+
+    def add(self, topic: str, data: bytes) -> None:
+        pass
+
+    def record(self, files: list[str]) -> dict[str, str]:
+        return {"json": "{}"}
+
+
+def writer_cost(run: Path, tmp: Path, repeats: int = 5) -> dict[str, object]:
+    """The writer's time per cycle for one run's messages, with its digest and
+    without, interleaved; median over ``repeats`` of each."""
+    scan = McapScan(run, ("/rigd/cycle", "/rigd/event", "/rigd/stats"))
+    items = [(topic, t - WALL0, orjson.loads(data)) for topic, t, data in scan]
+    meta = scan.report.metadata
+    cycles = sum(1 for i in items if i[0] == "/rigd/cycle")
+    times: dict[str, list[float]] = {"with": [], "without": []}
+    for k in range(repeats):
+        for kind in ("with", "without"):
+            f = McapFile(tmp / f"cost-{kind}-{k}.mcap", meta, WALL0, raw=False)
+            if kind == "without":
+                f._digest = _NoDigest()  # type: ignore[assignment]
+            t0 = time.perf_counter()
+            for item in items:
+                f.write(item)
+            f.finish()
+            times[kind].append((time.perf_counter() - t0) / cycles * 1e6)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    return {
+        "cycles": cycles,
+        "us_per_cycle": {k: round(v, 2) for k, v in med.items()},
+        "digest_us_per_cycle": round(med["with"] - med["without"], 2),
+        "ratio": round(med["with"] / med["without"], 3),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=300)
@@ -110,6 +152,8 @@ def main() -> None:
             kinds
         )
         result[f"{args.runs} runs"] = listing(dirs)
+        clean = next(p for p in sorted(dirs[0].glob("*.mcap")) if p.stat().st_size > 10_000)
+        result["writer"] = writer_cost(clean, tmp)
         more = [tmp / f"copy{n}" for n in range(3)]
         files = sorted(p for x in dirs for p in x.glob("*.mcap"))
         count = len(files)

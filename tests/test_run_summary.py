@@ -9,16 +9,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from logkit import logged_run
 
 from rigd.config import RigConfig
-from rigd.recording.mcapfile import McapSink, run_metadata
-from rigd.recording.parts import Split, following_parts, part_path
-from rigd.recording.writer import ProcessMcapSink
+from rigd.recording.parts import NO_SPLIT, Split, following_parts, part_path
 from rigd.replay.report import to_dict
 from rigd.replay.stored import file_summary, run_summary
 from rigd.replay.summary import summarize_run
 from rigd.sim.faults import FaultPlan
-from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9
 PROFILE = [{"t_s": 0.0, "setpoint_deg": 90.0}, {"t_s": 7.0, "setpoint_deg": 60.0}]
@@ -28,19 +26,11 @@ def flown(
     path: Path,
     duration_s: float = 12.0,
     faults: FaultPlan | None = None,
-    split: Split = Split(),  # noqa: B008 - frozen
+    split: Split = NO_SPLIT,
     process: bool = False,
-    **sections: Any,
 ) -> Path:
-    sections.setdefault("control", {"profile": PROFILE})
-    cfg = RigConfig.model_validate(sections)
-    meta = run_metadata(cfg, "virtual", WALL0, duration_s, rig="alpha")
-    if process:
-        sink: Any = ProcessMcapSink(path, meta, WALL0, raw=False, split=split)
-    else:
-        sink = McapSink(path, meta, WALL0, block_when_full=True, raw=False, split=split)
-    run_virtual(cfg, duration_s, faults, sink)
-    return path
+    cfg = RigConfig.model_validate({"control": {"profile": PROFILE}})
+    return logged_run(path, cfg, duration_s, faults, split, process, rig="alpha")
 
 
 @pytest.fixture(scope="module")

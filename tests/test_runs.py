@@ -7,29 +7,26 @@ import json
 from pathlib import Path
 
 import pytest
+from logkit import logged_run
 
 from rigd.cli import main
 from rigd.config import RigConfig
-from rigd.recording.mcapfile import McapSink, log_path, run_metadata
-from rigd.recording.parts import Split, following_parts
+from rigd.recording.mcapfile import log_path
+from rigd.recording.parts import NO_SPLIT, Split, following_parts
 from rigd.replay.report import to_dict
 from rigd.replay.summary import summarize_run
 from rigd.sim.faults import FaultPlan
-from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9
 PROFILE = [{"t_s": 0.0, "setpoint_deg": 90.0}, {"t_s": 5.0, "setpoint_deg": 60.0}]
 RIGS = ("alpha", "beta", "gamma")
 
 
-def _flight(log_dir: Path, rig: str, k: int, tipped: bool, split: Split = Split()) -> Path:  # noqa: B008
+def _flight(log_dir: Path, rig: str, k: int, tipped: bool, split: Split = NO_SPLIT) -> Path:
     cfg = RigConfig.model_validate({"control": {"profile": PROFILE}, "log": {"rig": rig}})
     wall0 = WALL0 + k * 60 * 10**9
-    path = log_path(log_dir, wall0 / 1e9)
-    meta = run_metadata(cfg, "virtual", wall0, 8.0)
-    sink = McapSink(path, meta, wall0, block_when_full=True, raw=False, split=split)
-    run_virtual(cfg, 8.0, FaultPlan(tip_at_s=4.0) if tipped else None, sink)
-    return path
+    faults = FaultPlan(tip_at_s=4.0) if tipped else None
+    return logged_run(log_path(log_dir, wall0 / 1e9), cfg, 8.0, faults, split, wall0=wall0)
 
 
 @pytest.fixture(scope="module")

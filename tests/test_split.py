@@ -13,15 +13,13 @@ from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
+from logkit import logged_run
 
 from conftest import ROOT, mcap_core
 from rigd.cli import main
 from rigd.config import RigConfig
-from rigd.recording.mcapfile import McapSink, run_metadata
 from rigd.recording.parts import Split, part_of, part_path
-from rigd.recording.writer import ProcessMcapSink
 from rigd.replay.mcapscan import McapScan
-from rigd.sim.virtual import run_virtual
 
 WALL0 = 1_765_500_000 * 10**9
 DURATION_S = 12.0
@@ -33,13 +31,7 @@ def flown(path: Path, split: Split, process: bool = False) -> Path:
     """The same run of the daemon's runner against the simulated rig, logged whole
     or split, by the writer thread or by the daemon's writer process."""
     cfg = RigConfig.model_validate({"log": {"raw": True}, "control": {"profile": PROFILE}})
-    meta = run_metadata(cfg, "virtual", WALL0, DURATION_S)
-    if process:
-        sink: Any = ProcessMcapSink(path, meta, WALL0, raw=True, split=split)
-    else:
-        sink = McapSink(path, meta, WALL0, block_when_full=True, raw=True, split=split)
-    run_virtual(cfg, DURATION_S, None, sink)
-    return path
+    return logged_run(path, cfg, DURATION_S, split=split, process=process)
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from pathlib import Path
 import orjson
 
 from rigd.cli.rigs import rig_name
-from rigd.core.runner import EXIT_USAGE
+from rigd.errors import EXIT_USAGE
 from rigd.replay import runindex
 
 

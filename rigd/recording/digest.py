@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import orjson
 
-from rigd.core.records import CycleRecord, EndEvent, LogEvent, StatsRecord
 from rigd.recording.histogram import Histogram
 from rigd.recording.runsteps import StepSegmenter
+
+if TYPE_CHECKING:  # the record types: pydantic's import is 0.1 s of `rigd runs`
+    from rigd.core.records import CycleRecord, EndEvent, LogEvent, StatsRecord
 
 SUMMARY = "rigd.summary"  # the metadata record's name
 SCHEMA = 1

@@ -12,11 +12,13 @@ or at the next step. Pure; feed it the records in log order.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rigd.core.records import CycleRecord, SetpointEvent
 from rigd.recording.disturbances import DisturbanceTracker
 from rigd.recording.steps import StepTracker
+
+if TYPE_CHECKING:  # the record types: pydantic's import is 0.1 s of `rigd runs`
+    from rigd.core.records import CycleRecord, SetpointEvent
 
 MIN_STEP_RAD = math.radians(0.5)
 
