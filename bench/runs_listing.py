@@ -11,7 +11,9 @@ them: in process (``rigd.replay.runindex``) and as the command a user types
 median of 5 each; and the same for 1000 runs (the files copied under new
 names, as many bytes to seek through per run). And what the summary costs the
 writer: one run's messages through the log file with its digest and without,
-interleaved, 5 each. Writes
+interleaved, 5 each. And the runs exported twice into a Parquet dataset
+(``rigd export --dataset``), read by DuckDB against `rigd replay` run by run.
+Writes
 bench/results/runs_listing.json.
 """
 
@@ -136,6 +138,56 @@ def writer_cost(run: Path, tmp: Path, repeats: int = 5) -> dict[str, object]:
     }
 
 
+def dataset_check(dirs: list[Path], ds: Path) -> dict[str, object]:
+    """Export the runs twice; DuckDB over the dataset against `rigd replay` run by
+    run: the rows, the faults per rig, every step's settling, every run's cycles."""
+    import duckdb
+
+    from rigd.cli import main as rigd
+    from rigd.recording.parts import following_parts
+    from rigd.replay.report import to_dict
+    from rigd.replay.summary import summarize_run
+
+    seconds = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        assert rigd(["export", "--dataset", str(ds), *map(str, dirs)]) == 0
+        seconds.append(time.perf_counter() - t0)
+    db = duckdb.connect()
+    for table in ("runs", "steps", "cycles"):
+        db.execute(
+            f"CREATE VIEW {table} AS SELECT * FROM read_parquet("
+            f"'{ds}/{table}/*/*/*.parquet', hive_partitioning = true)"
+        )
+    faults: dict[str, int] = {}
+    steps, cycles = [], {}
+    for first in runindex.first_files(dirs):
+        replay = to_dict(summarize_run(following_parts(first)))
+        rig = first.parent.name
+        faults[rig] = faults.get(rig, 0) + len(replay["faults"])
+        steps += [
+            (first.stem, k, st["settling_time_s"])
+            for k, st in enumerate(replay["control"]["steps"])
+        ]
+        cycles[first.stem] = replay["loop"]["cycles"]
+    sql_faults = (
+        "SELECT rig, count(f) FROM runs LEFT JOIN unnest(faults) AS u(f) ON true GROUP BY rig"
+    )
+    sql_steps = "SELECT run_id, step, settling_time_s FROM steps ORDER BY run_id, step"
+    sql_cycles = "SELECT run_id, count(*) FROM cycles GROUP BY run_id"
+    rows = db.execute("SELECT count(*), count(DISTINCT run_id) FROM runs").fetchone()
+    return {
+        "export_s": [round(x, 1) for x in seconds],
+        "runs_rows_and_distinct": rows,
+        "faults_per_rig": faults,
+        "faults_per_rig_equal": dict(db.execute(sql_faults).fetchall()) == faults,
+        "steps": len(steps),
+        "settling_equal": db.execute(sql_steps).fetchall() == sorted(steps),
+        "cycles_equal": dict(db.execute(sql_cycles).fetchall()) == cycles,
+        "dataset_mib": round(sum(f.stat().st_size for f in ds.rglob("*.parquet")) / 2**20, 1),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=300)
@@ -154,6 +206,7 @@ def main() -> None:
         result[f"{args.runs} runs"] = listing(dirs)
         clean = next(p for p in sorted(dirs[0].glob("*.mcap")) if p.stat().st_size > 10_000)
         result["writer"] = writer_cost(clean, tmp)
+        result["dataset"] = dataset_check(dirs, tmp / "dataset")
         more = [tmp / f"copy{n}" for n in range(3)]
         files = sorted(p for x in dirs for p in x.glob("*.mcap"))
         count = len(files)

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
+import duckdb
 import pytest
 from logkit import logged_run
 
@@ -124,3 +126,50 @@ def test_since_and_a_missing_directory(
     assert main(["runs", str(tmp_path / "nowhere")]) == 2
     assert "no such directory" in capsys.readouterr().err
     assert main(["runs", str(root), "--since", "last tuesday"]) == 2
+
+
+def _replayed(path: Path) -> dict[str, Any]:
+    """`rigd replay --json` of the run, as it reads a split run: all its parts."""
+    return to_dict(summarize_run(following_parts(path)))
+
+
+def test_the_dataset_exported_twice_holds_each_run_once_as_replay_reads_it(
+    lab: dict[str, object], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The lab into a Parquet dataset twice; DuckDB reads it in place: nine runs,
+    the faults per rig, every step's settling and every run's cycles as `rigd
+    replay` says them run by run (the cut run's too, read up to its cut)."""
+    root = lab["root"]
+    assert isinstance(root, Path)
+    dirs = [str(root / r) for r in RIGS]
+    ds = tmp_path / "lab"
+    for _ in range(2):
+        assert main(["export", "--dataset", str(ds), *dirs]) == 0
+    assert "9 runs" in capsys.readouterr().out
+    db = duckdb.connect()
+    for table in ("runs", "steps", "cycles"):
+        db.execute(
+            f"CREATE VIEW {table} AS SELECT * FROM read_parquet("
+            f"'{ds}/{table}/*/*/*.parquet', hive_partitioning = true)"
+        )
+    assert db.execute("SELECT count(*), count(DISTINCT run_id) FROM runs").fetchone() == (9, 9)
+    replayed = {p: _replayed(p) for p in lab["runs"]}  # type: ignore[attr-defined]
+    faults = dict.fromkeys(RIGS, 0)
+    for path, (rig, _) in lab["runs"].items():  # type: ignore[attr-defined]
+        faults[rig] += len(replayed[path]["faults"])
+    sql = "SELECT rig, count(f) FROM runs LEFT JOIN unnest(faults) AS u(f) ON true GROUP BY rig"
+    by_rig = dict(db.execute(sql).fetchall())
+    assert by_rig == faults == {"alpha": 1, "beta": 1, "gamma": 1}  # alpha's cut log holds it
+    steps = db.execute(
+        "SELECT run_id, step, settling_time_s, overshoot_pct FROM steps ORDER BY run_id, step"
+    ).fetchall()
+    expected = [
+        (p.stem, k, st["settling_time_s"], st["overshoot_pct"])
+        for p in sorted(replayed, key=lambda p: p.stem)
+        for k, st in enumerate(replayed[p]["control"]["steps"])
+    ]
+    assert steps == expected and len(steps) >= 18
+    cycles = dict(db.execute("SELECT run_id, count(*) FROM cycles GROUP BY run_id").fetchall())
+    assert cycles == {p.stem: replayed[p]["loop"]["cycles"] for p in replayed}
+    cut = db.execute("SELECT run_id FROM runs WHERE cut ORDER BY run_id").fetchall()
+    assert {c for (c,) in cut} >= {lab["cut"].stem}  # type: ignore[attr-defined]

@@ -1,8 +1,14 @@
 """``rigd export RUN.mcap --to run.parquet``: the run's cycles and events as tables.
+``rigd export --dataset DIR LOGS…``: runs into a lab's Parquet dataset.
 
 The cycles go to the file named (Parquet or CSV, by its suffix), one row per
 cycle with the record's own column types; the events to ``run.events.parquet``
 (or ``.csv``) beside it. A cut log exports up to its cut, and says so.
+
+With ``--dataset``, every run in the logs given (files, or directories of
+them) goes into DIR's three tables, runs, steps and cycles, partitioned by rig
+and date the Hive way (rigd.replay.dataset); a run exported again replaces its
+own files. DuckDB (``pip install 'rigd[lab]'``), Spark or Trino query it in place.
 """
 
 from __future__ import annotations
@@ -22,8 +28,15 @@ FORMATS = (".parquet", ".csv")
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rigd export", description=__doc__)
-    p.add_argument("log", type=Path, help="a run's MCAP file (complete or cut)")
-    p.add_argument("--to", type=Path, required=True, metavar="FILE", help="run.parquet or run.csv")
+    p.add_argument(
+        "log", type=Path, nargs="+",
+        help="a run's MCAP file (complete or cut); with --dataset, files or directories",
+    )  # fmt: skip
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--to", type=Path, metavar="FILE", help="run.parquet or run.csv")
+    where.add_argument(
+        "--dataset", type=Path, metavar="DIR", help="add the runs to a Parquet dataset"
+    )
     return p
 
 
@@ -62,18 +75,40 @@ def export(log: Path, to: Path, show_progress: bool = False) -> tuple[int, int, 
     return reader.cycles, events.num_rows, reader.scan.report.end
 
 
+def _to_dataset(logs: list[Path], root: Path) -> None:
+    from rigd.replay.dataset import export_run
+    from rigd.replay.runindex import first_files
+
+    missing = [str(p) for p in logs if not p.exists()]
+    if missing:
+        raise ConfigError("log", "", f"no such file or directory: {', '.join(missing)}")
+    firsts = first_files(logs)
+    cycles = cut = 0
+    for first in firsts:
+        done = export_run(first, root)
+        cycles, cut = cycles + done.cycles, cut + done.cut
+    print(f"{root}: {len(firsts)} runs, {cycles} cycles (runs/, steps/, cycles/ by rig and date)")
+    if cut:
+        print(f"{cut} of them cut: exported up to their cut")
+
+
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
-        if args.to.suffix not in FORMATS:
+        if args.to is not None and args.to.suffix not in FORMATS:
             raise ConfigError("--to", "", f"must end in {' or '.join(FORMATS)}")
+        if args.to is not None and len(args.log) != 1:
+            raise ConfigError("log", "", "--to takes one run; --dataset DIR takes many")
         try:
             import pyarrow  # noqa: F401
         except ImportError:
             raise ConfigError(
                 "rigd export", "", "needs pyarrow: pip install 'rigd[export]'"
             ) from None
-        cycles, events, end = export(args.log, args.to, sys.stderr.isatty())
+        if args.dataset is not None:
+            _to_dataset(args.log, args.dataset)
+            return 0
+        cycles, events, end = export(args.log[0], args.to, sys.stderr.isatty())
     except (ConfigError, ValueError, OSError) as exc:
         print(f"rigd export: {exc}".splitlines()[0], file=sys.stderr)
         return EXIT_USAGE

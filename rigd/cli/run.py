@@ -21,6 +21,7 @@ from rigd.errors import EXIT_START_FAILED, ConfigError, LinkError, LogError, Wri
 from rigd.recording.live import DEFAULT_PORT
 from rigd.recording.mcapfile import log_path, run_metadata
 from rigd.recording.parts import Split
+from rigd.recording.retention import keep_of
 from rigd.recording.writer import ProcessMcapSink
 from rigd.runtime.daemon import serve, wall_and_clock
 from rigd.runtime.diagnostics import configure
@@ -231,6 +232,7 @@ def _open_log(
             live_port=args.live,
             split=Split(cfg.log.split_s, cfg.log.split_mib),
             nice=cfg.log.writer_nice,
+            keep=keep_of(cfg.log),
         )
     except WriterStartError as exc:  # the host's, not the config's: try again
         raise _Refused(str(exc), EXIT_START_FAILED, "log") from None

@@ -107,6 +107,15 @@ class LogConfig(_Section):
         3600.0, ge=0.0, description="go on in a new file after this long (0: never)"
     )
     split_mib: float = Field(0.0, ge=0.0, description="go on in a new file at this size (0: never)")
+    # A service flies for months: as each part opens, the oldest whole runs go.
+    keep_days: float = Field(
+        0.0, ge=0.0, description="remove runs that began longer ago than this (0: keep)"
+    )
+    keep_gib: float = Field(
+        0.0,
+        ge=0.0,
+        description="remove the oldest runs to keep the log dir under this (0: no bound)",
+    )
 
 
 class CalibrationConfig(_Section):

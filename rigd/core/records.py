@@ -195,6 +195,19 @@ class LoopSummary(TypedDict):
     frame_to_command_us: Quantiles
 
 
+class RetentionEvent(TypedDict):
+    """The log writer removed old runs as a part opened (``[log] keep_days``,
+    ``keep_gib``; rigd/recording/retention.py). Written by the writer itself."""
+
+    t: float
+    kind: Literal["retention"]
+    removed: Annotated[list[str], Field(description="the files: every part of each run")]
+    removed_bytes: int
+    reason: str
+    left_bytes: Annotated[int, Field(description="what the log directory holds now")]
+    still_over: Annotated[bool, Field(description="this run alone is over keep_gib")]
+
+
 class TimingEvent(LoopSummary):
     t: float
     kind: Literal["timing"]
@@ -212,6 +225,7 @@ LogEvent = (
     | EndEvent
     | CtlEvent
     | TimingEvent
+    | RetentionEvent
 )
 # the kinds, for whoever walks them (the schemas, the tests): the union's own members
 EVENT_KINDS: tuple[type, ...] = typing.get_args(LogEvent)

@@ -19,6 +19,7 @@ import base64
 import contextlib
 import json
 import math
+import sys
 import threading
 import time
 from collections import deque
@@ -33,14 +34,15 @@ from mcap.writer import CompressionType, Writer
 
 from rigd import __version__
 from rigd.config import RigConfig
-from rigd.core.records import CycleRecord, LogEvent, StatsRecord
+from rigd.core.records import CycleRecord, LogEvent, RetentionEvent, StatsRecord
 from rigd.errors import LogError
 from rigd.recording.digest import SUMMARY, RunDigest
 from rigd.recording.parts import NO_SPLIT, Split, part_metadata, part_path
 from rigd.recording.preview import Preview
+from rigd.recording.retention import KEEP_ALL, Keep, enforce
 from rigd.recording.schemas import channels
 
-CYCLE, PREVIEW = "/rigd/cycle", "/rigd/preview"
+CYCLE, PREVIEW, EVENT = "/rigd/cycle", "/rigd/preview", "/rigd/event"
 _SECONDS = ("t", "frame_age", "late", "frame_age_max", "late_max")  # kept to the microsecond
 _ANGLES = ("theta", "theta_matrix", "setpoint", "theta_min", "theta_max")  # 6 significant digits
 # 5 significant digits
@@ -164,20 +166,24 @@ class McapFile:
         raw: bool = True,
         zstd_level: int = 15,
         split: Split = NO_SPLIT,
+        keep: Keep = KEEP_ALL,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
         self.part = 0
         self._metadata, self._chunk_kib, self._raw, self._split = metadata, chunk_kib, raw, split
+        self._keep = keep
+        self._t_ns = 0  # the latest record's, for the writer's own events
         _set_zstd_level(zstd_level)
+        self._preview = Preview()
+        self._digest = RunDigest(metadata)  # the run's summary, into each part as it closes
         self._open(path)
         self._seq = dict.fromkeys(self._channels, 0)
         self._part_t0_ns: int | None = None
         self._part_due = False
-        self._preview = Preview()
-        self._digest = RunDigest(metadata)  # the run's summary, into each part as it closes
         # Each message as written, also to the live view (rigd run --live).
         self.on_message: Callable[[str, int, bytes], None] | None = None
+        self._retain()
 
     def _open(self, path: Path) -> None:
         try:
@@ -211,6 +217,35 @@ class McapFile:
         self.part += 1
         self._part_due, self._part_t0_ns = False, None
         self._open(part_path(self.path, self.part))
+        self._retain()
+
+    def _retain(self) -> None:
+        """As a part opens: the oldest whole runs out of the directory, within
+        ``[log] keep_days`` and ``keep_gib`` (rigd.recording.retention), said in
+        an event of the log and on stderr (the journal)."""
+        if not self._keep.enabled:
+            return
+        done = enforce(self.path.parent, self.path, time.time(), self._keep)
+        if not done.removed and not done.still_over:
+            return
+        names = [p.name for run in done.removed for p, _ in run.parts]
+        event: RetentionEvent = {
+            "t": round(self._t_ns / 1e9, 6),
+            "kind": "retention",
+            "removed": names,
+            "removed_bytes": sum(run.size for run in done.removed),
+            "reason": done.reason,
+            "left_bytes": done.left_bytes,
+            "still_over": done.still_over,
+        }
+        self._add(EVENT, self._t_ns, event)
+        over = "; this run alone is over keep_gib" if done.still_over else ""
+        print(
+            f"rigd log: removed {len(done.removed)} old runs ({len(names)} files, "
+            f"{event['removed_bytes'] / 2**20:.1f} MiB; {done.reason or 'none'}){over}",
+            file=sys.stderr,
+            flush=True,
+        )
 
     @property
     def channels(self) -> dict[str, dict[str, Any]]:
@@ -230,6 +265,7 @@ class McapFile:
 
     def write(self, item: tuple[str, int, Any]) -> None:
         topic, t_ns, payload = item
+        self._t_ns = t_ns
         if self._part_due:
             self._next_part()  # before the next cycle's bytes, events and record
         if topic == CYCLE:
@@ -333,12 +369,15 @@ class McapSink(TopicSink):
         raw: bool = True,
         zstd_level: int = 15,
         split: Split = NO_SPLIT,
+        keep: Keep = KEEP_ALL,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
         self.dropped = 0
         self.error: str | None = None
-        self._file = McapFile(path, metadata, wall_start_ns, chunk_kib, raw, zstd_level, split)
+        self._file = McapFile(
+            path, metadata, wall_start_ns, chunk_kib, raw, zstd_level, split, keep
+        )
         # deque.append and len are atomic in CPython: the hand-off needs no lock.
         self._items: deque[tuple[str, int, Any]] = deque()
         self._max_queue = max_queue

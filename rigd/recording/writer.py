@@ -42,6 +42,7 @@ from rigd.errors import LogError, WriterStartError
 from rigd.recording.live import LiveView
 from rigd.recording.mcapfile import McapFile, TopicSink
 from rigd.recording.parts import NO_SPLIT, Split
+from rigd.recording.retention import KEEP_ALL, Keep
 
 _LEN = struct.Struct("<I")
 F_SETPIPE_SZ = 1031  # Linux: ask for a 1 MiB pipe, about 3 s of log at 1 kHz
@@ -70,6 +71,7 @@ class ProcessMcapSink(TopicSink):
         live_port: int | None = None,
         split: Split = NO_SPLIT,
         nice: int = 10,
+        keep: Keep = KEEP_ALL,
     ) -> None:
         self.path = path
         self.wall_start_ns = wall_start_ns
@@ -100,6 +102,7 @@ class ProcessMcapSink(TopicSink):
             "split_s": split.s,
             "split_mib": split.mib,
             "nice": nice,
+            "keep": (keep.days, keep.gib, keep.part_mib),
         }
         try:
             _write_all(self._out, _frame(header))
@@ -282,6 +285,7 @@ def child_main() -> int:
             header["raw"],
             header["zstd_level"],
             Split(header["split_s"], header["split_mib"]),
+            Keep(*header["keep"]),
         )
     except LogError as exc:
         _say(f"ERR {exc}")

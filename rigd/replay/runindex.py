@@ -20,6 +20,7 @@ from typing import Any
 
 from rigd.recording.digest import RunDigest
 from rigd.recording.parts import following_parts, part_of
+from rigd.recording.retention import orphaned
 from rigd.replay.mcapscan import McapScan
 from rigd.replay.stored import run_summary
 
@@ -54,6 +55,8 @@ def first_files(dirs: Iterable[Path]) -> list[Path]:
     firsts: dict[Path, None] = {}
     for d in dirs:
         for path in sorted(d.glob("*.mcap")) if d.is_dir() else [d]:
+            if orphaned(path):
+                continue  # a later part of a run being removed (rigd.recording.retention)
             first, _ = part_of(path)
             firsts.setdefault(first if first.is_file() else path, None)
     return list(firsts)
