@@ -4,6 +4,7 @@ the summaries their logs carry, filtered, and cut runs marked."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import duckdb
 import pytest
 from logkit import logged_run
 
+from browser import chromium, load_page
 from rigd.cli import main
 from rigd.config import RigConfig
 from rigd.recording.mcapfile import log_path
@@ -173,3 +175,33 @@ def test_the_dataset_exported_twice_holds_each_run_once_as_replay_reads_it(
     assert cycles == {p.stem: replayed[p]["loop"]["cycles"] for p in replayed}
     cut = db.execute("SELECT run_id FROM runs WHERE cut ORDER BY run_id").fetchall()
     assert {c for (c,) in cut} >= {lab["cut"].stem}  # type: ignore[attr-defined]
+
+
+def test_the_index_page_draws_every_plot_and_links_each_runs_page(
+    lab: dict[str, object], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`rigd runs --html`: the page opens in headless Chromium with no console
+    error and nothing fetched from outside, its three trend plots drawn; every
+    link is its run's own page (its file name in it), and one, opened, draws its
+    four plots too (the cut run's, read up to its cut). A second index makes no
+    page again."""
+    assert chromium(), "chromium is needed (.ci/run installs it: apt-get install chromium)"
+    root = lab["root"]
+    assert isinstance(root, Path)
+    index = tmp_path / "index.html"
+    dirs = [str(root / r) for r in RIGS]
+    assert main(["runs", *dirs, "--html", str(index)]) == 0
+    assert "9 run pages made" in capsys.readouterr().out
+    load = load_page(index)
+    assert load.errors == [] and load.outside_requests == [], (load.errors, load.outside_requests)
+    assert load.probe["plots"] == 3 and load.probe["drawn"] == 3, load.probe
+    links = re.findall(r"href='([^']+\.html)'", index.read_text())
+    runs = sorted(p.name for p in lab["runs"])  # type: ignore[attr-defined]
+    assert sorted(Path(x).stem + ".mcap" for x in links) == runs
+    for link in links:
+        assert Path(link).stem in (index.parent / link).read_text()
+    cut = next(x for x in links if Path(x).stem == lab["cut"].stem)  # type: ignore[attr-defined]
+    page = load_page(index.parent / cut)  # the cut run's: read up to its cut
+    assert page.errors == [] and page.probe["drawn"] == page.probe["plots"] == 4, page.probe
+    assert main(["runs", *dirs, "--html", str(index)]) == 0
+    assert "0 run pages made" in capsys.readouterr().out

@@ -4,7 +4,9 @@ duration, mode, how it ended, the first step's settling and overshoot, the file.
 
 It reads the summary each log carries (a few kilobytes, not the log). A run cut
 without one is listed by its file name and marked; ``--salvage`` reads such
-logs whole to summarise what they hold.
+logs whole to summarise what they hold. ``--html index.html`` also writes the
+listing as a page with trends per rig, linking each run's page
+(rigd.replay.index_html).
 """
 
 from __future__ import annotations
@@ -35,7 +37,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--salvage", action="store_true", help="read the logs of runs cut without a summary"
     )
+    p.add_argument(
+        "--html", type=Path, metavar="FILE",
+        help="also one page of the runs listed, with trends per rig, linking each run's page",
+    )  # fmt: skip
     return p
+
+
+def _run_page(first: Path, out: Path) -> None:
+    """The run's own page, as `rigd replay --html` makes it."""
+    from rigd.replay.html import write_report
+    from rigd.replay.logfile import open_run
+    from rigd.replay.report import to_dict
+    from rigd.replay.summary import summarize_run
+
+    run = open_run(first)
+    summary = summarize_run(run.parts)
+    write_report(run, summary, to_dict(summary), out)
+
+
+def _html(chosen: list[runindex.Run], out: Path, title: str) -> None:
+    from rigd.replay import index_html
+
+    made: list[Path] = []
+
+    def page(first: Path, to: Path) -> None:
+        _run_page(first, to)
+        made.append(to)
+
+    links = index_html.make_pages(chosen, out, page)
+    index_html.write_index(chosen, links, out, title)
+    print(f"html: {out} ({len(chosen)} runs; {len(made)} run pages made in {out.stem}_runs/)")
 
 
 def main(argv: Sequence[str]) -> int:
@@ -58,4 +90,11 @@ def main(argv: Sequence[str]) -> int:
             out.write(orjson.dumps(row).decode() + "\n")
         else:
             out.write(runindex.line(r) + "\n")
+    if args.html is not None:
+        try:
+            import bokeh  # noqa: F401
+        except ImportError:
+            print("rigd runs: --html needs bokeh: pip install 'rigd[report]'", file=sys.stderr)
+            return EXIT_USAGE
+        _html(chosen, args.html, "rigd runs: " + " ".join(map(str, args.dirs)))
     return 0
