@@ -161,3 +161,16 @@ def test_a_salvaged_run_gets_the_summary_of_what_it_holds(
     replay = to_dict(summarize_run(whole))
     assert stored["steps"] == replay["control"]["steps"] and stored["steps"]
     assert stored["cycles"] == replay["loop"]["cycles"] > 0
+
+
+def test_a_record_the_digest_cannot_read_is_counted_not_raised() -> None:
+    """The summary must not cost the log: a cycle record without its fields (not
+    one the runner writes) is counted in the summary, and the rest still adds up."""
+    from rigd.recording.digest import RunDigest
+
+    digest = RunDigest({})
+    digest.add("/rigd/cycle", b'{"t": 0.0}')
+    digest.add("/rigd/event", b'{"t": 0.1, "kind": "end", "fault": null, "stop_reason": "x"}')
+    summary = digest.summary(["run.mcap"])
+    assert summary["unreadable_records"] == 1 and summary["complete"]
+    assert summary["ended"].startswith("clean stop (x)")

@@ -104,15 +104,21 @@ class RunDigest:
         self.faults: list[dict[str, Any]] = []
         self._cause: str | None = None  # the event of the last state change
         self._stats: StatsRecord | None = None
+        self.unreadable = 0  # records it could not read
 
     def add(self, topic: str, data: bytes) -> None:
-        """One message as written (the encoded bytes, what a reader gets back)."""
-        if topic == "/rigd/cycle":
-            self._cycle(orjson.loads(data))
-        elif topic == "/rigd/event":
-            self._event(orjson.loads(data))
-        elif topic == "/rigd/stats":
-            self._stats = orjson.loads(data)
+        """One message as written (the encoded bytes, what a reader gets back). A
+        record it cannot read (not one rigd's runner writes) is counted, never
+        raised: the summary must not cost the log it summarises."""
+        try:
+            if topic == "/rigd/cycle":
+                self._cycle(orjson.loads(data))
+            elif topic == "/rigd/event":
+                self._event(orjson.loads(data))
+            elif topic == "/rigd/stats":
+                self._stats = orjson.loads(data)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            self.unreadable += 1
 
     def _cycle(self, c: CycleRecord) -> None:
         self.cycles += 1
@@ -153,6 +159,7 @@ class RunDigest:
             "cycles": self.cycles,
             "ended": ending(self.end, self.faults[-1] if self.faults else None, self._cause, last),
             "end": self.end,
+            "unreadable_records": self.unreadable,
             "faulted": bool(self.faults),
             "faults": self.faults,
             "steps": steps,
