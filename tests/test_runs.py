@@ -205,3 +205,34 @@ def test_the_index_page_draws_every_plot_and_links_each_runs_page(
     assert page.errors == [] and page.probe["drawn"] == page.probe["plots"] == 4, page.probe
     assert main(["runs", *dirs, "--html", str(index)]) == 0
     assert "0 run pages made" in capsys.readouterr().out
+
+
+def test_a_log_killed_before_its_first_flush_is_listed_and_skipped_by_the_rest(
+    lab: dict[str, object], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The whole service killed in its first second: a file with no MCAP in it.
+    `rigd runs` lists it, cut with no summary (`--salvage` finds nothing in it
+    either); the dataset and the index page take the other runs and say so."""
+    root = lab["root"]
+    assert isinstance(root, Path)
+    d = tmp_path / "delta"
+    d.mkdir()
+    good = next(p for p in lab["runs"] if p.parent.name == "gamma")  # type: ignore[attr-defined]
+    (d / good.name).write_bytes(good.read_bytes())
+    empty = log_path(d, WALL0 / 1e9 + 86400)
+    empty.write_bytes(b"")
+    for extra in ([], ["--salvage"]):
+        rows = _listed(capsys, str(d), *extra)
+        assert [(Path(str(r["path"])).name, r["cut"], "rig" in r) for r in rows] == [
+            (empty.name, True, False),
+            (good.name, False, True),
+        ]
+    assert main(["export", "--dataset", str(tmp_path / "ds"), str(d)]) == 0
+    out = capsys.readouterr().out
+    assert "1 runs" in out and f"skipped, no run in it: {empty}" in out
+    index = tmp_path / "index.html"
+    assert main(["runs", str(d), "--html", str(index)]) == 0
+    assert "1 run pages made" in capsys.readouterr().out
+    assert re.findall(r"href='([^']+\.html)'", index.read_text()) == [
+        f"index_runs/{good.stem}.html"
+    ]

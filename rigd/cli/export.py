@@ -77,6 +77,7 @@ def export(log: Path, to: Path, show_progress: bool = False) -> tuple[int, int, 
 
 def _to_dataset(logs: list[Path], root: Path) -> None:
     from rigd.replay.dataset import export_run
+    from rigd.replay.logfile import NotARun
     from rigd.replay.runindex import first_files
 
     missing = [str(p) for p in logs if not p.exists()]
@@ -84,12 +85,20 @@ def _to_dataset(logs: list[Path], root: Path) -> None:
         raise ConfigError("log", "", f"no such file or directory: {', '.join(missing)}")
     firsts = first_files(logs)
     cycles = cut = 0
+    skipped: list[str] = []
     for first in firsts:
-        done = export_run(first, root)
+        try:
+            done = export_run(first, root)
+        except NotARun as exc:  # a service killed before its log's first flush, say
+            skipped.append(str(exc))
+            continue
         cycles, cut = cycles + done.cycles, cut + done.cut
-    print(f"{root}: {len(firsts)} runs, {cycles} cycles (runs/, steps/, cycles/ by rig and date)")
+    n = len(firsts) - len(skipped)
+    print(f"{root}: {n} runs, {cycles} cycles (runs/, steps/, cycles/ by rig and date)")
     if cut:
         print(f"{cut} of them cut: exported up to their cut")
+    for why in skipped:
+        print(f"skipped, no run in it: {why}")
 
 
 def main(argv: Sequence[str]) -> int:

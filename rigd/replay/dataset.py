@@ -29,6 +29,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from rigd.recording.digest import PID_GAINS, TRAJECTORY_GAINS
+from rigd.replay.logfile import NotARun, open_run
 from rigd.replay.runindex import read_whole
 from rigd.replay.stored import run_summary
 from rigd.replay.tables import Reader
@@ -166,7 +167,10 @@ def _write_cycles(first: Path, run_id: str, path: Path) -> int:
 
 def export_run(first: Path, root: Path) -> Exported:
     """The run that begins in ``first`` into the dataset at ``root``."""
+    open_run(first)  # NotARun, in one line, for a file that holds no run
     summary = run_summary(first) or read_whole(first)
+    if summary is None:
+        raise NotARun(f"{first}: no cycle in it")
     run_id, start_ns = first.stem, _start_ns(summary, first)
     date = time.strftime("%Y-%m-%d", time.gmtime(start_ns / 1e9))
     partition = f"rig={summary.get('rig') or 'unnamed'}/date={date}"

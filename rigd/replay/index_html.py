@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rigd.recording.parts import following_parts
+from rigd.replay.logfile import NotARun
 from rigd.replay.runindex import Run, line
 
 WIDTH = 1200
@@ -49,7 +50,10 @@ def make_pages(runs: list[Run], index: Path, page: Callable[[Path, Path], None])
         out = out_dir / f"{r.path.stem}.html"
         newest = max(p.stat().st_mtime for p in following_parts(r.path))
         if not out.exists() or out.stat().st_mtime < newest:
-            page(r.path, out)
+            try:
+                page(r.path, out)
+            except NotARun:
+                continue  # nothing in it to show: listed, not linked
         links[r.path] = f"{out_dir.name}/{out.name}"
     return links
 

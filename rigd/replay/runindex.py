@@ -62,8 +62,9 @@ def first_files(dirs: Iterable[Path]) -> list[Path]:
     return list(firsts)
 
 
-def read_whole(first: Path) -> dict[str, Any]:
-    """A summary made by reading the run's log (its parts, up to any cut)."""
+def read_whole(first: Path) -> dict[str, Any] | None:
+    """A summary made by reading the run's log (its parts, up to any cut); None
+    when it holds no cycle (a service killed before the log's first flush)."""
     parts = following_parts(first)
     scan = McapScan(parts, ("/rigd/cycle", "/rigd/event", "/rigd/stats"))
     digest: RunDigest | None = None
@@ -71,7 +72,8 @@ def read_whole(first: Path) -> dict[str, Any]:
         if digest is None:  # the metadata precedes the chunks
             digest = RunDigest(scan.report.metadata)
         digest.add(topic, data)
-    digest = digest or RunDigest(scan.report.metadata)
+    if digest is None or not digest.cycles:
+        return None
     summary = digest.summary([p.name for p in parts])
     return summary | {"cut": not (scan.report.clean and summary["complete"]), "read_whole": True}
 
