@@ -4,8 +4,9 @@ Plain command, not a test: `python bench/runs_listing.py [--runs 300]` (about
 3 min). Makes ``--runs`` runs of three simulated rigs on the simulated clock
 (8 s each: calibration, the lift, a step to 90° and one to 60°), logged by the
 daemon's writer process; every fifth is tipped into FAULT, and every
-seventeenth has its writer killed by SIGKILL before the run ends (the whole
-service killed: the file cut at its last flush, with no summary). Then lists
+seventeenth has its writer killed by SIGKILL before the run ends, past its
+first flush (the whole service killed: the file cut at its last flush, with no
+summary). Then lists
 them: in process (``rigd.replay.runindex``) and as the command a user types
 (``rigd runs DIR DIR DIR``, the interpreter's start and imports included),
 median of 5 each; and the same for 1000 runs (the files copied under new
@@ -36,6 +37,7 @@ import orjson
 
 from rigd.config import RigConfig
 from rigd.errors import LogError
+from rigd.recording.digest import RunDigest
 from rigd.recording.mcapfile import McapFile, log_path, run_metadata
 from rigd.recording.writer import ProcessMcapSink
 from rigd.replay import runindex
@@ -62,6 +64,12 @@ def make_run(log_dir: Path, rig: str, k: int) -> str:
         real_close = sink.close
 
         def killed_close() -> None:
+            # The run's records to the writer as the daemon's cycles pump them (the
+            # simulated clock runs faster than the pump's 50 ms), then past the
+            # writer's first flush: the file holds the run so far, and no footer.
+            sink._next_write_ns = 0
+            sink.pump()
+            time.sleep(1.5)
             os.kill(sink._proc.pid, signal.SIGKILL)  # the writer, before the end
             sink._proc.wait()
             with contextlib.suppress(LogError):  # the writer is gone, as the daemon says
@@ -130,11 +138,22 @@ def writer_cost(run: Path, tmp: Path, repeats: int = 5) -> dict[str, object]:
             f.finish()
             times[kind].append((time.perf_counter() - t0) / cycles * 1e6)
     med = {k: statistics.median(v) for k, v in times.items()}
+    # The digest alone on the same messages as encoded: its own cost, without the
+    # file's noise around it.
+    encoded = [(topic, McapFile.encode(topic, payload)) for topic, _, payload in items]
+    alone = []
+    for _ in range(repeats):
+        digest = RunDigest(meta)
+        t0 = time.perf_counter()
+        for topic, data in encoded:
+            digest.add(topic, data)
+        alone.append((time.perf_counter() - t0) / cycles * 1e6)
     return {
         "cycles": cycles,
         "us_per_cycle": {k: round(v, 2) for k, v in med.items()},
         "digest_us_per_cycle": round(med["with"] - med["without"], 2),
         "ratio": round(med["with"] / med["without"], 3),
+        "digest_alone_us_per_cycle": round(statistics.median(alone), 2),
     }
 
 
@@ -184,6 +203,11 @@ def dataset_check(dirs: list[Path], ds: Path) -> dict[str, object]:
         "steps": len(steps),
         "settling_equal": db.execute(sql_steps).fetchall() == sorted(steps),
         "cycles_equal": dict(db.execute(sql_cycles).fetchall()) == cycles,
+        "cycles_differ": {
+            k: (v, cycles.get(k))
+            for k, v in db.execute(sql_cycles).fetchall()
+            if cycles.get(k) != v
+        },
         "dataset_mib": round(sum(f.stat().st_size for f in ds.rglob("*.parquet")) / 2**20, 1),
     }
 
