@@ -13,6 +13,7 @@ import pytest
 from logkit import logged_run
 
 from browser import chromium, load_page
+from conftest import ROOT
 from rigd.cli import main
 from rigd.config import RigConfig
 from rigd.recording.mcapfile import log_path
@@ -236,3 +237,18 @@ def test_a_log_killed_before_its_first_flush_is_listed_and_skipped_by_the_rest(
     assert re.findall(r"href='([^']+\.html)'", index.read_text()) == [
         f"index_runs/{good.stem}.html"
     ]
+
+
+def test_a_whole_log_from_before_summaries_is_listed_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """tests/golden's logs were written before rigd kept a summary in them: listed
+    as whole runs with nothing to say, and `--salvage` reads them to say it."""
+    golden = ROOT / "tests" / "golden" / "tip_over.mcap"
+    (tmp_path / golden.name).write_bytes(golden.read_bytes())
+    (row,) = _listed(capsys, str(tmp_path))
+    assert not row["cut"] and "rig" not in row
+    (row,) = _listed(capsys, str(tmp_path), "--salvage")
+    replay = _replayed(tmp_path / golden.name)
+    assert row["read_whole"] and row["faulted"] and not row["cut"]
+    assert row["steps"] == replay["control"]["steps"] and row["ended"] == replay["header"]["ended"]

@@ -68,7 +68,8 @@ def _table(runs: list[Run], links: dict[Path, str]) -> str:
     rows = []
     for r in runs:
         s, st = r.summary, _first_step(r.summary)
-        ended = "CUT, no summary" if s is None else s["ended"] + (" (cut)" if r.cut else "")
+        none = "CUT, no summary" if r.cut else "no summary (an older log)"
+        ended = none if s is None else s["ended"] + (" (cut)" if r.cut else "")
         cells = [
             time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(r.start_s)),
             (s or {}).get("rig") or "?",

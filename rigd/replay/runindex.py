@@ -3,7 +3,7 @@
 it (rigd.recording.parts); it is listed once, by its first file, newest first.
 
 A run without a summary (cut in its only part, or logged before summaries were)
-is still listed, by its file name's start time, and marked cut;
+is still listed, by its file name's start time, and marked cut if it is;
 ``salvaged=True`` reads such logs whole to summarise what they hold (slow: the
 log, not a few kilobytes).
 """
@@ -22,7 +22,7 @@ from rigd.recording.digest import RunDigest
 from rigd.recording.parts import following_parts, part_of
 from rigd.recording.retention import orphaned
 from rigd.replay.mcapscan import McapScan
-from rigd.replay.stored import run_summary
+from rigd.replay.stored import is_whole, run_summary
 
 _STAMP = re.compile(r"^rigd-(\d{8}-\d{6})\.(\d{3})Z$")  # rigd.recording.mcapfile.log_path
 
@@ -85,8 +85,9 @@ def runs(dirs: Iterable[Path], salvaged: bool = False) -> list[Run]:
         summary = run_summary(first)
         if summary is None and salvaged:
             summary = read_whole(first)
-        if summary is None:
-            out.append(Run(first, _start_from_name(first), None, True))
+        if summary is None:  # cut, or a whole log from before summaries
+            whole = is_whole(following_parts(first)[-1])
+            out.append(Run(first, _start_from_name(first), None, not whole))
             continue
         wall_ns = summary.get("start_wall_ns")
         start = wall_ns / 1e9 if wall_ns else _start_from_name(first)
@@ -136,7 +137,8 @@ def line(r: Run) -> str:
     when = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(r.start_s))
     s = r.summary
     if s is None:
-        return f"{when}  {'?':<8} {'':>8}  {'':<10}  CUT, no summary  {r.path.name}"
+        what = "CUT, no summary" if r.cut else "no summary (written before rigd kept one)"
+        return f"{when}  {'?':<8} {'':>8}  {'':<10}  {what}  {r.path.name}"
     rig = s.get("rig") or "-"
     duration = s.get("duration_s")
     dur = "" if duration is None else f"{duration:.1f} s"

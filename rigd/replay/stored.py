@@ -66,6 +66,16 @@ def _summary_index(f: IO[bytes], size: int) -> tuple[int, int] | None:
     return None
 
 
+def is_whole(path: str | Path) -> bool:
+    """The file ends with its footer and magic (finished, not cut)."""
+    with open(path, "rb") as f:
+        size = f.seek(0, 2)
+        if size < len(MAGIC) + _TAIL:
+            return False
+        tail = _read_at(f, size - _TAIL, _TAIL)
+    return tail[-len(MAGIC) :] == MAGIC and tail[0] == OP_FOOTER
+
+
 def file_summary(path: str | Path) -> dict[str, Any] | None:
     """The summary in one file, or None (cut, or written before summaries were)."""
     with open(path, "rb") as f:
