@@ -20,11 +20,9 @@ from typing import Any
 
 from rigd.recording.digest import RunDigest
 from rigd.recording.parts import following_parts, part_of
-from rigd.recording.retention import orphaned
+from rigd.recording.retention import orphaned, start_s
 from rigd.replay.mcapscan import McapScan
 from rigd.replay.stored import is_whole, run_summary
-
-_STAMP = re.compile(r"^rigd-(\d{8}-\d{6})\.(\d{3})Z$")  # rigd.recording.mcapfile.log_path
 
 
 @dataclass(frozen=True)
@@ -41,13 +39,6 @@ class Run:
     @property
     def faulted(self) -> bool:
         return self.summary is not None and bool(self.summary.get("faulted"))
-
-
-def _start_from_name(path: Path) -> float:
-    m = _STAMP.match(path.stem)
-    if m is None:
-        return path.stat().st_mtime
-    return calendar.timegm(time.strptime(m[1], "%Y%m%d-%H%M%S")) + int(m[2]) / 1000
 
 
 def first_files(dirs: Iterable[Path]) -> list[Path]:
@@ -87,10 +78,10 @@ def runs(dirs: Iterable[Path], salvaged: bool = False) -> list[Run]:
             summary = read_whole(first)
         if summary is None:  # cut, or a whole log from before summaries
             whole = is_whole(following_parts(first)[-1])
-            out.append(Run(first, _start_from_name(first), None, not whole))
+            out.append(Run(first, start_s(first), None, not whole))
             continue
         wall_ns = summary.get("start_wall_ns")
-        start = wall_ns / 1e9 if wall_ns else _start_from_name(first)
+        start = wall_ns / 1e9 if wall_ns else start_s(first)
         out.append(Run(first, start, summary, bool(summary.get("cut"))))
     out.sort(key=lambda r: (r.start_s, r.path.name), reverse=True)
     return out
