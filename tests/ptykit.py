@@ -202,8 +202,9 @@ class Daemon:
     thread collects its JSON log lines, and :meth:`wait_for` waits on a condition
     for one (no sleeping). Leaving the block kills it if it is still running."""
 
-    def __init__(self, args: list[str]) -> None:
+    def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
         self.args = args
+        self.env = None if env is None else {**os.environ, **env}
         self.lines: list[dict[str, Any]] = []
         self._cond = threading.Condition()
         self._ended = False
@@ -214,6 +215,7 @@ class Daemon:
             stderr=subprocess.PIPE,
             text=True,
             cwd=ROOT,
+            env=self.env,
             preexec_fn=one_cpu,
         )
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -262,6 +264,64 @@ class Daemon:
         if self.proc.poll() is None:
             self.proc.kill()
         self.wait()
+
+
+class Notify:
+    """A fake ``$NOTIFY_SOCKET`` (an abstract datagram socket, as systemd's): what
+    the daemon says to its service manager, and :meth:`wait_for` one of them (a
+    condition, no sleeping). ``STATUS=RUN 89.9° u=0.52`` comes once a second."""
+
+    def __init__(self) -> None:
+        self.name = f"@rigd-test-{os.getpid()}-{id(self):x}"
+        self.messages: list[str] = []
+        self._cond = threading.Condition()
+        self._done = threading.Event()
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self._sock.bind("\0" + self.name[1:])
+        self._sock.settimeout(0.2)  # how soon the reader sees the block end
+        self._reader = threading.Thread(target=self._receive, daemon=True)
+
+    def __enter__(self) -> Notify:
+        self._reader.start()
+        return self
+
+    def _receive(self) -> None:
+        while not self._done.is_set():
+            try:
+                data = self._sock.recv(4096)
+            except TimeoutError:
+                continue
+            with self._cond:
+                self.messages.append(data.decode())
+                self._cond.notify_all()
+
+    def wait_for(self, when: Callable[[str], bool], timeout: float = 60) -> str:
+        seen = 0
+        with self._cond:
+            while True:
+                for m in self.messages[seen:]:
+                    if when(m):
+                        return m
+                seen = len(self.messages)
+                if not self._cond.wait(timeout):
+                    raise AssertionError(f"no such message in {timeout} s: {self.messages[-5:]}")
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
+        self._reader.join()
+        self._sock.close()
+
+
+def holding(target_deg: float, within_deg: float) -> Callable[[str], bool]:
+    """A STATUS= of the daemon in RUN, its angle within ``within_deg`` of the target."""
+
+    def check(message: str) -> bool:
+        words = message.removeprefix("STATUS=").split()
+        if not message.startswith("STATUS=RUN ") or not words[1].endswith("°"):
+            return False
+        return abs(float(words[1][:-1]) - target_deg) <= within_deg
+
+    return check
 
 
 # The control socket of a running daemon (`rigd ctl`), as a user and a viewer reach it.

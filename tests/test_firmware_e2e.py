@@ -15,7 +15,7 @@ import tty
 from pathlib import Path
 
 import pytest
-from ptykit import Daemon, device, rigd, sim, state_is
+from ptykit import Daemon, Notify, device, holding, rigd, sim
 
 from conftest import ROOT
 from logcheck import only_log, read_log
@@ -84,14 +84,18 @@ def test_sigstop_cuts_the_motor_and_only_a_throttle_0_rearm_restarts_it(tmp_path
     logs = tmp_path / "logs"
     # 30 s, though the fault ends the run within seconds: on a busy host the RUN line
     # reached the test after an 8 s run had landed, and the SIGSTOP found no daemon
-    with device(SIM) as dev:
+    with device(SIM) as dev, Notify() as notify:
         args = ["--port", dev.port, "--config", str(config(tmp_path)), "--duration", "30",
                 "--log-dir", str(logs), "--log-format", "json"]  # fmt: skip
-        with Daemon(args) as daemon:
-            daemon.wait_for(state_is("RUN"))
-            dev.wait_for_motor(on=True)  # started in the lift, before RUN
+        with Daemon(args, env={"NOTIFY_SOCKET": notify.name}) as daemon:
+            # Stopped while holding, not as RUN begins: the climb's overshoot
+            # commands throttle 0 for 0.1 s there, and that stop (the link not
+            # quiet) was once taken for the watchdog's, the daemon resumed unharmed.
+            notify.wait_for(holding(90.0, 3.0))
             os.kill(daemon.proc.pid, signal.SIGSTOP)
             cut = dev.wait_for_motor(on=False)  # the firmware's watchdog, while stopped
+            while cut["quiet_ms"] < 50.0:  # passing the climb's stop, commanded at a live link
+                cut = dev.wait_for_motor(on=False)
             os.kill(daemon.proc.pid, signal.SIGCONT)
             assert daemon.wait() == 3
         # from the last byte the firmware read (the gate counts from the loop
