@@ -75,10 +75,13 @@ def plotly_page(log: Path, out: Path) -> None:
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    from rigd.replay.html import _series, envelope
+    from rigd.replay.envelope import PageSeries
+    from rigd.replay.summary import summarize_run
 
-    t, cols, events = _series(log)
-    shown_t, shown = envelope(t, cols)
+    series = PageSeries()
+    summarize_run(log, tap=series)
+    shown_t, shown = series.result()
+    events = series.events
     fig = make_subplots(rows=4, cols=1, shared_xaxes=True, row_heights=[0.12, 0.4, 0.28, 0.2])
     fig.add_trace(
         go.Scatter(

@@ -15,7 +15,7 @@ import pytest
 from browser import chromium, load_page
 from conftest import ROOT
 from rigd.cli import main
-from rigd.replay.html import BINS, RAW_MAX, envelope
+from rigd.replay.envelope import BINS, RAW_MAX, Envelope, envelope
 
 GOLDEN = ROOT / "tests" / "golden" / "tip_over.mcap"
 PLOTS = 4  # the state timeline, the angle, the throttle, the timing
@@ -92,6 +92,28 @@ def test_envelopes_keep_every_spike_and_bound_the_points() -> None:
     assert np.isnan(shown["gaps"][-1]) and shown["gaps"][0] == 1.0
     short_t, short = envelope(t[:RAW_MAX], {"y": y[:RAW_MAX]})
     assert len(short_t) == RAW_MAX and np.array_equal(short["y"], y[:RAW_MAX])
+
+
+def test_envelopes_fed_a_block_at_a_time_are_bounded_and_keep_every_spike() -> None:
+    """As the page's pass feeds them: blocks of a run whose length nobody knows in
+    advance, its time going back once (a log's clock step); the spans double as it
+    grows, and every spike, in whichever block, keeps its height."""
+    env = Envelope(("y",))
+    rng = np.random.default_rng(3)
+    n, block = 1_800_000, 65_536
+    t = np.arange(n) / 500.0
+    t[900_000:] -= 0.5  # back by half a second
+    y = rng.normal(size=n)
+    spikes = rng.choice(n, 7, replace=False)
+    y[spikes] = 100.0 + np.arange(7)
+    for a in range(0, n, block):
+        env.add(t[a : a + block], {"y": y[a : a + block]})
+        shown_t, _ = env.result()
+        assert len(shown_t) <= 2 * BINS
+    shown_t, shown = env.result()
+    assert env.decimated and len(shown_t) >= BINS  # at least BINS / 2 spans
+    assert sorted(shown["y"][shown["y"] >= 100.0]) == sorted(y[spikes])
+    assert shown_t[0] == t.min() and shown_t[-1] == t.max()
 
 
 def test_every_reader_refusal_holds_for_html_too(

@@ -13,10 +13,11 @@ from typing import Any
 from rigd.config import RigConfig, load
 from rigd.core.runner import EXIT_USAGE
 from rigd.errors import ConfigError
+from rigd.replay.envelope import PageSeries
 from rigd.replay.logfile import RunFile, Source, as_run, open_run
 from rigd.replay.report import render_text, to_dict
 from rigd.replay.salvage import salvage
-from rigd.replay.summary import Summary, summarize_run
+from rigd.replay.summary import Summary, Tap, summarize_run
 from rigd.replay.verify import verify, what_if
 
 
@@ -64,11 +65,11 @@ def progress_bar(total: int, enabled: bool, unit: str = "B") -> Iterator[Callabl
         yield bar.update
 
 
-def summarize(path: Source, show_progress: bool = False) -> Summary:
+def summarize(path: Source, show_progress: bool = False, tap: Tap | None = None) -> Summary:
     """The run's summary (a split run's parts read as one), with a progress bar."""
     run = as_run(path)
     with progress_bar(run.size_bytes, show_progress) as tick:
-        return summarize_run(run.parts, tick)
+        return summarize_run(run.parts, tick, tap)
 
 
 def _other_config(spec: str) -> RigConfig:
@@ -96,7 +97,8 @@ def main(argv: Sequence[str]) -> int:
             return _verify(run, interactive)
         if args.what_if:
             return _what_if(run, load(args.what_if), args.json, args.plot)
-        summary = summarize(run, interactive)
+        series = _page_series() if args.html else None  # the page, in the same pass
+        summary = summarize(run, interactive, series)
         against = _other_config(args.against) if args.against else None
         d = to_dict(summary, against)
         print(json.dumps(d, indent=2) if args.json else render_text(d))
@@ -106,8 +108,8 @@ def main(argv: Sequence[str]) -> int:
             plot(summary, d, args.plot)
             if not args.json:
                 print(f"plot: {args.plot}")
-        if args.html:
-            _html(run, summary, d, args.html, args.json)
+        if series is not None:
+            _html(run, summary, d, series, args.html, args.json)
         return 0
     except (ConfigError, ValueError, OSError) as exc:
         print(f"rigd replay: {exc}".splitlines()[0], file=sys.stderr)
@@ -134,12 +136,22 @@ def _verify(path: RunFile, interactive: bool) -> int:
     return 1
 
 
-def _html(log: RunFile, summary: Summary, d: dict[str, Any], out: Path, quiet: bool) -> None:
+def _page_series() -> PageSeries:
+    """What the page draws, gathered as the summary reads the log; refused in one
+    line, before the pass, when Bokeh is missing."""
     try:
-        from rigd.replay.html import write_report
+        import bokeh  # noqa: F401
     except ImportError as exc:
         raise ConfigError("--html", "", f"needs {exc.name}: pip install 'rigd[report]'") from None
-    drawn = write_report(log, summary, d, out)
+    return PageSeries()
+
+
+def _html(
+    log: RunFile, summary: Summary, d: dict[str, Any], series: PageSeries, out: Path, quiet: bool
+) -> None:
+    from rigd.replay.html import write_report
+
+    drawn = write_report(log, summary, d, series, out)
     if not quiet:
         print(
             f"html: {out} ({drawn['points_per_series']} points a series, {drawn['cycles']} cycles)"

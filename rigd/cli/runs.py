@@ -46,14 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run_page(first: Path, out: Path) -> None:
     """The run's own page, as `rigd replay --html` makes it."""
-    from rigd.replay.html import write_report
+    from rigd.replay.html import write_page
     from rigd.replay.logfile import open_run
-    from rigd.replay.report import to_dict
-    from rigd.replay.summary import summarize_run
 
-    run = open_run(first)
-    summary = summarize_run(run.parts)
-    write_report(run, summary, to_dict(summary), out)
+    write_page(open_run(first), out)
 
 
 def _html(chosen: list[runindex.Run], out: Path, title: str) -> None:

@@ -6,8 +6,10 @@ mailed or attached to an issue. The page holds the header and the text summary,
 the config as run, the state timeline, linked zoomable plots (angle against
 setpoint or the trajectory's reference; throttle with the PID's terms; frame age
 and loop lateness), every fault and event marked on the time axis, and the step
-metrics. A long run is decimated for display into per-bin min/max envelopes
-(every spike keeps its height); faults and events are never decimated.
+metrics. A long run is decimated for display into min/max envelopes over spans
+of time (every spike keeps its height; :mod:`.envelope`), gathered in the same
+pass of the log as the summary, so the page of a multi-day split run holds no
+more than the page of an hour. Faults and events are never decimated.
 """
 
 from __future__ import annotations
@@ -21,54 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from rigd.replay.envelope import PageSeries
 from rigd.replay.logfile import Source, as_run
 from rigd.replay.plot import STATE_COLOURS
-from rigd.replay.report import render_text
-from rigd.replay.summary import Summary
-from rigd.replay.tables import read_run
+from rigd.replay.report import render_text, to_dict
+from rigd.replay.summary import Summary, summarize_run
 
-RAW_MAX = 20_000  # cycles drawn as they are; a longer run is drawn as envelopes
-BINS = 4_000  # envelope bins over the run: more than a screen's pixels across
 WIDTH = 1200
 FAULT_RED = "#c00000"
-
-
-def envelope(
-    t: np.ndarray, columns: dict[str, np.ndarray], bins: int = BINS
-) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Each column as its minimum and maximum over each of ``bins`` spans of time,
-    as two points a bin (at the bin's first and last cycle): a line through them
-    covers every value the bin had. Columns shorter than ``RAW_MAX`` pass as they are."""
-    if len(t) <= RAW_MAX:
-        return t, columns
-    edges = np.linspace(t[0], t[-1], bins + 1)[:-1]
-    starts = np.unique(np.searchsorted(t, edges))
-    ends = np.append(starts[1:], len(t)) - 1
-    t_out = np.empty(2 * len(starts))
-    t_out[0::2], t_out[1::2] = t[starts], t[ends]
-    out = {}
-    for name, y in columns.items():
-        with np.errstate(invalid="ignore"):  # an all-NaN bin stays NaN: a gap
-            lo, hi = np.fmin.reduceat(y, starts), np.fmax.reduceat(y, starts)
-        pair = np.empty(2 * len(starts))
-        pair[0::2], pair[1::2] = lo, hi
-        out[name] = pair
-    return t_out, out
-
-
-def _float(col: Any) -> np.ndarray:
-    """An Arrow column as float64, nulls as NaN."""
-    return np.asarray(col.to_numpy(zero_copy_only=False), dtype=float)
-
-
-def _series(path: Source) -> tuple[np.ndarray, dict[str, np.ndarray], list[dict[str, Any]]]:
-    run = read_run(path)
-    c = run.cycles
-    t = _float(c.column("t"))
-    deg = {k: np.degrees(_float(c.column(k))) for k in ("theta", "setpoint")}
-    rest = {k: _float(c.column(k)) for k in ("u", "p", "i", "d", "ff")}
-    ms = {k: _float(c.column(k)) * 1e3 for k in ("frame_age", "late")}
-    return t, deg | rest | ms, run.events.to_pylist()
 
 
 def _event_label(ev: dict[str, Any]) -> str:
@@ -205,31 +167,40 @@ STYLE = (
 )
 
 
+def write_page(
+    path: Source, out: Path, progress: Callable[[int], None] | None = None
+) -> tuple[Summary, dict[str, int]]:
+    """The run's summary and its page, from one pass of its log (a split run part
+    by part): what ``rigd runs --html`` makes for each run."""
+    run = as_run(path)
+    series = PageSeries()
+    summary = summarize_run(run.parts, progress, tap=series)
+    return summary, write_report(run, summary, to_dict(summary), series, out)
+
+
 def write_report(
-    path: Source,
-    s: Summary,
-    d: dict[str, Any],
-    out: Path,
-    progress: Callable[[int], None] | None = None,
+    path: Source, s: Summary, d: dict[str, Any], series: PageSeries, out: Path
 ) -> dict[str, int]:
-    """Write the page; how many cycles the run had and how many points it draws."""
+    """Write the page of the run that ``series`` was gathered from (in the same pass
+    as ``s``); how many cycles the run had and how many points a series draws."""
     from bokeh.embed import file_html
     from bokeh.layouts import column
     from bokeh.models import Div
     from bokeh.resources import INLINE
 
     run = as_run(path)
-    t, cols, events = _series(run)
-    shown_t, shown = envelope(t, cols)
+    shown_t, shown = series.result()
+    cycles, events = series.cycles, series.events
     trajectory = s.config is not None and s.config.control.mode == "trajectory"
     plots = _figures(shown_t, shown, s, trajectory)
     header = d["header"]
     title = f"rigd run {header['start_utc']}: {header['ended']}"
     note = (
         ""
-        if len(t) <= RAW_MAX
+        if not series.env.decimated
         else (
-            f" Drawn as min/max envelopes over {BINS} spans of time ({len(t)} cycles): zoom shows"
+            f" Drawn as min/max envelopes over {len(shown_t) // 2} spans of time"
+            f" ({cycles} cycles): zoom shows"
             " each span's extremes; `rigd export` has every cycle."
         )
     )
@@ -250,4 +221,4 @@ def write_report(
         ),
     )
     out.write_text(file_html(layout, INLINE, title), encoding="utf-8")
-    return {"cycles": len(t), "points_per_series": len(shown_t), "events": len(events)}
+    return {"cycles": cycles, "points_per_series": len(shown_t), "events": len(events)}

@@ -51,17 +51,19 @@ class ScanReport:
     channels: dict[int, tuple[int, str, str]] = field(default_factory=dict)  # schema, topic, enc
 
 
-def _string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
+def read_string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
+    """An MCAP string (u32 length, UTF-8) at ``pos``; it and the position after it."""
     (n,) = _U32.unpack_from(buf, pos)
     return bytes(buf[pos + 4 : pos + 4 + n]).decode(), pos + 4 + n
 
 
-def _string_map(buf: bytes | memoryview, pos: int) -> dict[str, str]:
+def string_map(buf: bytes | memoryview, pos: int) -> dict[str, str]:
+    """An MCAP map of strings to strings (u32 byte length, then the pairs) at ``pos``."""
     (n,) = _U32.unpack_from(buf, pos)
     end, pos, out = pos + 4 + n, pos + 4, {}
     while pos < end:
-        k, pos = _string(buf, pos)
-        v, pos = _string(buf, pos)
+        k, pos = read_string(buf, pos)
+        v, pos = read_string(buf, pos)
         out[k] = v
     return out
 
@@ -131,11 +133,11 @@ class McapScan:
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 yield from self._inner(body, op, 0, length)
             elif op == OP_HEADER:
-                _, pos = _string(body, 0)  # the profile
-                rep.library, _ = _string(body, pos)
+                _, pos = read_string(body, 0)  # the profile
+                rep.library, _ = read_string(body, pos)
             elif op == OP_METADATA:
-                name, pos = _string(body, 0)
-                rep.metadata.setdefault(name, _string_map(body, pos))  # the first part's
+                name, pos = read_string(body, 0)
+                rep.metadata.setdefault(name, string_map(body, pos))  # the first part's
             elif op == OP_FOOTER:
                 rep.clean = fh.read(len(MAGIC)) == MAGIC
                 rep.end = "clean" if rep.clean else "footer without closing magic"
@@ -188,13 +190,13 @@ class McapScan:
         elif op == OP_CHANNEL:
             (cid,) = _U16.unpack_from(buf, pos)
             (sid,) = _U16.unpack_from(buf, pos + 2)
-            topic, p = _string(buf, pos + 4)
-            encoding, _ = _string(buf, p)
+            topic, p = read_string(buf, pos + 4)
+            encoding, _ = read_string(buf, p)
             rep.topics[cid] = topic
             rep.channels[cid] = (sid, topic, encoding)
         elif op == OP_SCHEMA:
             (sid,) = _U16.unpack_from(buf, pos)
-            name, p = _string(buf, pos + 2)
-            encoding, p = _string(buf, p)
+            name, p = read_string(buf, pos + 2)
+            encoding, p = read_string(buf, p)
             (n,) = _U32.unpack_from(buf, p)
             rep.schemas[sid] = (name, encoding, bytes(buf[p + 4 : p + 4 + n]))

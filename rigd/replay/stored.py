@@ -18,7 +18,7 @@ import orjson
 
 from rigd.recording.digest import SUMMARY
 from rigd.recording.parts import following_parts, part_of
-from rigd.replay.mcapscan import MAGIC, OP_FOOTER, _string, _string_map
+from rigd.replay.mcapscan import MAGIC, OP_FOOTER, read_string, string_map
 
 OP_METADATA_INDEX, OP_SUMMARY_OFFSET = 0x0D, 0x0E
 _REC = struct.Struct("<BQ")  # opcode, length
@@ -59,7 +59,7 @@ def _summary_index(f: IO[bytes], size: int) -> tuple[int, int] | None:
             continue
         found = None
         for _, index in _records(_read_at(f, start, length)):
-            name, _ = _string(index, _INDEX.size)
+            name, _ = read_string(index, _INDEX.size)
             if name == SUMMARY:
                 found = _INDEX.unpack_from(index)  # the last one: the latest
         return found
@@ -84,8 +84,8 @@ def file_summary(path: str | Path) -> dict[str, Any] | None:
         if where is None:
             return None
         record = _read_at(f, *where)
-    _, pos = _string(record, _REC.size)  # the record's name
-    data: dict[str, Any] = orjson.loads(_string_map(record, pos)["json"])
+    _, pos = read_string(record, _REC.size)  # the record's name
+    data: dict[str, Any] = orjson.loads(string_map(record, pos)["json"])
     return data
 
 

@@ -12,7 +12,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import orjson
 
@@ -82,11 +82,21 @@ class Summary:
     step_series: list[list[tuple[float, float]]] = field(default_factory=list)
 
 
+class Tap(Protocol):
+    """Another reader of the same pass (the page's series): handed each decoded
+    cycle record and event after the summary has seen it."""
+
+    def cycle(self, c: CycleRecord) -> None: ...
+
+    def event(self, e: LogEvent) -> None: ...
+
+
 class Summarizer:
     """Feed it ``(topic, log_time, data)`` in file order; read ``summary`` at the end."""
 
-    def __init__(self, report: ScanReport) -> None:
+    def __init__(self, report: ScanReport, tap: Tap | None = None) -> None:
         self.s = Summary(report)
+        self._tap = tap
         self._recent: deque[CycleRecord] = deque(maxlen=10)
         self._steps = StepSegmenter()  # the log's own run summary segments the same
         self._series: list[tuple[float, float]] | None = None
@@ -152,6 +162,8 @@ class Summarizer:
             self._sample(t, theta)
         pid = (c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"])
         s.series.add((t, theta, *pid, c["frame_age"], c["late"], state))
+        if self._tap is not None:
+            self._tap.cycle(c)
 
     def _clock(self, t: float) -> float:
         """The log's time: first and last, times that do not increase; the step since
@@ -221,6 +233,8 @@ class Summarizer:
             self._start_step(e)
         elif e["kind"] == "end":
             self.s.end = e
+        if self._tap is not None:
+            self._tap.event(e)
 
     def _stats(self, st: StatsRecord) -> None:
         self.s.stats = st
@@ -237,8 +251,11 @@ TOPICS = (
 
 
 def summarize_run(
-    parts: Path | Sequence[Path], progress: Callable[[int], None] | None = None
+    parts: Path | Sequence[Path],
+    progress: Callable[[int], None] | None = None,
+    tap: Tap | None = None,
 ) -> Summary:
-    """One pass over a run's file (or a split run's files, in order)."""
+    """One pass over a run's file (or a split run's files, in order), each part
+    read and let go in turn; ``tap`` sees every cycle and event on the way."""
     scan = McapScan(parts, TOPICS, progress=progress)
-    return Summarizer(scan.report).feed(scan)
+    return Summarizer(scan.report, tap).feed(scan)
