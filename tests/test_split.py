@@ -18,7 +18,7 @@ from logkit import logged_run
 from conftest import ROOT, mcap_core
 from rigd.cli import main
 from rigd.config import RigConfig
-from rigd.recording.parts import Split, part_of, part_path
+from rigd.recording.parts import Split, following_parts, part_of, part_path
 from rigd.replay.mcapscan import McapScan
 
 WALL0 = 1_765_500_000 * 10**9
@@ -141,6 +141,38 @@ def test_verify_export_and_the_page_read_the_split_run_as_one(
     capsys.readouterr()
     assert "FAULT" not in (tmp_path / "r.html").read_text()[:2000]
     assert f"{cycles} cycles" in (tmp_path / "r.html").read_text()  # the page's summary
+
+
+def test_a_split_run_is_read_a_part_at_a_time_as_it_is_read_whole(runs: dict[str, Path]) -> None:
+    """dataframes(): one frame per part, together the whole run's; and the page's
+    series, decimated in one pass part after part, draw what the whole run's draw."""
+    import numpy as np
+    import pandas as pd
+
+    from rigd.replay import dataframe, dataframes
+    from rigd.replay.envelope import PageSeries
+    from rigd.replay.summary import summarize_run
+
+    parts = list(dataframes(runs["split"], columns=["t", "theta", "u"]))
+    whole = dataframe(runs["whole"], columns=["t", "theta", "u"])
+    assert len(parts) == 3 and all(len(df) > 500 for df in parts)
+    assert list(whole.columns) == ["log_time", "t", "theta", "u"]
+    assert pd.concat(parts, ignore_index=True).equals(whole)
+    assert sum(len(e) for e in dataframes(runs["split"], "events")) == len(
+        dataframe(runs["whole"], "events")
+    )
+    with pytest.raises(ValueError, match="no cycle column 'angle'"):
+        dataframe(runs["whole"], columns=["angle"])
+    drawn = {}
+    for name in ("whole", "split"):
+        series = PageSeries(raw_max=300, bins=40)  # 2400 cycles: decimated
+        summarize_run(following_parts(runs[name]), tap=series)
+        drawn[name] = series.result()
+    (t, cols), (t_split, cols_split) = drawn["whole"], drawn["split"]
+    assert 40 <= len(t) <= 80 and np.array_equal(t, t_split)
+    assert all(np.array_equal(cols[n], cols_split[n], equal_nan=True) for n in cols)
+    theta = np.degrees(whole["theta"].to_numpy())
+    assert np.nanmax(cols["theta"]) == np.nanmax(theta)  # the highest cycle keeps its height
 
 
 def test_a_directory_of_several_runs_is_refused_in_one_line(

@@ -12,7 +12,7 @@ JSON text. The cycles arrive in record batches, so an export of an hour at
 from __future__ import annotations
 
 import typing
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +21,7 @@ import orjson
 import pyarrow as pa
 
 from rigd.core.records import CycleRecord
-from rigd.replay.logfile import CYCLE_TOPIC, Source, as_run
+from rigd.replay.logfile import CYCLE_TOPIC, Source, as_run, open_run
 from rigd.replay.mcapscan import McapScan, ScanReport
 
 EVENT_TOPIC = "/rigd/event"
@@ -65,11 +65,18 @@ class Reader:
     """One pass over a run: :meth:`cycle_batches` yields the cycles in batches and
     gathers the events, which :meth:`events` then returns as a table."""
 
-    def __init__(self, path: Source, progress: Callable[[int], None] | None = None) -> None:
+    def __init__(
+        self,
+        path: Source,
+        progress: Callable[[int], None] | None = None,
+        parts: Sequence[Path] | None = None,
+        columns: Sequence[str] | None = None,
+    ) -> None:
         # one line for a file that is no run, before anything is written
         self.run = as_run(path)
-        self.scan = McapScan(self.run.parts, (CYCLE_TOPIC, EVENT_TOPIC), progress=progress)
-        self.schema = cycle_schema()
+        files = self.run.parts if parts is None else parts
+        self.scan = McapScan(files, (CYCLE_TOPIC, EVENT_TOPIC), progress=progress)
+        self.schema = _chosen(cycle_schema(), columns)
         self._events: list[tuple[int, dict[str, Any]]] = []
         self.cycles = 0
 
@@ -93,6 +100,18 @@ class Reader:
 
     def events(self) -> pa.Table:
         return events_table(self._events)
+
+
+def _chosen(schema: pa.Schema, columns: Sequence[str] | None) -> pa.Schema:
+    """``log_time`` and the columns asked for, in the record's order (all of them
+    when ``columns`` is None); a name that is no column is refused."""
+    if columns is None:
+        return schema
+    unknown = [c for c in columns if c not in schema.names]
+    if unknown:
+        raise ValueError(f"no cycle column {unknown[0]!r}; the columns: {', '.join(schema.names)}")
+    wanted = {"log_time", *columns}
+    return pa.schema([f for f in schema if f.name in wanted])
 
 
 def _event_column(values: list[Any]) -> pa.Array:
@@ -129,20 +148,61 @@ def read_run(path: str | Source, progress: Callable[[int], None] | None = None) 
     return RunTables(cycles, reader.events(), reader.scan.report)
 
 
-def dataframe(path: str | Path, table: str = "cycles", library: str = "pandas") -> Any:
-    """The run's ``"cycles"`` or ``"events"`` as a pandas or polars DataFrame.
+def dataframe(
+    path: str | Path,
+    table: str = "cycles",
+    library: str = "pandas",
+    columns: Sequence[str] | None = None,
+) -> Any:
+    """The run's ``"cycles"`` or ``"events"`` as a pandas or polars DataFrame;
+    ``columns`` (of the cycles) reads only those, with ``log_time``.
+
+    The frame holds the whole run: an hour at 500 Hz is about 300 MB of every
+    column. A longer run is read a part at a time with :func:`dataframes`.
 
     >>> df = dataframe("run.mcap")                      # doctest: +SKIP
     >>> df.set_index("t")[["theta", "setpoint", "u"]].plot()  # doctest: +SKIP
     """
+    _check(table, library)
+    reader = Reader(Path(path), columns=columns)
+    return _frame(reader, table, library)
+
+
+def dataframes(
+    path: str | Path,
+    table: str = "cycles",
+    library: str = "pandas",
+    columns: Sequence[str] | None = None,
+) -> Iterator[Any]:
+    """The run as :func:`dataframe` gives it, one DataFrame per part of a split run
+    (``[log] split_mib``), each read when asked for and let go after: a run of
+    days in the memory of one part.
+
+    >>> parts = dataframes("run.mcap", columns=["late"])  # doctest: +SKIP
+    >>> worst_s = max(df["late"].max() for df in parts)  # doctest: +SKIP
+    """
+    _check(table, library)
+    run = open_run(Path(path))
+    for part in run.parts:
+        yield _frame(Reader(run, parts=(part,), columns=columns), table, library)
+
+
+def _check(table: str, library: str) -> None:
     if table not in ("cycles", "events"):
         raise ValueError(f"table must be 'cycles' or 'events', not {table!r}")
-    run = read_run(path)
-    arrow = run.cycles if table == "cycles" else run.events
+    if library not in ("pandas", "polars"):
+        raise ValueError(f"library must be 'pandas' or 'polars', not {library!r}")
+
+
+def _frame(reader: Reader, table: str, library: str) -> Any:
+    if table == "events":
+        for _ in reader.cycle_batches():
+            pass  # the events are gathered on the way
+        arrow = reader.events()
+    else:
+        arrow = pa.Table.from_batches(list(reader.cycle_batches()), schema=reader.schema)
     if library == "pandas":
         return arrow.to_pandas()
-    if library == "polars":
-        import polars
+    import polars
 
-        return polars.from_arrow(arrow)
-    raise ValueError(f"library must be 'pandas' or 'polars', not {library!r}")
+    return polars.from_arrow(arrow)
