@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ import pytest
 from browser import chromium, load_page
 from conftest import ROOT
 from rigd.cli import main
-from rigd.replay.envelope import BINS, RAW_MAX, Envelope, envelope
+from rigd.replay.envelope import BINS, RAW_MAX, SCALES, Envelope, PageSeries, envelope
 
 GOLDEN = ROOT / "tests" / "golden" / "tip_over.mcap"
 PLOTS = 4  # the state timeline, the angle, the throttle, the timing
@@ -114,6 +115,30 @@ def test_envelopes_fed_a_block_at_a_time_are_bounded_and_keep_every_spike() -> N
     assert env.decimated and len(shown_t) >= BINS  # at least BINS / 2 spans
     assert sorted(shown["y"][shown["y"] >= 100.0]) == sorted(y[spikes])
     assert shown_t[0] == t.min() and shown_t[-1] == t.max()
+
+
+def test_the_page_series_take_every_record_as_it_is() -> None:
+    """A record with a value it had not (None) or a column an older log lacks
+    draws a gap there and nothing else changes; the values arrive in the page's
+    units, record by record as the pass hands them on."""
+    from rigd.core.records import CycleRecord
+
+    series = PageSeries()
+    full = {k: 0.1 for k in SCALES} | {"t": 0.0}
+    records = [
+        full,
+        full | {"t": 0.002, "theta": None},
+        {k: v for k, v in (full | {"t": 0.004}).items() if k != "ff"},
+        full | {"t": 0.006, "late": 0.003},
+    ]
+    for r in records:
+        series.cycle(cast(CycleRecord, r))
+    assert series.rows == 4
+    t, cols = series.result()
+    assert list(t) == [0.0, 0.002, 0.004, 0.006]
+    assert np.isnan(cols["theta"][1]) and np.isnan(cols["ff"][2])
+    assert cols["theta"][0] == pytest.approx(np.degrees(0.1)) and cols["late"][3] == 3.0
+    assert np.count_nonzero(np.isnan(np.column_stack(list(cols.values())))) == 2
 
 
 def test_every_reader_refusal_holds_for_html_too(

@@ -43,12 +43,14 @@ class StepTracker:
         return self.target - self.theta0
 
     def add(self, t: float, theta: float) -> None:
-        yf = self.y_final
+        # With locals and no min/max calls: this runs once a cycle of every step, in
+        # the daemon's log writer and in rigd replay (the values are the same).
+        yf = self.target - self.theta0
         tr, y = t - self.t0, theta - self.theta0
-        sgn = 1.0 if yf >= 0 else -1.0
-        if self._t_lo is None and sgn * (y - RISE[0] * yf) >= 0:
+        sy = y if yf >= 0 else -y  # the response in the step's direction
+        if self._t_lo is None and (y - RISE[0] * yf if yf >= 0 else RISE[0] * yf - y) >= 0:
             self._t_lo = tr
-        if self._t_hi is None and sgn * (y - RISE[1] * yf) >= 0:
+        if self._t_hi is None and (y - RISE[1] * yf if yf >= 0 else RISE[1] * yf - y) >= 0:
             self._t_hi = tr
         if yf != 0 and abs(y / yf - 1) >= SETTLING:
             self._settled_t = None  # outside: settles no earlier than the next sample
@@ -56,12 +58,15 @@ class StepTracker:
             self._settled_t = tr
         if abs(y) > self._peak:
             self._peak, self._peak_t = abs(y), tr
-        self._max_signed = max(self._max_signed, sgn * y)
-        self._min_signed = min(self._min_signed, sgn * y)
+        if sy > self._max_signed:
+            self._max_signed = sy
+        if sy < self._min_signed:
+            self._min_signed = sy
         self._last_t = tr
         tail = self._tail
         tail.append((tr, self.target - theta))
-        while tail and tail[0][0] < tr - self.tail_s:
+        oldest = tr - self.tail_s
+        while tail[0][0] < oldest:
             tail.popleft()
         self.n += 1
 

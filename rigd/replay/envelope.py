@@ -13,7 +13,9 @@ page is written in the same pass of the log as the summary, part by part.
 from __future__ import annotations
 
 import math
-from typing import Any
+from array import array
+from operator import itemgetter
+from typing import Any, cast
 
 import numpy as np
 import orjson
@@ -22,7 +24,7 @@ from rigd.core.records import CycleRecord, LogEvent
 
 RAW_MAX = 20_000  # cycles drawn as they are; a longer run is drawn as envelopes
 BINS = 4_000  # at most this many spans of time: more than a screen's pixels across
-BLOCK = 65_536  # cycles buffered as Python floats before they are reduced
+BLOCK = 65_536  # cycles buffered before they are reduced
 # The page's columns, and the unit each is drawn in (a positive scale commutes with min/max)
 SCALES = {
     "theta": math.degrees(1.0),
@@ -35,6 +37,9 @@ SCALES = {
     "frame_age": 1e3,
     "late": 1e3,
 }
+_COLUMNS = ("t", *SCALES)
+_ROW = itemgetter(*_COLUMNS)
+_NAN = math.nan
 
 
 class Envelope:
@@ -153,33 +158,38 @@ class PageSeries:
     def __init__(self, raw_max: int = RAW_MAX, bins: int = BINS) -> None:
         self.env = Envelope(tuple(SCALES), raw_max, bins)
         self.events: list[dict[str, Any]] = []
-        self._rows: list[tuple[object, ...]] = []
+        self._values = array("d")  # the rows not yet reduced, flat
         self._scales = np.array(list(SCALES.values()))
 
     def cycle(self, c: CycleRecord) -> None:
-        # one tuple a cycle, spelled out: this runs 1.8 M times for an hour's page
-        g = c.get
-        self._rows.append(
-            (c["t"], g("theta"), g("setpoint"), g("u"), g("p"), g("i"), g("d"), g("ff"),
-             g("frame_age"), g("late"))
-        )  # fmt: skip
-        if len(self._rows) >= BLOCK:
+        # Made C doubles at once, while the record is fresh in the cache (holding
+        # the records, or tuples of their floats, cost the pass twice as much):
+        # this runs 1.8 M times for an hour's page.
+        values, n = self._values, len(self._values)
+        try:
+            values.extend(_ROW(c))
+        except (KeyError, TypeError):  # a column missing (an older log) or None
+            del values[n:]
+            got = cast(dict[str, Any], c).get
+            values.extend(_NAN if (v := got(k)) is None else v for k in _COLUMNS)
+        if n >= BLOCK * len(_COLUMNS):
             self._flush()
 
     def event(self, e: LogEvent) -> None:
         self.events.append({k: v if _scalar(v) else orjson.dumps(v).decode() for k, v in e.items()})
 
     def _flush(self) -> None:
-        if not self._rows:
+        if not self._values:
             return
-        block = np.array(self._rows, dtype=float)  # None (a value it had not) → NaN
-        self._rows = []
+        block = np.frombuffer(self._values, dtype=float).reshape(-1, len(_COLUMNS)).copy()
+        self._values = array("d")
         values = block[:, 1:] * self._scales
         self.env.add(block[:, 0], {n: values[:, k] for k, n in enumerate(SCALES)})
 
     @property
-    def cycles(self) -> int:
-        return self.env.rows + len(self._rows)
+    def rows(self) -> int:
+        """The cycles seen."""
+        return self.env.rows + len(self._values) // len(_COLUMNS)
 
     def result(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         self._flush()

@@ -190,7 +190,7 @@ def write_report(
 
     run = as_run(path)
     shown_t, shown = series.result()
-    cycles, events = series.cycles, series.events
+    cycles, events = series.rows, series.events
     trajectory = s.config is not None and s.config.control.mode == "trajectory"
     plots = _figures(shown_t, shown, s, trajectory)
     header = d["header"]

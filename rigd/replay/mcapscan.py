@@ -167,11 +167,24 @@ class McapScan:
             rep.bad_chunks += 1
             return
         rep.chunks += 1
-        mv = memoryview(data)
+        # The messages inline, the rest through _inner: this loop runs once a message
+        # (2 M times for an hour's log), and a generator per message doubled its cost.
+        topics, want = rep.topics, self.want
+        unpack_rec, unpack_msg, head = _REC.unpack_from, _MSG.unpack_from, 9 + _MSG.size
         p, end = 0, len(data)
         while p + 9 <= end:
-            op, length = _REC.unpack_from(mv, p)
-            yield from self._inner(mv, op, p + 9, length)
+            op, length = unpack_rec(data, p)
+            if op == OP_MESSAGE:
+                channel, _, log_time, _ = unpack_msg(data, p + 9)
+                rep.messages += 1
+                if rep.first_log_time is None:
+                    rep.first_log_time = log_time
+                rep.last_log_time = log_time
+                topic = topics.get(channel)
+                if topic is not None and (want is None or topic in want):
+                    yield topic, log_time, data[p + head : p + 9 + length]
+            else:
+                yield from self._inner(data, op, p + 9, length)
             p += 9 + length
 
     def _inner(

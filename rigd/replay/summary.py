@@ -41,10 +41,14 @@ class Decimated:
         self.cap, self.stride, self._k = cap, 1, 0
         self.rows: list[tuple[Any, ...]] = []
 
-    def add(self, row: tuple[Any, ...]) -> None:
+    def wants(self) -> bool:
+        """Whether the next row is kept (each call counts one row offered): the row
+        is then handed to :meth:`add`, and a row not kept is never built."""
         self._k += 1
-        if self._k < self.stride:
-            return
+        return self._k >= self.stride
+
+    def add(self, row: tuple[Any, ...]) -> None:
+        """A row that :meth:`wants` asked for."""
         self._k = 0
         self.rows.append(row)
         if len(self.rows) >= self.cap:
@@ -136,16 +140,32 @@ class Summarizer:
 
     # -- per message ------------------------------------------------------------
     def _cycle(self, c: CycleRecord) -> None:
+        # Spelled out, with locals: this runs once a cycle (1.8 M times for an hour's
+        # page), and each helper call cost as much as its work.
         s = self.s
-        t, state, theta = c["t"], c["state"], c["theta"]
+        t, state, theta, late = c["t"], c["state"], c["theta"], c["late"]
         s.cycles += 1
-        dt = self._clock(t)
-        if not s.states or s.states[-1][0] != state:
+        prev = self._prev_t  # the log's time: first and last, times that do not increase
+        if prev is None:
+            s.t_first, dt = t, 0.0
+        else:
+            dt = t - prev
+            if t <= prev:
+                s.non_monotonic += 1
+        self._prev_t = s.t_last = t
+        states = s.states
+        if not states or states[-1][0] != state:
             self._close_state()
-            s.states.append([state, t, t])
-        self._timing(c)
-        flying = state in ("RUN", "LANDING")
-        if flying:
+            states.append([state, t, t])
+        s.late.add(late)  # lateness, missed deadlines, cycles over budget, frame age
+        period = self._period
+        if late > 0.5 * period:
+            s.over_budget += 1
+            if late > period:
+                s.missed += int(late / period)
+        if c["frame_seq"] >= 0:
+            s.age.add(c["frame_age"])
+        if state == "RUN" or state == "LANDING":
             if theta is None:
                 s.non_finite += 1
             if self._saturated(c):
@@ -153,39 +173,23 @@ class Summarizer:
             if self._i_clamped(c):
                 s.i_clamped_s += dt
         if theta is not None:
-            s.max_angle_deg = max(s.max_angle_deg, abs(math.degrees(theta)))
+            angle_deg = abs(math.degrees(theta))
+            if angle_deg > s.max_angle_deg:
+                s.max_angle_deg = angle_deg
             tilt = c["tilt"]
             if tilt is not None:
-                s.max_tilt_deg = max(s.max_tilt_deg, abs(math.degrees(tilt)))
+                tilt_deg = abs(math.degrees(tilt))
+                if tilt_deg > s.max_tilt_deg:
+                    s.max_tilt_deg = tilt_deg
         self._recent.append(c)
         if self._steps.cycle(c) and theta is not None:
             self._sample(t, theta)
-        pid = (c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"])
-        s.series.add((t, theta, *pid, c["frame_age"], c["late"], state))
+        series = s.series
+        if series.wants():
+            pid = (c["setpoint"], c["u"], c["p"], c["i"], c["d"], c["ff"])
+            series.add((t, theta, *pid, c["frame_age"], late, state))
         if self._tap is not None:
             self._tap.cycle(c)
-
-    def _clock(self, t: float) -> float:
-        """The log's time: first and last, times that do not increase; the step since
-        the last cycle (s)."""
-        s, prev = self.s, self._prev_t
-        if s.t_first is None:
-            s.t_first = t
-        if prev is not None and t <= prev:
-            s.non_monotonic += 1
-        self._prev_t = s.t_last = t
-        return 0.0 if prev is None else t - prev
-
-    def _timing(self, c: CycleRecord) -> None:
-        """Lateness, missed deadlines, cycles over budget, frame age."""
-        s, late = self.s, c["late"]
-        s.late.add(late)
-        if late > self._period:
-            s.missed += int(late / self._period)
-        if late > 0.5 * self._period:
-            s.over_budget += 1
-        if c["frame_seq"] >= 0:
-            s.age.add(c["frame_age"])
 
     def _saturated(self, c: CycleRecord) -> bool:
         """What the PID found; a log from before it was recorded, from the limits."""
