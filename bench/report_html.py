@@ -48,26 +48,32 @@ PLOTLY_PROBE = r"""
 """
 
 
-def hour_log(hours: float) -> Path:
-    from rigd.config import RigConfig
+def virtual_log(cfg: Any, seconds: float, cache: Path) -> Path:
+    """``seconds`` of the daemon's runner against the simulated rig on the
+    simulated clock, logged as the daemon logs to ``cache`` (made once, kept)."""
     from rigd.recording.mcapfile import McapSink, run_metadata
     from rigd.sim.virtual import run_virtual
 
-    cache = HERE / ".cache" / f"report_{hours:g}h.mcap"
     if cache.exists():
         return cache
     cache.parent.mkdir(parents=True, exist_ok=True)
-    seconds = hours * 3600
-    angles = (90.0, 60.0, 120.0, 90.0)
-    profile = [{"t_s": k * 30.0, "setpoint_deg": angles[k % 4]} for k in range(int(seconds // 30))]
-    cfg = RigConfig.model_validate({"loop": {"rate_hz": 500.0}, "control": {"profile": profile}})
     tmp = cache.with_suffix(".part")
     sink = McapSink(tmp, run_metadata(cfg, "virtual", WALL0, seconds), WALL0, block_when_full=True)
     t0 = time.perf_counter()
     run_virtual(cfg, seconds, None, sink)
     tmp.rename(cache)
-    print(f"the log: {seconds:.0f} s in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    print(f"{cache.name}: {seconds:.0f} s in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return cache
+
+
+def hour_log(hours: float) -> Path:
+    from rigd.config import RigConfig
+
+    seconds = hours * 3600
+    angles = (90.0, 60.0, 120.0, 90.0)
+    profile = [{"t_s": k * 30.0, "setpoint_deg": angles[k % 4]} for k in range(int(seconds // 30))]
+    cfg = RigConfig.model_validate({"loop": {"rate_hz": 500.0}, "control": {"profile": profile}})
+    return virtual_log(cfg, seconds, HERE / ".cache" / f"report_{hours:g}h.mcap")
 
 
 def plotly_page(log: Path, out: Path) -> None:

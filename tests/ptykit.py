@@ -18,12 +18,13 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from conftest import ROOT
 from logcheck import RunLog, only_log, read_log
 
 RIGD = [sys.executable, "-m", "rigd"]
+T = TypeVar("T")
 
 
 def one_cpu() -> None:
@@ -197,6 +198,29 @@ def send(sig: signal.Signals) -> Callable[[subprocess.Popen[str]], None]:
     return lambda proc: proc.send_signal(sig)
 
 
+def first_seen(
+    cond: threading.Condition,
+    items: list[T],
+    when: Callable[[T], bool],
+    timeout: float,
+    what: str,
+    ended: Callable[[], bool] = lambda: False,
+) -> T:
+    """The first of ``items`` (appended under ``cond``, which is notified then) for
+    which ``when`` holds, waiting on the condition for it: no sleeping."""
+    seen = 0
+    with cond:
+        while True:
+            for item in items[seen:]:
+                if when(item):
+                    return item
+            seen = len(items)
+            if ended():
+                raise AssertionError(f"the daemon ended first: {items[-5:]}")
+            if not cond.wait(timeout):
+                raise AssertionError(f"no such {what} in {timeout} s: {items[-5:]}")
+
+
 class Daemon:
     """The daemon in the background, for tests that talk to it while it runs. A
     thread collects its JSON log lines, and :meth:`wait_for` waits on a condition
@@ -242,17 +266,7 @@ class Daemon:
         self, when: Callable[[dict[str, Any]], bool], timeout: float = 60
     ) -> dict[str, Any]:
         """The first log line for which ``when`` holds (waiting for it if need be)."""
-        seen = 0
-        with self._cond:
-            while True:
-                for rec in self.lines[seen:]:
-                    if when(rec):
-                        return rec
-                seen = len(self.lines)
-                if self._ended:
-                    raise AssertionError(f"the daemon ended first: {self.lines[-5:]}")
-                if not self._cond.wait(timeout):
-                    raise AssertionError(f"no such log line in {timeout} s: {self.lines[-5:]}")
+        return first_seen(self._cond, self.lines, when, timeout, "log line", lambda: self._ended)
 
     def wait(self) -> int:
         """Its exit status, once it and its log writer have finished."""
@@ -296,15 +310,8 @@ class Notify:
                 self._cond.notify_all()
 
     def wait_for(self, when: Callable[[str], bool], timeout: float = 60) -> str:
-        seen = 0
-        with self._cond:
-            while True:
-                for m in self.messages[seen:]:
-                    if when(m):
-                        return m
-                seen = len(self.messages)
-                if not self._cond.wait(timeout):
-                    raise AssertionError(f"no such message in {timeout} s: {self.messages[-5:]}")
+        """The first message for which ``when`` holds (waiting for it if need be)."""
+        return first_seen(self._cond, self.messages, when, timeout, "message")
 
     def __exit__(self, *exc: object) -> None:
         self._done.set()
