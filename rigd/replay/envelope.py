@@ -162,9 +162,9 @@ class PageSeries:
         self._scales = np.array(list(SCALES.values()))
 
     def cycle(self, c: CycleRecord) -> None:
-        # Made C doubles at once, while the record is fresh in the cache (holding
-        # the records, or tuples of their floats, cost the pass twice as much):
-        # this runs 1.8 M times for an hour's page.
+        # Made C doubles at once, while the record is fresh in the cache: holding
+        # the records, or tuples of their floats, made the page's share of the
+        # pass 2 to 5 times this. It runs 1.8 M times for an hour's page.
         values, n = self._values, len(self._values)
         try:
             values.extend(_ROW(c))
