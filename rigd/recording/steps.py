@@ -47,10 +47,11 @@ class StepTracker:
         # the daemon's log writer and in rigd replay (the values are the same).
         yf = self.target - self.theta0
         tr, y = t - self.t0, theta - self.theta0
-        sy = y if yf >= 0 else -y  # the response in the step's direction
-        if self._t_lo is None and (y - RISE[0] * yf if yf >= 0 else RISE[0] * yf - y) >= 0:
+        # the response and its size in the step's direction (sign flips are exact)
+        sy, size = (y, yf) if yf >= 0 else (-y, -yf)
+        if self._t_lo is None and sy - RISE[0] * size >= 0:
             self._t_lo = tr
-        if self._t_hi is None and (y - RISE[1] * yf if yf >= 0 else RISE[1] * yf - y) >= 0:
+        if self._t_hi is None and sy - RISE[1] * size >= 0:
             self._t_hi = tr
         if yf != 0 and abs(y / yf - 1) >= SETTLING:
             self._settled_t = None  # outside: settles no earlier than the next sample

@@ -39,7 +39,6 @@ SCALES = {
 }
 _COLUMNS = ("t", *SCALES)
 _ROW = itemgetter(*_COLUMNS)
-_NAN = math.nan
 
 
 class Envelope:
@@ -171,7 +170,7 @@ class PageSeries:
         except (KeyError, TypeError):  # a column missing (an older log) or None
             del values[n:]
             got = cast(dict[str, Any], c).get
-            values.extend(_NAN if (v := got(k)) is None else v for k in _COLUMNS)
+            values.extend(math.nan if (v := got(k)) is None else v for k in _COLUMNS)
         if n >= BLOCK * len(_COLUMNS):
             self._flush()
 
@@ -181,7 +180,8 @@ class PageSeries:
     def _flush(self) -> None:
         if not self._values:
             return
-        block = np.frombuffer(self._values, dtype=float).reshape(-1, len(_COLUMNS)).copy()
+        # a view of the doubles, not a copy: the array is replaced, never grown again
+        block = np.frombuffer(self._values, dtype=float).reshape(-1, len(_COLUMNS))
         self._values = array("d")
         values = block[:, 1:] * self._scales
         self.env.add(block[:, 0], {n: values[:, k] for k, n in enumerate(SCALES)})

@@ -131,7 +131,7 @@ class McapScan:
                     continue  # metadata-only pass: nothing inside a chunk is wanted
                 yield from self._chunk(body)
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
-                yield from self._inner(body, op, 0, length)
+                yield from self._walk(head + body)  # one record outside a chunk: rare
             elif op == OP_HEADER:
                 _, pos = read_string(body, 0)  # the profile
                 rep.library, _ = read_string(body, pos)
@@ -167,8 +167,13 @@ class McapScan:
             rep.bad_chunks += 1
             return
         rep.chunks += 1
-        # The messages inline, the rest through _inner: this loop runs once a message
-        # (2 M times for an hour's log), and a generator per message doubled its cost.
+        yield from self._walk(data)
+
+    def _walk(self, data: bytes) -> Iterator[tuple[str, int, bytes]]:
+        """The records in ``data`` (a chunk's, or one outside a chunk), in order."""
+        # The messages inline, the rest through _definition: this loop runs once a
+        # message (2 M times for an hour's log), and a call per message doubled it.
+        rep = self.report
         topics, want = rep.topics, self.want
         unpack_rec, unpack_msg, head = _REC.unpack_from, _MSG.unpack_from, 9 + _MSG.size
         p, end = 0, len(data)
@@ -184,23 +189,13 @@ class McapScan:
                 if topic is not None and (want is None or topic in want):
                     yield topic, log_time, data[p + head : p + 9 + length]
             else:
-                yield from self._inner(data, op, p + 9, length)
+                self._definition(data, op, p + 9)
             p += 9 + length
 
-    def _inner(
-        self, buf: bytes | memoryview, op: int, pos: int, length: int
-    ) -> Iterator[tuple[str, int, bytes]]:
+    def _definition(self, buf: bytes, op: int, pos: int) -> None:
+        """A channel or a schema record at ``pos`` (anything else is skipped)."""
         rep = self.report
-        if op == OP_MESSAGE:
-            channel, _, log_time, _ = _MSG.unpack_from(buf, pos)
-            rep.messages += 1
-            if rep.first_log_time is None:
-                rep.first_log_time = log_time
-            rep.last_log_time = log_time
-            topic = rep.topics.get(channel)
-            if topic is not None and (self.want is None or topic in self.want):
-                yield topic, log_time, bytes(buf[pos + _MSG.size : pos + length])
-        elif op == OP_CHANNEL:
+        if op == OP_CHANNEL:
             (cid,) = _U16.unpack_from(buf, pos)
             (sid,) = _U16.unpack_from(buf, pos + 2)
             topic, p = read_string(buf, pos + 4)

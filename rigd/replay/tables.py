@@ -157,8 +157,9 @@ def dataframe(
     """The run's ``"cycles"`` or ``"events"`` as a pandas or polars DataFrame;
     ``columns`` (of the cycles) reads only those, with ``log_time``.
 
-    The frame holds the whole run: an hour at 500 Hz is about 300 MB of every
-    column. A longer run is read a part at a time with :func:`dataframes`.
+    The frame holds the whole run: making the one of an hour at 500 Hz, every
+    column, peaks at about 800 MB. A longer run is read a part at a time with
+    :func:`dataframes`.
 
     >>> df = dataframe("run.mcap")                      # doctest: +SKIP
     >>> df.set_index("t")[["theta", "setpoint", "u"]].plot()  # doctest: +SKIP
